@@ -1,0 +1,127 @@
+"""The paper's six networks: one builder and a table of configs.
+
+Every network maps preprocessed frames (..., H, W, 3), float 0..255, to normalised steering.
+The same interface serves all of them:
+
+    y, state = net(frames (B, T, H, W, 3), state, dt (B, T))   # sequences, for training
+    y, state = net.step(frame (B, H, W, 3), state, dt (B,))     # one frame, for serving
+
+``state`` is a tuple with one (B, units) tensor per NCP (empty for the plain CNN); ``None``
+means the zero state. dt is in the model's time unit.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from models.ltc import LtcCell
+from models.wiring import DEFAULT_SEED, Wiring, ncp_wiring
+
+# Trunk layers: ("conv", filters, kernel, stride) | ("pool", size) | ("dropout", rate).
+PILOTNET = [("conv", 24, 5, 2), ("conv", 36, 5, 2), ("conv", 48, 5, 2),
+            ("conv", 64, 3, 1), ("conv", 64, 3, 1), ("dropout", 0.5)]
+LIGHT = [("conv", 24, 5, 2), ("pool", 2), ("conv", 48, 5, 2), ("pool", 2),
+         ("conv", 64, 3, 1), ("dropout", 0.5)]
+
+# NCP: (inter, command, motor, sensory_fanout, inter_fanout, recurrent_command_synapses, motor_fanin)
+ARCHITECTURES: dict[str, dict] = {
+    "cnn": {"trunk": PILOTNET, "ncps": []},
+    "cnn_ncp": {"trunk": PILOTNET, "ncps": [(12, 8, 1, 4, 4, 4, 6)]},
+    "cnn_dncp": {"trunk": PILOTNET, "ncps": [(3, 5, 1, 2, 2, 1, 2), (4, 6, 1, 2, 2, 2, 2)]},
+    "cnn_dncp_v2": {"trunk": PILOTNET, "ncps": [(9, 7, 1, 4, 4, 4, 6), (12, 8, 1, 4, 4, 4, 6)]},
+    "cnn_dncp_v3": {"trunk": PILOTNET, "ncps": [(12, 8, 1, 4, 4, 4, 6), (5, 3, 1, 4, 2, 2, 2)]},
+    "cnn_dncp_v4": {"trunk": LIGHT, "ncps": [(12, 8, 1, 4, 4, 4, 6), (5, 3, 1, 4, 2, 2, 2)]},
+}
+FEATURES = 100  # width of the dense layer that feeds the NCPs (and the CNN's head)
+CNN_HEAD = [50, 10]
+
+State = tuple[torch.Tensor, ...]
+
+
+def default_wirings(arch: str, seed: int = DEFAULT_SEED) -> list[Wiring]:
+    """The wirings the authors' code builds for `arch` (seeded like ``ncps.wirings.NCP``)."""
+    return [ncp_wiring(FEATURES, *p, seed=seed) for p in ARCHITECTURES[arch]["ncps"]]
+
+
+def _trunk(layers, in_channels: int) -> nn.Sequential:
+    mods: list[nn.Module] = []
+    c = in_channels
+    for layer in layers:
+        if layer[0] == "conv":
+            _, filters, k, s = layer
+            mods += [nn.Conv2d(c, filters, k, stride=s), nn.ReLU()]
+            c = filters
+        elif layer[0] == "pool":
+            mods.append(nn.MaxPool2d(layer[1]))
+        else:
+            mods.append(nn.Dropout(layer[1]))
+    return nn.Sequential(*mods)
+
+
+class DriveNet(nn.Module):
+    """PilotNet-style trunk, dense 100, then a dense head (cnn) or NCPs whose outputs are averaged."""
+
+    def __init__(self, arch: str, input_hw=(66, 200), wirings: list[Wiring] | None = None,
+                 ode_unfolds: int = 6, epsilon: float = 1e-8) -> None:
+        super().__init__()
+        if arch not in ARCHITECTURES:
+            raise ValueError(f"unknown architecture {arch!r}; choose from {', '.join(ARCHITECTURES)}")
+        self.arch = arch
+        self.input_hw = tuple(input_hw)
+        cfg = ARCHITECTURES[arch]
+        wirings = default_wirings(arch) if wirings is None else wirings
+        if len(wirings) != len(cfg["ncps"]):
+            raise ValueError(f"{arch} takes {len(cfg['ncps'])} wirings, got {len(wirings)}")
+        self.trunk = _trunk(cfg["trunk"], 3)
+        with torch.no_grad():
+            flat = self.trunk(torch.zeros(1, 3, *self.input_hw)).numel()
+        self.features = nn.Linear(flat, FEATURES)
+        if wirings:
+            self.head = None
+            self.ncps = nn.ModuleList(LtcCell(w, ode_unfolds, epsilon) for w in wirings)
+        else:
+            sizes = [FEATURES, *CNN_HEAD]
+            layers: list[nn.Module] = []
+            for a, b in zip(sizes, sizes[1:]):
+                layers += [nn.Linear(a, b), nn.ReLU()]
+            self.head = nn.Sequential(*layers, nn.Linear(sizes[-1], 1))
+            self.ncps = nn.ModuleList()
+
+    @property
+    def wirings(self) -> list[Wiring]:
+        return [cell.wiring for cell in self.ncps]
+
+    def initial_state(self, batch: int = 1) -> State:
+        return tuple(cell.initial_state(batch) for cell in self.ncps)
+
+    def encode(self, frames: torch.Tensor) -> torch.Tensor:
+        """Frames (N, H, W, 3), float 0..255 -> features (N, 100)."""
+        x = frames.permute(0, 3, 1, 2) / 127.5 - 1.0
+        return torch.relu(self.features(self.trunk(x).flatten(1)))
+
+    def forward(self, frames: torch.Tensor, state: State | None = None, dt=1.0):
+        """Frames (B, T, H, W, 3) -> steering (B, T) and the state after the last frame."""
+        batch, steps = frames.shape[:2]
+        f = self.encode(frames.reshape(batch * steps, *frames.shape[2:])).reshape(batch, steps, -1)
+        if self.head is not None:
+            return self.head(f)[..., 0], ()
+        state = self.initial_state(batch) if state is None else state
+        outs, new_state = [], []
+        for cell, h in zip(self.ncps, state):
+            y, h = cell.sequence(f, h.to(f.device), dt)
+            outs.append(y[..., 0])
+            new_state.append(h)
+        return torch.stack(outs).mean(0), tuple(new_state)
+
+    def step(self, frame: torch.Tensor, state: State | None = None, dt=1.0):
+        """One frame (B, H, W, 3) -> steering (B,) and the new state."""
+        dt = torch.as_tensor(dt, dtype=torch.float32).reshape(-1, 1)
+        y, state = self.forward(frame.unsqueeze(1), state, dt)
+        return y[:, 0], state
+
+    @torch.no_grad()
+    def apply_weight_constraints(self) -> None:
+        """Keep every LTC's gleak, cm, w and sensory_w non-negative (after each optimiser step)."""
+        for cell in self.ncps:
+            cell.apply_weight_constraints()

@@ -1,0 +1,51 @@
+"""The ONE frame -> model-input function, shared by training, evaluation and the server.
+
+A preprocessing spec is plain data stored in every model file, so a model is always fed the
+way it was trained. Frames are RGB uint8 (H, W, 3); outputs are float32 (h, w, 3) in 0..255.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+# The paper's Udacity pipeline: rows 60:-25 of the 160x320 frame, 200x66 bilinear, RGB -> YUV.
+UDACITY_YUV = {"name": "udacity_yuv", "frame_hw": [160, 320], "rows": [60, -25], "cols": [0, 0],
+               "size_hw": [66, 200], "color": "yuv"}
+# The paper's comma.ai pipeline: columns 40:-40 of the 160x320 frame, 120x80, RGB kept.
+COMMA_RGB = {"name": "comma_rgb", "frame_hw": [160, 320], "rows": [0, 0], "cols": [40, -40],
+             "size_hw": [80, 120], "color": "rgb"}
+SPECS = {s["name"]: s for s in (UDACITY_YUV, COMMA_RGB)}
+
+
+def _crop(a: np.ndarray, lo: int, hi: int, axis: int) -> np.ndarray:
+    stop = a.shape[axis] + hi if hi <= 0 else hi
+    return a[lo:stop] if axis == 0 else a[:, lo:stop]
+
+
+def preprocess(frame_rgb: np.ndarray, spec: dict = UDACITY_YUV) -> np.ndarray:
+    """Crop, resize (bilinear) and convert one RGB uint8 frame; returns float32 (h, w, 3), 0..255."""
+    expected = tuple(spec["frame_hw"])
+    if frame_rgb.ndim != 3 or frame_rgb.shape[2] != 3 or frame_rgb.shape[:2] != expected:
+        raise ValueError(f"expected an RGB frame of {expected[0]}x{expected[1]}, got shape {frame_rgb.shape}")
+    a = _crop(_crop(frame_rgb, *spec["rows"], axis=0), *spec["cols"], axis=1)
+    h, w = spec["size_hw"]
+    a = cv2.resize(np.ascontiguousarray(a), (w, h), interpolation=cv2.INTER_LINEAR)
+    if spec["color"] == "yuv":
+        a = cv2.cvtColor(a, cv2.COLOR_RGB2YUV)
+    return a.astype(np.float32)
+
+
+def decode_jpeg(data: bytes) -> np.ndarray:
+    """JPEG (or PNG) bytes -> RGB uint8 (H, W, 3). Raises ValueError on undecodable data."""
+    buf = np.frombuffer(data, dtype=np.uint8)
+    bgr = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
+    if bgr is None:
+        raise ValueError("not a decodable image")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def read_image(path) -> np.ndarray:
+    """An image file -> RGB uint8 (H, W, 3)."""
+    with open(path, "rb") as f:
+        return decode_jpeg(f.read())

@@ -1,0 +1,1 @@
+"""bidil-drive server: the Socket.IO drive server for the Udacity simulator."""

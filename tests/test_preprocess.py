@@ -1,0 +1,49 @@
+import cv2
+import numpy as np
+import pytest
+
+from models.preprocess import COMMA_RGB, UDACITY_YUV, decode_jpeg, preprocess, read_image
+from tests.conftest import KERAS_REFERENCE, UDACITY, need
+
+
+def test_udacity_spec_shapes_and_range():
+    frame = np.random.default_rng(0).integers(0, 256, (160, 320, 3), dtype=np.uint8)
+    x = preprocess(frame, UDACITY_YUV)
+    assert x.shape == (66, 200, 3) and x.dtype == np.float32
+    assert 0 <= x.min() and x.max() <= 255
+
+
+def test_crop_then_resize_then_yuv():
+    frame = np.zeros((160, 320, 3), dtype=np.uint8)
+    frame[:60] = 255  # the sky rows are cropped away
+    frame[-25:] = 255  # and so is the bonnet
+    x = preprocess(frame, UDACITY_YUV)
+    assert np.all(x[..., 0] == 0) and np.all(x[..., 1:] == 128)  # black in YUV
+
+
+def test_comma_spec():
+    x = preprocess(np.full((160, 320, 3), 7, dtype=np.uint8), COMMA_RGB)
+    assert x.shape == (80, 120, 3) and np.all(x == 7)
+
+
+def test_wrong_frame_size_is_an_error():
+    with pytest.raises(ValueError, match="160x320"):
+        preprocess(np.zeros((100, 320, 3), dtype=np.uint8))
+
+
+def test_decode_rejects_non_images():
+    with pytest.raises(ValueError):
+        decode_jpeg(b"not a jpeg")
+    with pytest.raises(ValueError):
+        decode_jpeg(b"")
+    ok, buf = cv2.imencode(".jpg", np.zeros((160, 320, 3), dtype=np.uint8))
+    assert decode_jpeg(buf.tobytes()).shape == (160, 320, 3)
+
+
+def test_matches_the_keras_reference_inputs():
+    ref = np.load(need(KERAS_REFERENCE))
+    for name, expected in zip(ref["image_names"], ref["inputs_yuv_hwc"]):
+        x = preprocess(read_image(need(UDACITY / "lake_curves" / "IMG" / str(name))))
+        # the same libjpeg decodes the same bytes; allow a little for a different decoder build
+        assert np.abs(x - expected).max() <= 2.0
+        assert np.abs(x - expected).mean() <= 0.05
