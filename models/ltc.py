@@ -100,7 +100,17 @@ class LtcCell(nn.Module):
         Returns src (E,), sigma (E,), -sigma*mu (E,) and m (E, 2N) with m[e, dest] = w*erev and
         m[e, N + dest] = w, so that ``s @ m`` yields numerator and denominator in one product.
         A synapse masked out by the wiring does not exist here, exactly as the mask zeroes it.
+        Without autograd (serving) the result is cached until a parameter changes.
         """
+        if torch.is_grad_enabled():
+            return self._gather_synapses(kind)
+        key = (kind, *(p._version for p in self.parameters()), *(p.data_ptr() for p in self.parameters()))
+        cache = self.__dict__.setdefault("_synapse_cache", {})
+        if cache.get(kind, (None,))[0] != key:
+            cache[kind] = (key, self._gather_synapses(kind))
+        return cache[kind][1]
+
+    def _gather_synapses(self, kind: str):
         prefix = "" if kind == "recurrent" else "sensory_"
         src, dst = getattr(self, f"_{kind}_src"), getattr(self, f"_{kind}_dst")
         sigma = getattr(self, prefix + "sigma")[src, dst]
@@ -130,18 +140,88 @@ class LtcCell(nn.Module):
 
     def sequence(self, x: torch.Tensor, h: torch.Tensor | None = None, dt=1.0):
         """A sequence: x (B, T, inputs), dt scalar, (B, 1) or (B, T) -> (y (B, T, motor), h_T)."""
-        batch, steps = x.shape[:2]
-        if h is None:
-            h = self.initial_state(batch, x.device)
-        dt = torch.as_tensor(dt, dtype=x.dtype, device=x.device)
-        dt = (dt.reshape(-1, 1) if dt.dim() < 2 else dt).expand(batch, steps)
-        num_s, den_s = self._sensory(x)  # every step at once: the sensory side has no state
-        cm_t = self.cm / (dt.unsqueeze(-1) / self.ode_unfolds)    # (B, T, N)
-        a = self.gleak * self.vleak + num_s                       # loop-invariant numerator part
-        b = cm_t + self.gleak + den_s + self.epsilon              # loop-invariant denominator part
-        src, sigma, neg_sigma_mu, m = self._synapses("recurrent")
-        states = _UnfoldedOde.apply(h, a, b, cm_t, sigma, neg_sigma_mu, m, self._recurrent_onehot, self.ode_unfolds)
-        return self._readout(states), states[:, -1]
+        (y,), (h,) = run_cells([self], x, [h], dt)
+        return y, h
+
+    def _step_terms(self, x: torch.Tensor, dt: torch.Tensor):
+        """The state-independent terms of every step: a, b, cm_t (B, T, N), all steps at once."""
+        num_s, den_s = self._sensory(x)
+        cm_t = self.cm / (dt.unsqueeze(-1) / self.ode_unfolds)
+        a = self.gleak * self.vleak + num_s            # loop-invariant part of the numerator
+        b = cm_t + self.gleak + den_s + self.epsilon   # loop-invariant part of the denominator
+        return a, b, cm_t
+
+
+def _merged_recurrent(cells):
+    """Block-diagonal union of several cells' recurrent synapses: they share no neurons, so one
+    solver over all of them computes exactly what each would alone, with a fraction of the ops."""
+    parts = [c._synapses("recurrent") for c in cells]
+    if len(cells) == 1:
+        (_, sigma, neg_sigma_mu, m), onehot = parts[0], cells[0]._recurrent_onehot
+        return sigma, neg_sigma_mu, m, onehot
+    key = tuple(id(p) for p in parts)
+    cache = cells[0].__dict__.setdefault("_merged_cache", {})
+    if not torch.is_grad_enabled() and key in cache:
+        return cache[key][1]
+    sizes = [c.state_size for c in cells]
+    m = torch.cat((torch.block_diag(*[p[3][:, :n] for p, n in zip(parts, sizes)]),
+                   torch.block_diag(*[p[3][:, n:] for p, n in zip(parts, sizes)])), dim=1)
+    merged = (torch.cat([p[1] for p in parts]), torch.cat([p[2] for p in parts]), m,
+              torch.block_diag(*[c._recurrent_onehot for c in cells]))
+    if not torch.is_grad_enabled():
+        cache.clear()
+        cache[key] = (parts, merged)  # parts kept alive so their ids stay unique
+    return merged
+
+
+def run_cells(cells: list[LtcCell], x: torch.Tensor, states: list, dt=1.0):
+    """Run several cells that read the same input sequence x (B, T, inputs) in one solver.
+
+    states: one (B, units) tensor or None per cell; dt scalar, (B, 1) or (B, T), in the model's
+    time unit. Returns ([y (B, T, motor)] per cell, [h_T (B, units)] per cell).
+    """
+    batch, steps = x.shape[:2]
+    unfolds = {c.ode_unfolds for c in cells}
+    if len(unfolds) != 1:
+        raise ValueError("cells solved together must share ode_unfolds")
+    dt = torch.as_tensor(dt, dtype=x.dtype, device=x.device)
+    dt = (dt.reshape(-1, 1) if dt.dim() < 2 else dt).expand(batch, steps)
+    terms = [c._step_terms(x, dt) for c in cells]
+    a, b, cm_t = (torch.cat(t, dim=-1) for t in zip(*terms))
+    h = torch.cat([c.initial_state(batch, x.device) if s is None else s for c, s in zip(cells, states)], dim=1)
+    sigma, neg_sigma_mu, m, onehot = _merged_recurrent(cells)
+    args = (h, a, b, cm_t, sigma, neg_sigma_mu, m, onehot, unfolds.pop())
+    v = _UnfoldedOde.apply(*args) if torch.is_grad_enabled() else unfolded_ode(*args)[0]
+    ys, hs = [], []
+    for c, part in zip(cells, v.split([c.state_size for c in cells], dim=-1)):
+        ys.append(c._readout(part))
+        hs.append(part[:, -1])
+    return ys, hs
+
+
+def unfolded_ode(v, a, b, cm_t, sigma, neg_sigma_mu, m, onehot, unfolds: int, keep: bool = False):
+    """The recurrent solver's forward pass: every step's state (B, T, N).
+
+    With ``keep`` it also returns what the backward pass needs (the state before each unfold,
+    the synapse activations and the denominators); without it (serving) it saves nothing.
+    """
+    n = v.shape[1]
+    pick = onehot * sigma
+    m_num, m_den = m[:, :n], m[:, n:]
+    vs, ss, qs, states = [v], [], [], []
+    for t in range(a.shape[1]):
+        a_t, b_t, c_t = a[:, t], b[:, t], cm_t[:, t]
+        for _ in range(unfolds):
+            s = torch.sigmoid(torch.addmm(neg_sigma_mu, v, pick))
+            q = torch.addmm(b_t, s, m_den)
+            v = torch.addmm(torch.addcmul(a_t, c_t, v), s, m_num) / q
+            if keep:
+                vs.append(v)
+                ss.append(s)
+                qs.append(q)
+        states.append(v)
+    saved = (torch.stack(vs), torch.stack(ss), torch.stack(qs)) if keep else ()
+    return torch.stack(states, dim=1), saved
 
 
 class _UnfoldedOde(torch.autograd.Function):
@@ -155,61 +235,47 @@ class _UnfoldedOde(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, v, a, b, cm_t, sigma, neg_sigma_mu, m, onehot, unfolds):
-        n = v.shape[1]
-        steps = a.shape[1]
-        pick = onehot * sigma
-        vs, ss, qs = [v], [], []
-        states = []
-        for t in range(steps):
-            a_t, b_t, c_t = a[:, t], b[:, t], cm_t[:, t]
-            for _ in range(unfolds):
-                s = torch.sigmoid(torch.addmm(neg_sigma_mu, v, pick))
-                nd = s @ m
-                q = b_t + nd[:, n:]
-                v = (torch.addcmul(a_t, c_t, v) + nd[:, :n]) / q
-                vs.append(v)
-                ss.append(s)
-                qs.append(q)
-            states.append(v)
-        ctx.unfolds = unfolds
-        ctx.save_for_backward(torch.stack(vs), torch.stack(ss), torch.stack(qs), cm_t, m, onehot, pick)
-        return torch.stack(states, dim=1)
+        states, saved = unfolded_ode(v, a, b, cm_t, sigma, neg_sigma_mu, m, onehot, unfolds,
+                                     keep=any(ctx.needs_input_grad))
+        if saved:
+            ctx.unfolds = unfolds
+            ctx.save_for_backward(*saved, cm_t, m, onehot, onehot * sigma)
+        return states
 
     @staticmethod
     def backward(ctx, g_states):
+        # v' = p / q with p = a + c*v + s @ m_num and q = b + s @ m_den, s = sigmoid(z):
+        #   dp = g / q,  dq = -dp * v',  da = dp,  dc = dp * v,  db = dq,
+        #   ds = [dp, dq] @ m^T,  dz = ds * s * (1 - s),  dv = dp * c + dz @ (onehot * sigma)^T.
+        # Only what the next unfold needs is computed in the loop; everything that is a sum over
+        # unfolds (da, db, dc, dm, dsigma) is done afterwards in a few large operations.
         vs, ss, qs, cm_t, m, onehot, pick = ctx.saved_tensors
         unfolds = ctx.unfolds
         batch, steps, n = g_states.shape
-        ga = torch.empty_like(g_states)
-        gb = torch.empty_like(g_states)
-        gc = torch.empty_like(g_states)
-        gnds = torch.empty(steps * unfolds, batch, 2 * n, dtype=g_states.dtype, device=g_states.device)
+        # gpq[i] = [dp, dq'] with dq' = dp * v' = -dq; signs are restored after the loop
+        gpq = torch.empty(steps * unfolds, batch, 2 * n, dtype=g_states.dtype, device=g_states.device)
         gzs = torch.empty_like(ss)
-        m_t = m.t().contiguous()
+        m_signed_t = torch.cat((m[:, :n], -m[:, n:]), dim=1).t().contiguous()
         pick_t = pick.t().contiguous()
         gv = torch.zeros_like(g_states[:, 0])
         for t in reversed(range(steps)):
             gv = gv + g_states[:, t]
             c_t = cm_t[:, t]
-            ga_t = torch.zeros_like(gv)
-            gb_t = torch.zeros_like(gv)
-            gc_t = torch.zeros_like(gv)
             for k in reversed(range(unfolds)):
                 i = t * unfolds + k
-                gp = gv / qs[i]
-                gq = -gp * vs[i + 1]
-                ga_t += gp
-                gb_t += gq
-                gc_t.addcmul_(gp, vs[i])
-                gnd = torch.cat((gp, gq), dim=1)
-                gnds[i] = gnd
-                s = ss[i]
-                gz = (gnd @ m_t) * s * (1 - s)
-                gzs[i] = gz
-                gv = torch.addmm(gp * c_t, gz, pick_t)
-            ga[:, t], gb[:, t], gc[:, t] = ga_t, gb_t, gc_t
+                gp, gq = gpq[i, :, :n], gpq[i, :, n:]
+                torch.div(gv, qs[i], out=gp)
+                torch.mul(gp, vs[i + 1], out=gq)
+                torch.ops.aten.sigmoid_backward.grad_input(gpq[i] @ m_signed_t, ss[i], grad_input=gzs[i])
+                gv = torch.addmm(gp * c_t, gzs[i], pick_t)
+        per_step = (steps, unfolds, batch, n)
+        gp_all, gq_all = gpq[..., :n], gpq[..., n:]
+        ga = gp_all.reshape(per_step).sum(1).transpose(0, 1)
+        gb = -gq_all.reshape(per_step).sum(1).transpose(0, 1)
+        gc = (gp_all * vs[:-1]).reshape(per_step).sum(1).transpose(0, 1)
         e = onehot.shape[1]
-        gm = ss.reshape(-1, e).t() @ gnds.reshape(-1, 2 * n)
+        flat_s = ss.reshape(-1, e).t()
+        gm = torch.cat((flat_s @ gp_all.reshape(-1, n), -(flat_s @ gq_all.reshape(-1, n))), dim=1)
         gsigma = (gzs * (vs[:-1] @ onehot)).sum((0, 1))
         gnsm = gzs.sum((0, 1))
         return gv, ga, gb, gc, gsigma, gnsm, gm, None, None

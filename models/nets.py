@@ -15,7 +15,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from models.ltc import LtcCell
+from models.ltc import LtcCell, run_cells
 from models.wiring import DEFAULT_SEED, Wiring, ncp_wiring
 
 # Trunk layers: ("conv", filters, kernel, stride) | ("pool", size) | ("dropout", rate).
@@ -50,7 +50,7 @@ def _trunk(layers, in_channels: int) -> nn.Sequential:
     for layer in layers:
         if layer[0] == "conv":
             _, filters, k, s = layer
-            mods += [nn.Conv2d(c, filters, k, stride=s), nn.ReLU()]
+            mods += [nn.Conv2d(c, filters, k, stride=s), nn.ReLU(inplace=True)]
             c = filters
         elif layer[0] == "pool":
             mods.append(nn.MaxPool2d(layer[1]))
@@ -73,7 +73,9 @@ class DriveNet(nn.Module):
         wirings = default_wirings(arch) if wirings is None else wirings
         if len(wirings) != len(cfg["ncps"]):
             raise ValueError(f"{arch} takes {len(cfg['ncps'])} wirings, got {len(wirings)}")
-        self.trunk = _trunk(cfg["trunk"], 3)
+        # channels-last: frames arrive (H, W, C), so the permute below costs nothing, and
+        # oneDNN's convolutions are faster in this layout on CPU
+        self.trunk = _trunk(cfg["trunk"], 3).to(memory_format=torch.channels_last)
         with torch.no_grad():
             flat = self.trunk(torch.zeros(1, 3, *self.input_hw)).numel()
         self.features = nn.Linear(flat, FEATURES)
@@ -106,13 +108,8 @@ class DriveNet(nn.Module):
         f = self.encode(frames.reshape(batch * steps, *frames.shape[2:])).reshape(batch, steps, -1)
         if self.head is not None:
             return self.head(f)[..., 0], ()
-        state = self.initial_state(batch) if state is None else state
-        outs, new_state = [], []
-        for cell, h in zip(self.ncps, state):
-            y, h = cell.sequence(f, h.to(f.device), dt)
-            outs.append(y[..., 0])
-            new_state.append(h)
-        return torch.stack(outs).mean(0), tuple(new_state)
+        ys, new_state = run_cells(list(self.ncps), f, list(state) if state else [None] * len(self.ncps), dt)
+        return torch.stack([y[..., 0] for y in ys]).mean(0), tuple(new_state)
 
     def step(self, frame: torch.Tensor, state: State | None = None, dt=1.0):
         """One frame (B, H, W, 3) -> steering (B,) and the new state."""
