@@ -1,0 +1,132 @@
+"""The drive server: Socket.IO events in, one reply per telemetry out, one session per connection.
+
+``DriveServer`` owns the loaded model, the sessions (keyed by Socket.IO sid, never module
+globals), the python-socketio server and the WSGI app that eventlet serves. Handlers are a
+line or two that call the connection's DriveSession.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import warnings
+
+warnings.filterwarnings("ignore", message=r"(?s).*Eventlet is deprecated")  # the user's chosen server
+import eventlet  # noqa: E402
+import eventlet.wsgi  # noqa: E402
+import socketio
+import torch
+from flask import Flask, jsonify
+
+from models.nets import DriveNet
+from models.policy import DrivePolicy
+from recordings.driving_log import DrivingLogWriter
+from server import protocol
+from server.controller import PIController
+from server.session import SAFE, DriveSession
+from server.sim_compat import SimulatorCompatibleServer
+
+log = logging.getLogger("bidil.server")
+
+
+@dataclass
+class DriveConfig:
+    """How to drive. Speeds in mph; slowdown is the fraction of set speed shed at |steering| 1."""
+
+    set_speed_mph: float = 9.0
+    kp: float = 0.1
+    ki: float = 0.002
+    slowdown: float = 0.0
+    state_mode: str = "keep"
+    record_dir: Path | None = None
+    device: str = "cpu"
+    report_every_s: float = 10.0
+    max_image_chars: int = protocol.MAX_IMAGE_CHARS
+
+
+class DriveServer:
+    def __init__(self, net: DriveNet, record: dict, model_name: str, config: DriveConfig = DriveConfig()) -> None:
+        self.net = net.to(config.device).eval()
+        self.record = record
+        self.model_name = model_name
+        self.config = config
+        self.started = time.time()
+        self.sessions: dict[str, DriveSession] = {}
+        self.recorder = DrivingLogWriter(config.record_dir) if config.record_dir else None
+        if self.recorder is not None:
+            how = (f"adding to the existing recording of {self.recorder.appended_to} rows"
+                   if self.recorder.appended_to is not None else "new recording")
+            log.info("recording to %s (%s)", config.record_dir, how)
+        self.sio = SimulatorCompatibleServer(
+            async_mode="eventlet", async_handlers=False, always_connect=True,
+            max_event_chars=config.max_image_chars + 4096, on_bad_event=self._on_bad_event)
+        self.sio.on("connect", self._on_connect)
+        self.sio.on("disconnect", self._on_disconnect)
+        self.sio.on("telemetry", self._on_telemetry)
+        self.flask = Flask("bidil-drive")
+        self.flask.add_url_rule("/healthz", "healthz", self._healthz)
+        self.wsgi = socketio.WSGIApp(self.sio, self.flask)
+
+    # Socket.IO handlers
+    def _on_connect(self, sid, environ, auth=None):
+        session = DriveSession(sid, DrivePolicy(self.net, self.record, self.config.state_mode, self.config.device),
+                               PIController(self.config.set_speed_mph, self.config.kp, self.config.ki,
+                                            self.config.slowdown),
+                               self.recorder, self.config.report_every_s)
+        self.sessions[sid] = session
+        log.info("%s: connected from %s (%d sessions)", sid, environ.get("REMOTE_ADDR", "?"), len(self.sessions))
+        self.sio.emit("steer", protocol.steer_payload(*SAFE), to=sid)  # starts the simulator's loop
+
+    def _on_disconnect(self, sid, reason=None):
+        s = self.sessions.pop(sid, None)
+        if s is not None:
+            log.info("%s: disconnected (%s) after %d frames, %d bad, %d manual (%d sessions)",
+                     sid, reason, s.frames, s.errors, s.manual, len(self.sessions))
+
+    def _on_telemetry(self, sid, *args):
+        session = self.sessions.get(sid)
+        if session is not None:
+            self.sio.emit(*session.handle(args[0] if args else {"missing": True}), to=sid)
+
+    def _on_bad_event(self, sid, reason):
+        session = self.sessions.get(sid)
+        if session is not None:
+            self.sio.emit(*session.safe(reason), to=sid)
+
+    # HTTP
+    def _healthz(self):
+        return jsonify(status="ok", model=self.model_name, arch=self.net.arch, sessions=len(self.sessions),
+                       uptime_s=round(time.time() - self.started, 3))
+
+    def serve(self, host: str = "127.0.0.1", port: int = 4567, listener=None) -> None:
+        """Serve until interrupted (eventlet WSGI server)."""
+        listener = listener or eventlet.listen((host, port))
+        eventlet.wsgi.server(listener, self.wsgi, log_output=False, log=_QuietLog())
+
+    def close(self) -> None:
+        if self.recorder is not None:
+            self.recorder.close()
+
+
+class _QuietLog:
+    """eventlet.wsgi's access log, sent to logging at debug level."""
+
+    def write(self, msg: str) -> None:
+        logging.getLogger("bidil.http").debug(msg.rstrip())
+
+
+def resolve_device(name: str) -> str:
+    """auto -> cuda when available, else cpu; cuda without a GPU is an error."""
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda, but no CUDA device is available")
+    return name
+
+
+def default_model_path() -> Path:
+    return Path(__file__).resolve().parents[1] / "models" / "pretrained" / "cnn_dncp_v2.pt"
+

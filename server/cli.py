@@ -1,0 +1,75 @@
+"""bidil-drive: argument parsing and start-up only; the work is in server.app."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+from models.checkpoint import ModelFileError, load_model
+from models.cli import fail
+from models.policy import STATE_MODES
+from recordings.driving_log import DrivingLogError
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="bidil-drive", description="Drive the Udacity simulator with a model file.")
+    p.add_argument("model", nargs="?", type=Path, help="model file (default: the shipped cnn_dncp_v2)")
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, default=4567)
+    p.add_argument("--speed", type=float, default=9.0, help="set speed, mph (default 9)")
+    p.add_argument("--slowdown", type=float, default=0.0,
+                   help="fraction of the set speed shed at full steering, 0..1 (default 0)")
+    p.add_argument("--state", choices=STATE_MODES, default="keep",
+                   help="keep the LTC state across frames (default) or reset it every frame (the paper)")
+    p.add_argument("--record", type=Path, metavar="DIR", help="write a Udacity-format recording of the drive")
+    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
+    p.add_argument("--stats-every", type=float, default=10.0, metavar="SECONDS",
+                   help="period of the per-session frames/s and latency log line (default 10)")
+    p.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    return p.parse_args(argv)
+
+
+def main(argv=None) -> None:
+    a = parse_args(argv)
+    logging.basicConfig(level=a.log_level, format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+                        stream=sys.stderr)
+    for noisy in ("engineio", "socketio", "werkzeug"):
+        logging.getLogger(noisy).setLevel(max(logging.WARNING, logging.getLogger().level))
+    from server.app import DriveConfig, DriveServer, default_model_path, resolve_device
+
+    model = a.model
+    if model is None:
+        model = default_model_path()
+        if not model.exists():
+            fail(f"no MODEL given and no default model at {model}; pass a model file (see bidil-import)")
+    if not 0.0 <= a.slowdown <= 1.0:
+        fail("--slowdown must be in [0, 1]")
+    if not 0 <= a.port < 65536:
+        fail("--port must be in 0..65535 (0: any free port)")
+    try:
+        device = resolve_device(a.device)
+        net, record = load_model(model, device)
+        config = DriveConfig(set_speed_mph=a.speed, slowdown=a.slowdown, state_mode=a.state,
+                             record_dir=a.record, device=device, report_every_s=a.stats_every)
+        server = DriveServer(net, record, model.name, config)
+    except (ModelFileError, DrivingLogError, ValueError) as e:
+        fail(str(e))
+    log = logging.getLogger("bidil.server")
+    if a.host not in ("127.0.0.1", "localhost", "::1"):
+        log.warning("listening on %s: any machine that can reach this address can drive this server", a.host)
+    import eventlet
+
+    try:
+        listener = eventlet.listen((a.host, a.port))
+    except OSError as e:
+        fail(f"cannot listen on {a.host}:{a.port}: {e.strerror or e}")
+    log.info("serving %s (%s, time unit %s) on http://%s:%d, device %s, state %s, set speed %.1f mph",
+             model, net.arch, record["time_unit"], a.host, listener.getsockname()[1], device, a.state, a.speed)
+    try:
+        server.serve(listener=listener)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.close()

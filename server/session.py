@@ -1,0 +1,120 @@
+"""DriveSession: one simulator connection's model state, speed controller, timing and counters."""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import logging
+import math
+import time
+from collections import deque
+
+import numpy as np
+
+from models.policy import DrivePolicy
+from models.preprocess import decode_jpeg
+from server import protocol
+from server.controller import PIController
+
+log = logging.getLogger("bidil.session")
+
+FRAME_HW = (160, 320)
+SAFE = (0.0, 0.0)  # steering, throttle sent when a frame cannot be used
+
+
+class DriveSession:
+    """Turns each telemetry of one connection into exactly one reply.
+
+    ``handle(payload)`` returns ``(event, payload)``: ``("manual", {})`` for manual mode, else
+    ``("steer", {...})`` with the model's steering and the controller's throttle, or a safe
+    control (0, 0) plus one warning line when the frame cannot be used. It never raises.
+    """
+
+    def __init__(self, sid: str, policy: DrivePolicy, controller: PIController, recorder=None,
+                 report_every_s: float = 10.0, clock=time.monotonic) -> None:
+        self.sid = sid
+        self.policy = policy
+        self.controller = controller
+        self.recorder = recorder
+        self.clock = clock
+        self.report_every_s = report_every_s
+        self.connected_at = clock()
+        self.frames = 0      # telemetry answered with a model steer
+        self.manual = 0      # null / {} telemetry
+        self.errors = 0      # telemetry answered with a safe control
+        self.decimal_mark = "."
+        self.last = {"steering": 0.0, "throttle": 0.0, "speed": 0.0}
+        self.latencies_ms: deque[float] = deque(maxlen=2000)
+        self._last_frame_t: float | None = None
+        self._report_t = self.connected_at
+        self._report_frames = 0
+
+    def reset(self) -> None:
+        """A new drive: zero hidden state, zero integral, no previous frame."""
+        self.policy.reset()
+        self.controller.reset()
+        self._last_frame_t = None
+
+    def safe(self, reason: str) -> tuple[str, dict]:
+        """The safe control, counted and logged once."""
+        self.errors += 1
+        log.warning("%s: bad telemetry (%s): sent steering 0, throttle 0", self.sid, reason)
+        return "steer", protocol.steer_payload(*SAFE, self.decimal_mark)
+
+    def handle(self, payload) -> tuple[str, dict]:
+        start = time.perf_counter()
+        try:
+            telemetry = protocol.decode_telemetry(payload)
+        except protocol.TelemetryError as e:
+            return self.safe(str(e))
+        if telemetry is None:
+            self.manual += 1
+            return "manual", {}
+        self.decimal_mark = telemetry.decimal_mark
+        try:
+            jpeg = base64.b64decode(telemetry.image_b64, validate=True)
+        except (binascii.Error, ValueError):
+            return self.safe("field 'image' is not valid base64")
+        try:
+            frame = decode_jpeg(jpeg)
+        except ValueError:
+            return self.safe("field 'image' is not a JPEG")
+        if frame.shape[:2] != FRAME_HW:
+            return self.safe(f"image is {frame.shape[1]}x{frame.shape[0]}, expected 320x160")
+        now = self.clock()
+        elapsed = None if self._last_frame_t is None else now - self._last_frame_t
+        self._last_frame_t = now
+        try:
+            steering = self.policy.step(frame, elapsed)
+        except Exception as e:  # the reply must go out whatever the model does
+            return self.safe(f"model failed: {type(e).__name__}: {e}")
+        if not math.isfinite(steering):
+            return self.safe("model returned NaN; state reset")
+        steering = max(-1.0, min(1.0, steering))
+        throttle = self.controller.update(telemetry.speed_mph, steering)
+        if self.recorder is not None:
+            try:
+                self.recorder.write(jpeg, steering, throttle, telemetry.speed_mph)
+            except OSError as e:
+                log.error("%s: recording failed: %s", self.sid, e)
+        self.frames += 1
+        self.last = {"steering": steering, "throttle": throttle, "speed": telemetry.speed_mph}
+        self.latencies_ms.append((time.perf_counter() - start) * 1e3)
+        self._maybe_report(now)
+        return "steer", protocol.steer_payload(steering, throttle, self.decimal_mark)
+
+    def latency_percentiles(self) -> tuple[float, float]:
+        """Server-side p50 and p99 of the recent frames, in ms (NaN before the first frame)."""
+        if not self.latencies_ms:
+            return float("nan"), float("nan")
+        p50, p99 = np.percentile(np.fromiter(self.latencies_ms, float), [50, 99])
+        return float(p50), float(p99)
+
+    def _maybe_report(self, now: float) -> None:
+        if now - self._report_t < self.report_every_s:
+            return
+        fps = (self.frames - self._report_frames) / (now - self._report_t)
+        p50, p99 = self.latency_percentiles()
+        log.info("%s: %d frames, %.1f frames/s, server latency p50 %.2f ms p99 %.2f ms, %d bad, %d manual",
+                 self.sid, self.frames, fps, p50, p99, self.errors, self.manual)
+        self._report_t, self._report_frames = now, self.frames
