@@ -50,3 +50,82 @@ def run_cli(*args: str, timeout: float = 120):
     exe = Path(sys.executable).parent / args[0]
     assert exe.exists(), f"{exe} is not installed; pip install -e '.[test]' first"
     return subprocess.run([str(exe), *args[1:]], capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+
+
+class RunningServer:
+    """A `bidil-drive` subprocess on a free loopback port; its log lines collect in `lines`."""
+
+    def __init__(self, proc, port: int, lines: list[str]) -> None:
+        self.proc, self.port, self.lines = proc, port, lines
+        self.url = f"ws://127.0.0.1:{port}"
+        self.http = f"http://127.0.0.1:{port}"
+
+    def log_since(self, mark: int) -> list[str]:
+        return self.lines[mark:]
+
+    def wait_for_line(self, text: str, timeout: float = 10.0) -> str:
+        import time
+
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for line in list(self.lines):
+                if text in line:
+                    return line
+            time.sleep(0.05)
+        raise AssertionError(f"no log line with {text!r}; got:\n" + "\n".join(self.lines[-20:]))
+
+
+def start_server(*args: str, timeout: float = 60.0):
+    """Start bidil-drive with `args` on port 0 and wait for its start line. Use as a context."""
+    import contextlib
+    import re
+    import subprocess
+    import threading
+
+    @contextlib.contextmanager
+    def run():
+        exe = Path(sys.executable).parent / "bidil-drive"
+        proc = subprocess.Popen([str(exe), *args, "--port", "0", "--host", "127.0.0.1"], stderr=subprocess.PIPE,
+                                stdout=subprocess.DEVNULL, text=True, cwd=ROOT)
+        lines: list[str] = []
+        port = None
+        try:
+            for line in proc.stderr:
+                lines.append(line.rstrip("\n"))
+                m = re.search(r"serving .* on http://127\.0\.0\.1:(\d+)", line)
+                if m:
+                    port = int(m.group(1))
+                    break
+            if port is None:
+                raise AssertionError("bidil-drive did not start:\n" + "\n".join(lines))
+            t = threading.Thread(target=lambda: [lines.append(x.rstrip("\n")) for x in proc.stderr], daemon=True)
+            t.start()
+            yield RunningServer(proc, port, lines)
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(10)
+
+    return run()
+
+
+def synthetic_jpeg(seed: int, size=(320, 160), quality: int = 90) -> bytes:
+    """A road-like 320x160 JPEG (sky, grass, a grey road bending with `seed`)."""
+    import cv2
+    import numpy as np
+
+    w, h = size
+    img = np.zeros((h, w, 3), dtype=np.uint8)
+    img[: h // 3] = (235, 206, 135)  # BGR sky
+    img[h // 3:] = (60, 140, 60)     # grass
+    rng = np.random.default_rng(seed)
+    bend = rng.uniform(-60, 60)
+    pts = np.array([[w // 2 - 20 + bend, h // 3], [w // 2 + 20 + bend, h // 3], [w - 10, h - 1], [10, h - 1]], np.int32)
+    cv2.fillPoly(img, [pts], (110, 110, 110))
+    img = cv2.add(img, rng.integers(0, 20, img.shape, dtype=np.uint8))
+    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, quality])
+    assert ok
+    return buf.tobytes()
