@@ -25,11 +25,13 @@ from models.nets import DriveNet
 from models.policy import DrivePolicy
 from recordings.driving_log import DrivingLogWriter
 from server import protocol
+from server import fast_unmask
 from server.controller import PIController
 from server.session import SAFE, DriveSession
 from server.sim_compat import SimulatorCompatibleServer
 
 log = logging.getLogger("bidil.server")
+fast_unmask.install()
 
 
 @dataclass
