@@ -127,9 +127,10 @@ class DrivingLogWriter:
     (``appended_to`` says how many rows it had); any other non-empty folder is refused.
     """
 
-    def __init__(self, root: str | os.PathLike, fsync: bool = False) -> None:
+    def __init__(self, root: str | os.PathLike, fsync: bool = False, absolute_paths: bool = True) -> None:
         self.root = Path(root)
         self.fsync = fsync
+        self.absolute_paths = absolute_paths  # as the simulator writes; False: IMG/<name>
         csv_path = self.root / CSV_NAME
         if self.root.exists() and not self.root.is_dir():
             raise DrivingLogError(f"{self.root} exists and is not a folder")
@@ -160,7 +161,8 @@ class DrivingLogWriter:
             if self.fsync:
                 os.fsync(f.fileno())
         os.replace(tmp, path)
-        self._csv.write(f"{path.resolve()},,,{steering:.6f},{throttle:.6f},{brake:.6f},{speed_mph:.6f}\n")
+        stored = path.resolve() if self.absolute_paths else f"IMG/{path.name}"
+        self._csv.write(f"{stored},,,{steering:.6f},{throttle:.6f},{brake:.6f},{speed_mph:.6f}\n")
         self._csv.flush()
         if self.fsync:
             os.fsync(self._csv.fileno())

@@ -1,0 +1,200 @@
+"""bidil-replay: the mock simulator. Replays a recorded drive through a drive server, headless.
+
+It speaks the simulator's exact bytes (recordings.sim_client), sends the recorded frames in
+order with the recorded speed and steering (in degrees, as the simulator reports it), waits
+for each reply in lock-step, and compares the predicted steering with the recorded one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import re
+import subprocess
+import sys
+import threading
+import time
+from contextlib import contextmanager
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+
+from recordings.driving_log import DrivingLogError, read_driving_log
+from recordings.sim_client import ProtocolError, SimulatorClient
+from server import protocol
+
+DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "models" / "pretrained" / "cnn_dncp_v2.pt"
+
+
+class ReplayInputError(ValueError):
+    """The log, model or report folder cannot be used (exit code 2)."""
+
+
+@contextmanager
+def drive_server(model: Path, extra_args: tuple[str, ...] = (), timeout_s: float = 60.0):
+    """Start `bidil-drive MODEL` as a child process on a free loopback port; yields its ws:// URL.
+
+    A child process, not a thread: a server sharing the client's interpreter (and GIL) doubles the
+    round trip, and this way the figures are those a user sees against the real simulator.
+    """
+    exe = Path(sys.executable).parent / "bidil-drive"
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "server"]
+    proc = subprocess.Popen([*cmd, str(model), "--host", "127.0.0.1", "--port", "0", *extra_args],
+                            stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    lines: list[str] = []
+    try:
+        deadline = time.monotonic() + timeout_s
+        url = None
+        for line in proc.stderr:
+            lines.append(line.rstrip())
+            m = re.search(r"serving .* on http://127\.0\.0\.1:(\d+)", line)
+            if m:
+                url = f"ws://127.0.0.1:{m.group(1)}"
+                break
+            if time.monotonic() > deadline:
+                break
+        if url is None:
+            last = next((l for l in reversed(lines) if l.strip()), "no output")
+            raise ReplayInputError(f"bidil-drive did not start: {last}")
+        threading.Thread(target=lambda: [None for _ in proc.stderr], daemon=True).start()
+        yield url
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+def replay(log_dir: Path, url: str, frames: int | None = None, timeout_s: float = 10.0,
+           progress: bool = True) -> tuple[list[dict], dict]:
+    """Replay a recording through the server at `url`. Returns (per-frame rows, summary).
+
+    Raises ProtocolError on any protocol breach (no reply in time, malformed or missing reply).
+    """
+    log = read_driving_log(log_dir)
+    todo = log.frames[:frames] if frames else log.frames
+    if not todo:
+        raise ReplayInputError(f"{log_dir}: no usable frames")
+    from tqdm import tqdm
+
+    rows = []
+    start = time.perf_counter()
+    with SimulatorClient(url, timeout_s=timeout_s) as client:
+        kind, _ = client.recv_reply()  # the steer a drive server sends on connect
+        bar = tqdm(todo, desc=f"replay {log_dir.name}", unit="frame", disable=not progress, file=sys.stderr)
+        for f in bar:
+            jpeg = f.center.read_bytes()
+            t = time.perf_counter()
+            client.send_telemetry(f.steering * protocol.STEERING_LIMIT_DEG, f.throttle, f.speed_mph, jpeg)
+            kind, payload = client.recv_reply()
+            rtt_ms = (time.perf_counter() - t) * 1e3
+            if kind != "steer":
+                raise ProtocolError(f"frame {f.center.name}: expected steer, got {kind}")
+            try:
+                steering, _ = protocol.parse_number(payload["steering_angle"])
+                throttle, _ = protocol.parse_number(payload["throttle"])
+            except protocol.TelemetryError as e:
+                raise ProtocolError(f"frame {f.center.name}: unparsable steer {payload}: {e}") from None
+            rows.append({"frame": len(rows), "image": f.center.name, "time_s": f.timestamp_s,
+                         "recorded_steering": f.steering, "predicted_steering": steering,
+                         "throttle": throttle, "speed_mph": f.speed_mph, "round_trip_ms": rtt_ms})
+            bar.set_postfix(rtt=f"{rtt_ms:.1f}ms", refresh=False)
+        bar.close()
+    wall = time.perf_counter() - start
+    return rows, summarize(rows, wall, log_dir, url, len(log.missing))
+
+
+def summarize(rows: list[dict], wall_s: float, log_dir: Path, url: str, missing: int) -> dict:
+    err = np.array([r["predicted_steering"] - r["recorded_steering"] for r in rows])
+    rtt = np.array([r["round_trip_ms"] for r in rows])
+    return {
+        "log": str(log_dir), "url": url, "frames": len(rows), "rows_missing_images": missing,
+        "protocol_errors": 0, "frames_per_s": round(len(rows) / wall_s, 2),
+        "round_trip_ms_p50": round(float(np.percentile(rtt, 50)), 3),
+        "round_trip_ms_p99": round(float(np.percentile(rtt, 99)), 3),
+        "steering_mse": float(np.mean(err ** 2)), "steering_mae": float(np.mean(np.abs(err))),
+    }
+
+
+def write_report(report_dir: Path, rows: list[dict], summary: dict) -> list[Path]:
+    """report.csv (per frame), summary.json and steering.png in `report_dir`."""
+    report_dir.mkdir(parents=True, exist_ok=True)
+    csv_path = report_dir / "report.csv"
+    with open(csv_path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    (report_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    png = report_dir / "steering.png"
+    plot_steering(rows, summary, png)
+    return [csv_path, report_dir / "summary.json", png]
+
+
+def plot_steering(rows: list[dict], summary: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x = [r["frame"] for r in rows]  # frames, not seconds: recordings pause, and gaps would hide that
+    fig, ax = plt.subplots(figsize=(10, 3.6), dpi=100)
+    ax.plot(x, [r["recorded_steering"] for r in rows], label="recorded", color="#444", lw=1.2)
+    ax.plot(x, [r["predicted_steering"] for r in rows], label="predicted", color="#d9480f", lw=1.2)
+    ax.set_xlabel("frame")
+    ax.set_ylabel("steering (normalised)")
+    ax.set_ylim(-1.05, 1.05)
+    ax.set_title(f"{Path(summary['log']).name}: MSE {summary['steering_mse']:.4f}, "
+                 f"MAE {summary['steering_mae']:.3f}, {summary['frames']} frames")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def default_report_dir(log_dir: Path) -> Path:
+    return Path.cwd() / f"replay_{log_dir.resolve().name}_{datetime.now():%Y%m%d-%H%M%S}"
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(prog="bidil-replay", description="Replay a recorded drive through a drive server.")
+    p.add_argument("log_dir", type=Path, help="a recording: driving_log.csv + IMG/")
+    p.add_argument("--url", default="ws://127.0.0.1:4567", help="the drive server (default ws://127.0.0.1:4567)")
+    p.add_argument("--model", type=Path, nargs="?", const=DEFAULT_MODEL,
+                   help="start bidil-drive with this model on a free port first (alone: the shipped default)")
+    p.add_argument("--frames", type=int, help="replay only the first N frames")
+    p.add_argument("--report", type=Path, metavar="DIR",
+                   help="folder for report.csv, summary.json, steering.png (default ./replay_<log>_<time>)")
+    p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for each reply (default 10)")
+    a = p.parse_args(argv)
+    report_dir = a.report or default_report_dir(a.log_dir)
+    try:
+        if report_dir.exists() and any(report_dir.iterdir()):
+            raise ReplayInputError(f"{report_dir} is not empty; choose another --report folder")
+        if a.frames is not None and a.frames < 1:
+            raise ReplayInputError("--frames must be >= 1")
+        read_driving_log(a.log_dir)  # unusable input is exit 2 before any connection
+        if a.model is not None:
+            if not a.model.exists():
+                raise ReplayInputError(f"{a.model}: no such model file")
+            with drive_server(a.model) as url:
+                rows, summary = replay(a.log_dir, url, a.frames, a.timeout)
+        else:
+            rows, summary = replay(a.log_dir, a.url, a.frames, a.timeout)
+    except (ReplayInputError, DrivingLogError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        raise SystemExit(2)
+    except ProtocolError as e:
+        print(f"protocol error: {e}", file=sys.stderr)
+        print(json.dumps({"log": str(a.log_dir), "protocol_errors": 1, "error": str(e)}))
+        raise SystemExit(1)
+    summary["report"] = str(report_dir)
+    write_report(report_dir, rows, summary)
+    print(f"frames {summary['frames']} | {summary['frames_per_s']:.1f} frames/s | round trip p50 "
+          f"{summary['round_trip_ms_p50']:.2f} ms p99 {summary['round_trip_ms_p99']:.2f} ms | steering MSE "
+          f"{summary['steering_mse']:.4f} MAE {summary['steering_mae']:.4f} | report {report_dir}", file=sys.stderr)
+    print(json.dumps(summary))
