@@ -1,0 +1,72 @@
+"""Training-only augmentation of raw RGB camera frames, the classic behavioural-cloning recipe.
+
+With probability p (default 0.6) a sample is augmented by all of:
+- camera choice: centre, left (steering +0.2) or right (steering -0.2), where the log has them;
+- horizontal flip with probability 1/2 (steering negated);
+- shift by up to +-50 px in x and +-5 px in y (steering +0.002 per px of x);
+- a random shadow: one side of a random line through the image darkened;
+- brightness scaled by U(0.5, 1.5), clipped to 0..255.
+One draw (``Augmentation``) applies to a whole sequence window, so the window stays coherent.
+Steering is normalised [-1, 1].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+CAMERA_OFFSET = {"center": 0.0, "left": 0.2, "right": -0.2}
+SHIFT_X, SHIFT_Y, STEER_PER_PX = 50.0, 5.0, 0.002
+
+
+@dataclass(frozen=True)
+class Augmentation:
+    """One draw of the random transforms; ``apply`` uses it on every frame of a window."""
+
+    camera: str = "center"
+    flip: bool = False
+    shift_x: float = 0.0
+    shift_y: float = 0.0
+    shadow: tuple[float, float, float, float] | None = None  # x1, x2 (top, bottom) as fractions, side, darkness
+    brightness: float = 1.0
+
+    def steering(self, steering: float | np.ndarray):
+        s = steering + CAMERA_OFFSET[self.camera]
+        s = -s if self.flip else s
+        return s + STEER_PER_PX * self.shift_x
+
+    def apply(self, frame: np.ndarray) -> np.ndarray:
+        """RGB uint8 (H, W, 3) -> augmented RGB uint8 (the camera is chosen by the caller)."""
+        if not (self.flip or self.shift_x or self.shift_y or self.shadow or self.brightness != 1.0):
+            return frame  # nothing to draw (the camera itself is chosen by the caller)
+        img = frame[:, ::-1] if self.flip else frame
+        h, w = img.shape[:2]
+        if self.shift_x or self.shift_y:
+            m = np.float32([[1, 0, self.shift_x], [0, 1, self.shift_y]])
+            img = cv2.warpAffine(np.ascontiguousarray(img), m, (w, h), borderMode=cv2.BORDER_REPLICATE)
+        img = img.astype(np.float32)
+        if self.shadow is not None:
+            x1, x2, side, dark = self.shadow
+            ys, xs = np.mgrid[0:h, 0:w]
+            left_of_line = (xs - x1 * w) * h - (x2 * w - x1 * w) * ys < 0
+            mask = left_of_line if side < 0.5 else ~left_of_line
+            img[mask] *= dark
+        if self.brightness != 1.0:
+            img *= self.brightness
+        return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def draw(rng: np.random.Generator, p: float = 0.6, cameras: tuple[str, ...] = ("center",)) -> Augmentation:
+    """A random Augmentation: identity with probability 1 - p."""
+    if rng.random() >= p:
+        return Augmentation()
+    return Augmentation(
+        camera=str(rng.choice(cameras)),
+        flip=bool(rng.random() < 0.5),
+        shift_x=float(rng.uniform(-SHIFT_X, SHIFT_X)),
+        shift_y=float(rng.uniform(-SHIFT_Y, SHIFT_Y)),
+        shadow=(float(rng.random()), float(rng.random()), float(rng.random()), float(rng.uniform(0.4, 0.8))),
+        brightness=float(rng.uniform(0.5, 1.5)),
+    )

@@ -1,0 +1,205 @@
+"""Training and evaluation data: recordings -> segments without gaps -> (window, label, dt) samples.
+
+Sources: Udacity recordings (folders with driving_log.csv) and comma.ai segments (``camera/*.h5``
+with ``log/*.h5``). Udacity JPEGs are decoded once and cached on disk as .npy (memory-mapped
+afterwards); comma.ai frames are read lazily from their h5 files.
+
+Splits: the last ``val_frac`` of every recording is held out (no frame of it is trained on, and
+neighbouring near-identical frames cannot leak across). A segment is a run of consecutive
+frames with no gap (no recording pause); windows never cross a gap or a file boundary.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from models import augment
+from models.policy import DT_RANGE_S
+from models.preprocess import COMMA_RGB, UDACITY_YUV, preprocess, read_image
+from recordings.comma import read_comma
+from recordings.driving_log import CSV_NAME, read_driving_log
+
+DEFAULT_COMMA_SCALE_DEG = 100.0  # comma.ai steering-wheel degrees per unit of normalised steering
+
+
+def cache_dir() -> Path:
+    base = os.environ.get("BIDIL_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "bidil-drive")
+    return Path(base)
+
+
+def decode_all(paths: list[Path], desc: str) -> np.ndarray:
+    """Decode JPEGs into one uint8 array (N, H, W, 3), cached on disk by file names, sizes, mtimes."""
+    key = hashlib.sha1()
+    for p in paths:
+        st = p.stat()
+        key.update(f"{p.resolve()}|{st.st_size}|{st.st_mtime_ns}\n".encode())
+    path = cache_dir() / f"frames-{key.hexdigest()[:20]}.npy"
+    if path.is_file():
+        return np.load(path, mmap_mode="r")
+    first = read_image(paths[0])
+    out = np.empty((len(paths), *first.shape), dtype=np.uint8)
+    for i, p in enumerate(tqdm(paths, desc=desc, unit="img", leave=False)):
+        out[i] = read_image(p)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        with open(tmp, "wb") as f:
+            np.save(f, out)
+        os.replace(tmp, path)
+    except OSError:
+        pass  # a read-only cache is only slower
+    return out
+
+
+@dataclass
+class Recording:
+    """One log: per-row labels, and per-camera frames indexed by ``frame_index``."""
+
+    name: str
+    spec: dict
+    cameras: dict            # camera name -> indexable frames, (H, W, 3) uint8 RGB each
+    frame_index: np.ndarray  # row -> index into the camera arrays
+    steering: np.ndarray     # normalised
+    speed_mph: np.ndarray
+    t: np.ndarray            # seconds
+    steering_note: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.steering)
+
+
+def load_udacity(path: Path, cameras: tuple[str, ...] = ("center",)) -> Recording:
+    log = read_driving_log(path)
+    if not log.frames:
+        raise ValueError(f"{path}: no usable frames")
+    cams = {}
+    for cam in cameras:
+        files = [getattr(f, cam) for f in log.frames]
+        if all(f is not None for f in files):
+            cams[cam] = decode_all(files, f"decode {path.name}/{cam}")
+    t = np.array([f.timestamp_s if f.timestamp_s is not None else i * 0.1 for i, f in enumerate(log.frames)])
+    return Recording(path.name, UDACITY_YUV, cams, np.arange(len(log.frames)),
+                     np.array([f.steering for f in log.frames], np.float32),
+                     np.array([f.speed_mph for f in log.frames], np.float32), t,
+                     {"source": "udacity", "unit": "normalized", "degrees_at_1": 25.0})
+
+
+def load_comma(camera_h5: Path, scale_deg: float = DEFAULT_COMMA_SCALE_DEG) -> Recording:
+    c = read_comma(camera_h5)
+    return Recording(camera_h5.stem, COMMA_RGB, {"center": c.frames}, c.labelled,
+                     np.clip(c.steering_deg / scale_deg, -1, 1).astype(np.float32),
+                     c.speed_mph.astype(np.float32), c.t,
+                     {"source": "comma.ai", "unit": "normalized", "degrees_at_1": scale_deg,
+                      "note": "steering-wheel degrees / degrees_at_1, clipped to [-1, 1]"})
+
+
+def load_recordings(paths: list[str | Path], cameras=("center",), comma_scale_deg=DEFAULT_COMMA_SCALE_DEG):
+    """Each path: a Udacity recording folder, a comma.ai camera .h5, or a comma.ai root (camera/)."""
+    out = []
+    for p in map(Path, paths):
+        if p.is_dir() and (p / CSV_NAME).is_file():
+            out.append(load_udacity(p, cameras))
+        elif p.is_file() and p.suffix == ".h5":
+            out.append(load_comma(p, comma_scale_deg))
+        elif p.is_dir() and (p / "camera").is_dir():
+            files = sorted((p / "camera").glob("*.h5"))
+            if not files:
+                raise ValueError(f"{p}: no camera/*.h5 files")
+            out.extend(load_comma(f, comma_scale_deg) for f in files)
+        else:
+            raise ValueError(f"{p}: neither a Udacity recording (driving_log.csv) nor comma.ai data (camera/*.h5)")
+    specs = {r.spec["name"] for r in out}
+    if len(specs) > 1:
+        raise ValueError(f"recordings need different preprocessing ({', '.join(sorted(specs))}); train them apart")
+    return out
+
+
+@dataclass(frozen=True)
+class Segment:
+    recording: Recording
+    lo: int
+    hi: int  # rows [lo, hi)
+
+    def __len__(self) -> int:
+        return self.hi - self.lo
+
+
+def gap_threshold_s(t: np.ndarray) -> float:
+    d = np.diff(t)
+    return max(0.5, 5.0 * float(np.median(d))) if len(d) else 0.5
+
+
+def segments(rec: Recording, lo: int, hi: int) -> list[Segment]:
+    """Rows [lo, hi) of `rec` cut at every gap (a pause of the recording)."""
+    if hi <= lo:
+        return []
+    limit = gap_threshold_s(rec.t)
+    cuts = [lo] + [i + 1 for i in range(lo, hi - 1) if rec.t[i + 1] - rec.t[i] > limit] + [hi]
+    return [Segment(rec, a, b) for a, b in zip(cuts, cuts[1:]) if b > a]
+
+
+def split(recordings: list[Recording], val_frac: float) -> tuple[list[Segment], list[Segment]]:
+    """(train, val): the last `val_frac` of every recording is validation."""
+    train, val = [], []
+    for r in recordings:
+        cut = int(round(len(r) * (1.0 - val_frac)))
+        train += segments(r, 0, cut)
+        val += segments(r, cut, len(r))
+    return train, val
+
+
+def nominal_dt_s(recordings: list[Recording]) -> float:
+    d = np.concatenate([np.diff(r.t) for r in recordings if len(r) > 1])
+    d = d[d <= min(gap_threshold_s(r.t) for r in recordings)]
+    return float(np.clip(np.median(d), *DT_RANGE_S)) if len(d) else 0.1
+
+
+class WindowDataset(torch.utils.data.Dataset):
+    """Samples of `seq_len` consecutive frames (1 in frame mode) with labels and dt.
+
+    Item: (frames (T, h, w, 3) float32 0..255, steering (T,), dt (T,)). In "second" time unit dt
+    is the real elapsed time clamped as the server clamps it, and the window's first step gets
+    the nominal frame period (the server's first frame does too); in "frame" unit dt is 1.0.
+    Augmentation is drawn once per window from (seed, epoch, index): reproducible, and fresh
+    every epoch.
+    """
+
+    def __init__(self, segs: list[Segment], seq_len: int = 1, stride: int | None = None,
+                 time_unit: str = "frame", nominal_dt: float = 0.1, augment_p: float = 0.0, seed: int = 0) -> None:
+        self.segs, self.seq_len = segs, seq_len
+        self.time_unit, self.nominal_dt = time_unit, nominal_dt
+        self.augment_p, self.seed, self.epoch = augment_p, seed, 0
+        stride = stride or seq_len
+        self.windows = [(k, s) for k, seg in enumerate(segs) for s in range(seg.lo, seg.hi - seq_len + 1, stride)]
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def __len__(self) -> int:
+        return len(self.windows)
+
+    def __getitem__(self, i: int):
+        k, start = self.windows[i]
+        rec = self.segs[k].recording
+        rows = np.arange(start, start + self.seq_len)
+        aug = augment.Augmentation()
+        if self.augment_p > 0:
+            rng = np.random.default_rng((self.seed, self.epoch, i))
+            aug = augment.draw(rng, self.augment_p, tuple(rec.cameras))
+        frames = rec.cameras[aug.camera]
+        x = np.stack([preprocess(aug.apply(np.asarray(frames[int(rec.frame_index[r])])), rec.spec) for r in rows])
+        y = np.clip(aug.steering(rec.steering[rows]), -1.0, 1.0).astype(np.float32)
+        if self.time_unit == "frame":
+            dt = np.ones(self.seq_len, np.float32)
+        else:
+            dt = np.clip(np.diff(rec.t[rows], prepend=np.nan), *DT_RANGE_S).astype(np.float32)
+            dt[0] = self.nominal_dt
+        return torch.from_numpy(x), torch.from_numpy(y), torch.from_numpy(dt)
