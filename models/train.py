@@ -1,0 +1,283 @@
+"""bidil-train: behavioural cloning of the six networks, per frame (the paper) or as stateful sequences.
+
+    bidil-train LOG_DIR... --arch cnn_dncp_v2 --out model.pt [--mode frame|sequence] [--epochs 10]
+
+Adam on MSE; the best validation epoch is what `--out` holds; `<out>.metrics.csv` and
+`<out>.loss.png` sit beside it, and `<out>.resume.pt` lets `--resume` continue an interrupted run.
+The same command runs under ``torchrun --nproc_per_node N`` (DDP: gloo on CPU, nccl on GPU);
+each rank trains on its share of the windows and only rank 0 writes files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from tqdm import tqdm
+
+from models.checkpoint import model_record, read_record, save_model
+from models.dataset import DEFAULT_COMMA_SCALE_DEG, WindowDataset, load_recordings, nominal_dt_s, split
+from models.nets import ARCHITECTURES, DriveNet
+
+MODES = ("frame", "sequence")
+
+
+@dataclass
+class TrainConfig:
+    logs: list[str]
+    arch: str
+    out: str
+    mode: str = "frame"
+    seq_len: int = 16
+    epochs: int = 10
+    batch: int = 40
+    lr: float = 1e-4
+    val_frac: float = 0.2
+    seed: int = 0
+    device: str = "auto"
+    augment_p: float = 0.6
+    workers: int = 0
+    resume: bool = False
+    force: bool = False
+    comma_scale_deg: float = DEFAULT_COMMA_SCALE_DEG
+    progress: bool = True
+    extra: dict = field(default_factory=dict)
+
+
+def paths_for(out: Path) -> dict[str, Path]:
+    stem = out.with_suffix("")
+    return {"metrics": Path(f"{stem}.metrics.csv"), "plot": Path(f"{stem}.loss.png"),
+            "resume": Path(f"{stem}.resume.pt")}
+
+
+class Ddp:
+    """torchrun's environment, or a single process."""
+
+    def __init__(self, device: str) -> None:
+        self.world = int(os.environ.get("WORLD_SIZE", "1"))
+        self.rank = int(os.environ.get("RANK", "0"))
+        self.local_rank = int(os.environ.get("LOCAL_RANK", "0"))
+        if device == "auto":
+            device = "cuda" if torch.cuda.is_available() else "cpu"
+        if device == "cuda":
+            if not torch.cuda.is_available():
+                raise ValueError("--device cuda, but no CUDA device is available")
+            device = f"cuda:{self.local_rank}"
+            torch.cuda.set_device(device)
+        self.device = torch.device(device)
+        if self.world > 1:
+            dist.init_process_group("nccl" if self.device.type == "cuda" else "gloo")
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+    def sum(self, *values: float) -> list[float]:
+        t = torch.tensor(values, dtype=torch.float64, device=self.device)
+        if self.world > 1:
+            dist.all_reduce(t)
+        return t.tolist()
+
+    def close(self) -> None:
+        if self.world > 1:
+            dist.destroy_process_group()
+
+
+def batches(ds: WindowDataset, batch: int, order: np.ndarray, workers: int):
+    loader = torch.utils.data.DataLoader(torch.utils.data.Subset(ds, order.tolist()), batch_size=batch,
+                                         shuffle=False, num_workers=workers)
+    yield from loader
+
+
+def evaluate_windows(net, ds: WindowDataset, batch: int, ddp: Ddp, workers: int) -> tuple[float, int]:
+    """Mean squared error over this rank's share of the windows, summed over ranks."""
+    net.eval()
+    sq, n = 0.0, 0
+    order = np.arange(ddp.rank, len(ds), ddp.world)
+    with torch.no_grad():
+        for x, y, dt in batches(ds, batch, order, workers):
+            pred, _ = net(x.to(ddp.device), None, dt.to(ddp.device))
+            sq += float(((pred - y.to(ddp.device)) ** 2).sum())
+            n += y.numel()
+    sq, n = ddp.sum(sq, n)
+    return (sq / n if n else float("nan")), int(n)
+
+
+def train(cfg: TrainConfig) -> Path:
+    """Train and return the path of the best model file."""
+    if cfg.arch not in ARCHITECTURES:
+        raise ValueError(f"unknown architecture {cfg.arch!r}; choose from {', '.join(ARCHITECTURES)}")
+    if cfg.mode not in MODES:
+        raise ValueError(f"--mode must be one of {MODES}")
+    out = Path(cfg.out)
+    files = paths_for(out)
+    if out.exists() and not (cfg.resume or cfg.force):
+        raise FileExistsError(f"{out} exists; pass --resume to continue or --force to replace it")
+    if cfg.resume and not files["resume"].exists():
+        raise FileNotFoundError(f"--resume: no {files['resume']} to resume from")
+    ddp = Ddp(cfg.device)
+    torch.manual_seed(cfg.seed)
+    np.random.seed(cfg.seed)
+
+    cameras = ("center", "left", "right") if cfg.augment_p > 0 else ("center",)
+    recordings = load_recordings(cfg.logs, cameras, cfg.comma_scale_deg)
+    train_segs, val_segs = split(recordings, cfg.val_frac)
+    spec = recordings[0].spec
+    seq_len = cfg.seq_len if cfg.mode == "sequence" else 1
+    time_unit = "second" if cfg.mode == "sequence" else "frame"
+    dt0 = nominal_dt_s(recordings)
+    ds_train = WindowDataset(train_segs, seq_len, max(1, seq_len // 4), time_unit, dt0, cfg.augment_p, cfg.seed)
+    ds_val = WindowDataset(val_segs, seq_len, seq_len, time_unit, dt0)
+    if len(ds_train) == 0 or len(ds_val) == 0:
+        raise ValueError(f"not enough frames for {seq_len}-frame windows: {len(ds_train)} train, {len(ds_val)} val")
+
+    net = DriveNet(cfg.arch, spec["size_hw"]).to(ddp.device)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    start_epoch, best, rows = 0, math.inf, []
+    if cfg.resume:
+        state = torch.load(files["resume"], map_location=ddp.device, weights_only=True)
+        net.load_state_dict(state["model"]["state_dict"])
+        opt.load_state_dict(state["optimizer"])
+        start_epoch, best, rows = state["epoch"] + 1, state["best_val"], state["metrics"]
+    model = torch.nn.parallel.DistributedDataParallel(net) if ddp.world > 1 else net
+    meta = dict(preprocess=spec, time_unit=time_unit, steering=recordings[0].steering_note,
+                provenance={"source": "bidil-train", "logs": [str(p) for p in cfg.logs], "mode": cfg.mode,
+                            "seq_len": seq_len, "epochs": cfg.epochs, "batch": cfg.batch, "lr": cfg.lr,
+                            "seed": cfg.seed, "augment_p": cfg.augment_p, "val_frac": cfg.val_frac,
+                            "torch": str(torch.__version__), "world_size": ddp.world})
+
+    if ddp.main:
+        print(f"{cfg.arch} ({cfg.mode} mode, {seq_len}-frame windows): {len(ds_train)} train / {len(ds_val)} val "
+              f"windows from {len(recordings)} recordings, {ddp.world} process(es) on {ddp.device}", file=sys.stderr)
+    for epoch in range(start_epoch, cfg.epochs):
+        ds_train.set_epoch(epoch)
+        rng = np.random.default_rng((cfg.seed, epoch))
+        order = rng.permutation(len(ds_train))
+        order = order[: len(order) // ddp.world * ddp.world][ddp.rank :: ddp.world]  # equal shares
+        model.train()
+        t0, seen, loss_sum = time.perf_counter(), 0, 0.0
+        bar = tqdm(total=len(order) * seq_len, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="frame",
+                   disable=not (cfg.progress and ddp.main), file=sys.stderr, leave=False)
+        for x, y, dt in batches(ds_train, cfg.batch, order, cfg.workers):
+            x, y, dt = x.to(ddp.device), y.to(ddp.device), dt.to(ddp.device)
+            pred, _ = model(x, None, dt)
+            loss = torch.nn.functional.mse_loss(pred, y)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            net.apply_weight_constraints()
+            seen += y.numel()
+            loss_sum += loss.item() * y.numel()
+            bar.update(y.numel())
+            bar.set_postfix(loss=f"{loss_sum / seen:.4f}", fps=f"{seen / (time.perf_counter() - t0):.0f}")
+        bar.close()
+        train_time = time.perf_counter() - t0
+        loss_sum, seen = ddp.sum(loss_sum, seen)
+        val_mse, _ = evaluate_windows(net, ds_val, cfg.batch, ddp, cfg.workers)
+        row = {"epoch": epoch + 1, "train_mse": loss_sum / seen, "val_mse": val_mse,
+               "train_frames_per_s": seen / train_time, "seconds": train_time}
+        rows.append(row)
+        if ddp.main:
+            improved = val_mse < best
+            if improved:
+                best = val_mse
+                save_model(out, net, overwrite=True, metrics={"val_mse": best, "epoch": epoch + 1}, **meta)
+            torch.save({"epoch": epoch, "best_val": best, "metrics": rows, "optimizer": opt.state_dict(),
+                        "model": model_record(net, **meta)}, files["resume"])
+            write_metrics(files["metrics"], rows)
+            print(f"epoch {epoch + 1}/{cfg.epochs}: train MSE {row['train_mse']:.5f}, val MSE {val_mse:.5f}"
+                  f"{' (best, saved)' if improved else ''}, {row['train_frames_per_s']:.0f} frames/s",
+                  file=sys.stderr)
+    if ddp.world > 1:
+        check_in_sync(net, ddp)
+    if ddp.main:
+        plot_losses(rows, files["plot"], f"{cfg.arch}, {cfg.mode} mode")
+    ddp.close()
+    return out
+
+
+def check_in_sync(net, ddp: Ddp) -> None:
+    """Every rank must end with the same weights; rank 0 says so (DDP's gradient all-reduce)."""
+    flat = torch.cat([p.detach().double().flatten() for p in net.parameters()])
+    sums = [torch.zeros(2, dtype=torch.float64, device=ddp.device) for _ in range(ddp.world)]
+    dist.all_gather(sums, torch.stack([flat.sum(), (flat * torch.arange(len(flat), device=flat.device)).sum()]))
+    same = all(torch.allclose(s, sums[0], rtol=1e-9, atol=1e-9) for s in sums)
+    if ddp.main:
+        print(f"ddp: {ddp.world} ranks, parameters {'in sync' if same else 'DIFFER'}", file=sys.stderr)
+
+
+def write_metrics(path: Path, rows: list[dict]) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def plot_losses(rows: list[dict], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.6), dpi=100)
+    epochs = [r["epoch"] for r in rows]
+    ax.plot(epochs, [r["train_mse"] for r in rows], "o-", label="train (augmented)")
+    ax.plot(epochs, [r["val_mse"] for r in rows], "s-", label="validation")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("MSE (normalised steering)")
+    ax.set_yscale("log")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(prog="bidil-train", fromfile_prefix_chars="@",
+                                description="Train a model on Udacity recordings or comma.ai files (@LIST reads paths from a file).")
+    p.add_argument("logs", nargs="+", help="recording folders, comma.ai camera/*.h5 files or comma.ai roots")
+    p.add_argument("--arch", required=True, choices=list(ARCHITECTURES))
+    p.add_argument("--out", required=True, help="model file to write (.pt)")
+    p.add_argument("--mode", choices=MODES, default="frame",
+                   help="frame: every frame from a zero state (the paper); sequence: stateful windows")
+    p.add_argument("--seq-len", type=int, default=16)
+    p.add_argument("--epochs", type=int, default=10)
+    p.add_argument("--batch", type=int, default=40, help="windows per batch")
+    p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--val-frac", type=float, default=0.2)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
+    p.add_argument("--augment-p", type=float, default=0.6)
+    p.add_argument("--workers", type=int, default=0, help="data-loader worker processes")
+    p.add_argument("--comma-scale-deg", type=float, default=DEFAULT_COMMA_SCALE_DEG,
+                   help="comma.ai steering-wheel degrees that map to steering 1.0")
+    p.add_argument("--resume", action="store_true")
+    p.add_argument("--force", action="store_true", help="replace an existing --out")
+    a = vars(p.parse_args(argv))
+    try:
+        if not 0 < a["val_frac"] < 1:
+            raise ValueError("--val-frac must be in (0, 1)")
+        if a["seq_len"] < 1 or a["epochs"] < 1 or a["batch"] < 1:
+            raise ValueError("--seq-len, --epochs and --batch must be >= 1")
+        out = train(TrainConfig(**a))
+    except (ValueError, FileExistsError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        raise SystemExit(2)
+    if int(os.environ.get("RANK", "0")) == 0:
+        rec = read_record(out)
+        print(f"{out}: best val MSE {rec['metrics']['val_mse']:.5f} at epoch {rec['metrics']['epoch']}")
+
+
+if __name__ == "__main__":
+    main()
