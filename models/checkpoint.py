@@ -6,7 +6,7 @@ from the stored config (nanoGPT style) and the stored wiring adjacency.
 
 Keys: format, format_version, arch, input_hw, wirings, ode_unfolds, epsilon, preprocess,
 time_unit ("frame": every step is dt 1.0, as the authors trained; "second": real elapsed
-seconds), steering (how labels were normalised), provenance, metrics, state_dict.
+seconds), nominal_dt_s (the training frame period, fed on a drive's first frame), steering (how labels were normalised), provenance, metrics, state_dict.
 """
 
 from __future__ import annotations
@@ -31,13 +31,17 @@ TIME_UNITS = ("frame", "second")
 UDACITY_STEERING = {"unit": "normalized", "degrees_at_1": 25.0}
 
 
+REQUIRED = ("arch", "input_hw", "wirings", "ode_unfolds", "epsilon", "preprocess", "time_unit", "nominal_dt_s",
+            "steering", "provenance", "state_dict")
+
+
 class ModelFileError(Exception):
     """A model file that cannot be used; the message is one line that says why."""
 
 
 def model_record(net: DriveNet, *, preprocess: dict = UDACITY_YUV, time_unit: str = "frame",
                  steering: dict = UDACITY_STEERING, provenance: dict | None = None,
-                 metrics: dict | None = None) -> dict:
+                 metrics: dict | None = None, nominal_dt_s: float = 0.1) -> dict:
     """The dict that a model file holds for `net`."""
     if time_unit not in TIME_UNITS:
         raise ValueError(f"time_unit must be one of {TIME_UNITS}, got {time_unit!r}")
@@ -51,6 +55,7 @@ def model_record(net: DriveNet, *, preprocess: dict = UDACITY_YUV, time_unit: st
         "epsilon": net.ncps[0].epsilon if len(net.ncps) else 1e-8,
         "preprocess": dict(preprocess),
         "time_unit": time_unit,
+        "nominal_dt_s": float(nominal_dt_s),
         "steering": dict(steering),
         "provenance": dict(provenance or {}),
         "metrics": dict(metrics or {}),
@@ -94,6 +99,9 @@ def read_record(path: str | os.PathLike) -> dict:
         raise ModelFileError(
             f"{path}: model file format version {version!r}, this bidil-drive reads version {FORMAT_VERSION}"
         )
+    missing = [k for k in REQUIRED if k not in rec]
+    if missing:
+        raise ModelFileError(f"{path}: model file lacks {', '.join(missing)}")
     if rec.get("arch") not in ARCHITECTURES:
         raise ModelFileError(f"{path}: unknown architecture {rec.get('arch')!r}")
     if rec.get("time_unit") not in TIME_UNITS:

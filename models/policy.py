@@ -31,7 +31,7 @@ class DrivePolicy:
         self.record = record
         self.spec = record["preprocess"]
         self.time_unit = record["time_unit"]
-        self.nominal_dt_s = float(record.get("nominal_dt_s", 0.1))
+        self.nominal_dt_s = float(record["nominal_dt_s"])
         self.state_mode = state_mode
         self.device = torch.device(device)
         self.state: State = ()

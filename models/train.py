@@ -149,7 +149,7 @@ def train(cfg: TrainConfig) -> Path:
         opt.load_state_dict(state["optimizer"])
         start_epoch, best, rows = state["epoch"] + 1, state["best_val"], state["metrics"]
     model = torch.nn.parallel.DistributedDataParallel(net) if ddp.world > 1 else net
-    meta = dict(preprocess=spec, time_unit=time_unit, steering=recordings[0].steering_note,
+    meta = dict(preprocess=spec, time_unit=time_unit, steering=recordings[0].steering_note, nominal_dt_s=dt0,
                 provenance={"source": "bidil-train", "logs": [str(p) for p in cfg.logs], "mode": cfg.mode,
                             "seq_len": seq_len, "epochs": cfg.epochs, "batch": cfg.batch, "lr": cfg.lr,
                             "seed": cfg.seed, "augment_p": cfg.augment_p, "val_frac": cfg.val_frac,

@@ -1,0 +1,46 @@
+import numpy as np
+import pytest
+
+from models.augment import Augmentation, draw
+
+
+def frame():
+    f = np.zeros((160, 320, 3), dtype=np.uint8)
+    f[:, :160] = 200  # bright left half
+    return f
+
+
+def test_flip_mirrors_and_negates():
+    a = Augmentation(flip=True)
+    out = a.apply(frame())
+    assert out[:, 200:].mean() > 150 and out[:, :100].mean() < 10
+    assert a.steering(0.3) == pytest.approx(-0.3)
+
+
+def test_cameras_shift_and_their_steering():
+    assert Augmentation(camera="left").steering(0.0) == pytest.approx(0.2)
+    assert Augmentation(camera="right").steering(0.1) == pytest.approx(-0.1)
+    a = Augmentation(shift_x=10.0, shift_y=-5.0)
+    assert a.steering(0.0) == pytest.approx(0.02)
+    out = a.apply(frame())
+    assert out[:, 165:170].mean() > 150  # the bright half moved 10 px right
+
+
+def test_brightness_and_shadow_stay_in_range():
+    out = Augmentation(brightness=1.5).apply(frame())
+    assert out.max() == 255 and out.dtype == np.uint8
+    dark = Augmentation(shadow=(0.0, 1.0, 0.0, 0.5)).apply(np.full((160, 320, 3), 100, np.uint8))
+    assert set(np.unique(dark)) == {50, 100}
+
+
+def test_draws_are_seeded_and_respect_p():
+    a = [draw(np.random.default_rng(7), 0.6, ("center", "left", "right")) for _ in range(2)]
+    assert a[0] == a[1]
+    rng = np.random.default_rng(0)
+    draws = [draw(rng, 0.6) for _ in range(2000)]
+    frac = np.mean([d != Augmentation() for d in draws])
+    assert 0.55 < frac < 0.65
+    assert all(d.camera == "center" for d in draws)  # no side cameras offered, none chosen
+    assert all(d == Augmentation() for d in (draw(rng, 0.0) for _ in range(100)))
+    shifts = [d.shift_x for d in draws if d != Augmentation()]
+    assert -50 <= min(shifts) < -45 and 45 < max(shifts) <= 50

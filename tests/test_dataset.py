@@ -1,0 +1,77 @@
+import numpy as np
+import pytest
+
+from models.dataset import Recording, WindowDataset, load_recordings, nominal_dt_s, segments, split
+from models.preprocess import UDACITY_YUV
+from recordings.comma import read_comma, write_comma
+from tests.conftest import ROOT
+
+
+def recording(n=40, gap_at=20, cams=("center", "left", "right")):
+    t = np.arange(n) * 0.05
+    t[gap_at:] += 10.0  # a pause of the recording
+    frames = np.random.default_rng(0).integers(0, 255, (n, 160, 320, 3), dtype=np.uint8)
+    return Recording("r", UDACITY_YUV, {c: frames for c in cams}, np.arange(n),
+                     np.linspace(-0.5, 0.5, n).astype(np.float32), np.full(n, 9.0, np.float32), t)
+
+
+def test_segments_cut_at_gaps_and_split_holds_out_the_end():
+    r = recording()
+    assert [(s.lo, s.hi) for s in segments(r, 0, 40)] == [(0, 20), (20, 40)]
+    train, val = split([r], 0.25)
+    assert [(s.lo, s.hi) for s in train] == [(0, 20), (20, 30)]
+    assert [(s.lo, s.hi) for s in val] == [(30, 40)]
+
+
+def test_windows_never_cross_a_gap():
+    r = recording()
+    ds = WindowDataset(segments(r, 0, 40), seq_len=8, stride=2, time_unit="second", nominal_dt=0.05)
+    for k, start in ds.windows:
+        seg = ds.segs[k]
+        assert seg.lo <= start and start + 8 <= seg.hi
+    x, y, dt = ds[0]
+    assert x.shape == (8, 66, 200, 3) and y.shape == dt.shape == (8,)
+    assert np.allclose(dt.numpy(), 0.05)
+    frame_ds = WindowDataset(segments(r, 0, 40), seq_len=1, time_unit="frame")
+    assert len(frame_ds) == 40 and frame_ds[3][2].item() == 1.0
+
+
+def test_one_augmentation_per_window():
+    r = recording(gap_at=40)
+    ds = WindowDataset(segments(r, 0, 40), seq_len=16, time_unit="second", nominal_dt=0.05, augment_p=1.0, seed=3)
+    for i in range(len(ds)):
+        _, y, _ = ds[i]
+        k, start = ds.windows[i]
+        base = r.steering[start:start + 16]
+        # flip, camera and shift are one draw: the label moved by the same rule on every step
+        diffs, sums = y.numpy() - base, y.numpy() + base  # unflipped: constant diff; flipped: constant sum
+        assert np.allclose(diffs, diffs[0], atol=1e-5) or np.allclose(sums, sums[0], atol=1e-5)
+    ds.set_epoch(1)
+    assert not all(np.allclose(ds[i][1], WindowDataset(ds.segs, 16, augment_p=1.0, seed=3, time_unit="second",
+                                                       nominal_dt=0.05)[i][1]) for i in range(len(ds)))
+
+
+def test_comma_files_first_log_row_labels_and_preprocessing(tmp_path):
+    n = 12
+    frames = np.random.default_rng(0).integers(0, 255, (n, 3, 160, 320), dtype=np.uint8)
+    cam = write_comma(tmp_path, "sunny1", frames, np.arange(n) * 10.0, np.full(n, 10.0))
+    c = read_comma(cam)
+    assert list(c.labelled) == list(range(n))
+    assert np.allclose(c.steering_deg, np.arange(n) * 10.0)  # the first of each frame's 5 rows
+    assert np.allclose(c.t[1] - c.t[0], 0.05) and c.speed_mph[0] == pytest.approx(22.369, abs=1e-3)
+    assert c.frames[2].shape == (160, 320, 3) and np.array_equal(c.frames[2], frames[2].transpose(1, 2, 0))
+    (r,) = load_recordings([cam], comma_scale_deg=100.0)
+    assert r.spec["name"] == "comma_rgb" and r.steering[5] == pytest.approx(0.5)
+    x, y, dt = WindowDataset(segments(r, 0, n), 4, time_unit="second", nominal_dt=0.05)[0]
+    assert x.shape == (4, 80, 120, 3)
+    assert load_recordings([tmp_path])[0].name == "sunny1"  # a comma.ai root works too
+
+
+def test_mixed_sources_are_refused(tmp_path):
+    cam = write_comma(tmp_path, "a", np.zeros((4, 3, 160, 320), np.uint8), np.zeros(4), np.zeros(4))
+    with pytest.raises(ValueError, match="different preprocessing"):
+        load_recordings([ROOT / "recordings" / "sample", cam])
+
+
+def test_nominal_dt_of_the_sample():
+    assert nominal_dt_s(load_recordings([ROOT / "recordings" / "sample"])) == pytest.approx(1 / 15, abs=0.002)

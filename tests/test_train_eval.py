@@ -1,0 +1,114 @@
+"""bidil-train and bidil-eval end to end on small data (the sample recording, synthetic comma.ai)."""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from models.checkpoint import load_model
+from models.evaluate import ZERO, evaluate, table_rows
+from recordings.comma import write_comma
+from recordings.sample import render_road
+from tests.conftest import ROOT, run_cli
+
+SAMPLE = ROOT / "recordings" / "sample"
+
+
+def test_train_frame_mode_then_resume(tmp_path):
+    out = tmp_path / "m.pt"
+    r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_ncp", "--out", str(out), "--epochs", "2", timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "best val MSE" in r.stdout and "frame/s" in r.stderr  # the progress bar
+    net, rec = load_model(out)
+    assert rec["arch"] == "cnn_ncp" and rec["time_unit"] == "frame" and rec["provenance"]["mode"] == "frame"
+    with open(tmp_path / "m.metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["epoch"]) for r in rows] == [1, 2]
+    assert all(float(r["train_mse"]) > 0 and float(r["val_mse"]) > 0 for r in rows)
+    assert (tmp_path / "m.loss.png").stat().st_size > 1000
+    best = min(float(r["val_mse"]) for r in rows)
+    assert rec["metrics"]["val_mse"] == pytest.approx(best)
+    r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_ncp", "--out", str(out), "--epochs", "2")
+    assert r.returncode == 2 and "exists" in r.stderr
+    r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_ncp", "--out", str(out), "--epochs", "3", "--resume",
+                timeout=300)
+    assert r.returncode == 0, r.stderr
+    with open(tmp_path / "m.metrics.csv") as f:
+        assert [int(r["epoch"]) for r in csv.DictReader(f)] == [1, 2, 3]
+
+
+def test_train_sequence_mode_learns(tmp_path):
+    from models.train import TrainConfig, train
+
+    out = train(TrainConfig(logs=[str(SAMPLE)], arch="cnn_dncp_v2", out=str(tmp_path / "s.pt"), mode="sequence",
+                            seq_len=8, epochs=6, batch=8, lr=1e-3, augment_p=0.0, progress=False))
+    net, rec = load_model(out)
+    assert rec["time_unit"] == "second" and rec["provenance"]["seq_len"] == 8
+    assert rec["nominal_dt_s"] == pytest.approx(1 / 15, abs=0.002)
+    with open(tmp_path / "s.metrics.csv") as f:
+        train_mse = [float(r["train_mse"]) for r in csv.DictReader(f)]
+    assert train_mse[-1] < train_mse[0]  # it learns something on data it sees
+
+
+def test_train_on_synthetic_comma_files(tmp_path):
+    rng = np.random.default_rng(0)
+    n = 60
+    curv = 0.006 * np.sin(np.arange(n) / 6)
+    frames = np.stack([render_road(c, 0.0, 0.0, i * 0.5, rng).transpose(2, 0, 1) for i, c in enumerate(curv)])
+    for name in ("sunny_a", "sunny_b"):
+        write_comma(tmp_path / "comma", name, frames, curv * 3000, np.full(n, 12.0))
+    listing = tmp_path / "sunny.txt"
+    listing.write_text("\n".join(str(p) for p in sorted((tmp_path / "comma" / "camera").glob("*.h5"))) + "\n")
+    out = tmp_path / "c.pt"
+    r = run_cli("bidil-train", f"@{listing}", "--arch", "cnn_dncp_v4", "--out", str(out), "--epochs", "1",
+                "--mode", "sequence", "--seq-len", "4", timeout=300)
+    assert r.returncode == 0, r.stderr
+    net, rec = load_model(out)
+    assert rec["preprocess"]["name"] == "comma_rgb" and tuple(rec["input_hw"]) == (80, 120)
+    assert rec["steering"]["degrees_at_1"] == 100.0 and rec["steering"]["source"] == "comma.ai"
+    r = run_cli("bidil-eval", str(out), "--log", str(tmp_path / "comma" / "camera" / "sunny_a.h5"))
+    assert r.returncode == 0, r.stderr
+    assert "sunny_a" in r.stdout and ZERO in r.stdout
+
+
+def test_eval_table_and_report(tmp_path):
+    from models.checkpoint import save_model
+    from models.nets import DriveNet
+
+    a = save_model(tmp_path / "a.pt", DriveNet("cnn").eval())
+    b = save_model(tmp_path / "b.pt", DriveNet("cnn_dncp").eval())
+    results = evaluate([a, b], [SAMPLE])
+    rows = table_rows(results)
+    assert [r["model"] for r in rows] == [ZERO, "a", "b"]
+    zero = rows[0]
+    assert zero["skill"] == 0.0 and zero["frames"] == 150
+    assert rows[1]["vs_first_pct"] == 0.0
+    for r in rows[1:]:
+        assert r["skill"] == pytest.approx(1 - r["mse"] / zero["mse"])
+    val = table_rows(evaluate([a], [SAMPLE], part="val"))
+    assert val[0]["frames"] == 30
+    report = tmp_path / "rep"
+    r = run_cli("bidil-eval", str(a), str(b), "--log", str(SAMPLE), "--state", "reset", "--report", str(report))
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("| model | log |") and r.stdout.count("\n| ") == 3
+    assert (report / "eval.csv").exists() and (report / "sample.png").stat().st_size > 1000
+    r = run_cli("bidil-eval", str(a), "--log", str(SAMPLE), "--report", str(report))
+    assert r.returncode == 2 and "not empty" in r.stderr
+
+
+def test_torchrun_two_cpu_processes(tmp_path):
+    torchrun = Path(sys.executable).parent / "torchrun"
+    out = tmp_path / "ddp.pt"
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    r = subprocess.run([str(torchrun), "--standalone", "--nproc_per_node", "2", "-m", "models.train",
+                        str(SAMPLE), "--arch", "cnn_dncp", "--out", str(out), "--epochs", "1", "--device", "cpu"],
+                       capture_output=True, text=True, timeout=300, env=env, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "2 process(es)" in r.stderr and "ddp: 2 ranks, parameters in sync" in r.stderr
+    net, rec = load_model(out)
+    assert rec["provenance"]["world_size"] == 2
