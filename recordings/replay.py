@@ -70,8 +70,11 @@ def drive_server(model: Path, extra_args: tuple[str, ...] = (), timeout_s: float
 
 
 def replay(log_dir: Path, url: str, frames: int | None = None, timeout_s: float = 10.0,
-           progress: bool = True) -> tuple[list[dict], dict]:
+           progress: bool = True, realtime: bool = False) -> tuple[list[dict], dict]:
     """Replay a recording through the server at `url`. Returns (per-frame rows, summary).
+
+    realtime: send each frame no earlier than its recorded time after the first (recording
+    pauses are cut to 1 s); otherwise as fast as the server answers.
 
     Raises ProtocolError on any protocol breach (no reply in time, malformed or missing reply).
     """
@@ -86,7 +89,12 @@ def replay(log_dir: Path, url: str, frames: int | None = None, timeout_s: float 
     with SimulatorClient(url, timeout_s=timeout_s) as client:
         kind, _ = client.recv_reply()  # the steer a drive server sends on connect
         bar = tqdm(todo, desc=f"replay {log_dir.name}", unit="frame", disable=not progress, file=sys.stderr)
+        due, previous = time.monotonic(), None
         for f in bar:
+            if realtime and previous is not None and f.timestamp_s is not None and previous.timestamp_s is not None:
+                due += min(max(f.timestamp_s - previous.timestamp_s, 0.0), 1.0)
+                time.sleep(max(0.0, due - time.monotonic()))
+            previous = f
             jpeg = f.center.read_bytes()
             t = time.perf_counter()
             client.send_telemetry(f.steering * protocol.STEERING_LIMIT_DEG, f.throttle, f.speed_mph, jpeg)
@@ -170,6 +178,7 @@ def main(argv=None) -> None:
     p.add_argument("--report", type=Path, metavar="DIR",
                    help="folder for report.csv, summary.json, steering.png (default ./replay_<log>_<time>)")
     p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for each reply (default 10)")
+    p.add_argument("--realtime", action="store_true", help="pace frames at their recorded times")
     a = p.parse_args(argv)
     report_dir = a.report or default_report_dir(a.log_dir)
     try:
@@ -182,9 +191,9 @@ def main(argv=None) -> None:
             if not a.model.exists():
                 raise ReplayInputError(f"{a.model}: no such model file")
             with drive_server(a.model) as url:
-                rows, summary = replay(a.log_dir, url, a.frames, a.timeout)
+                rows, summary = replay(a.log_dir, url, a.frames, a.timeout, realtime=a.realtime)
         else:
-            rows, summary = replay(a.log_dir, a.url, a.frames, a.timeout)
+            rows, summary = replay(a.log_dir, a.url, a.frames, a.timeout, realtime=a.realtime)
     except (ReplayInputError, DrivingLogError) as e:
         print(f"error: {e}", file=sys.stderr)
         raise SystemExit(2)

@@ -19,7 +19,7 @@ import eventlet  # noqa: E402
 import eventlet.wsgi  # noqa: E402
 import socketio
 import torch
-from flask import Flask, jsonify
+from flask import Flask, Response, abort, jsonify, send_from_directory
 
 from models.nets import DriveNet
 from models.policy import DrivePolicy
@@ -27,11 +27,13 @@ from recordings.driving_log import DrivingLogWriter
 from server import protocol
 from server import fast_unmask
 from server.controller import PIController
+from server.metrics import Metrics
 from server.session import SAFE, DriveSession
 from server.sim_compat import SimulatorCompatibleServer
 
 log = logging.getLogger("bidil.server")
 fast_unmask.install()
+DASHBOARD = Path(__file__).resolve().parent / "dashboard"
 
 
 @dataclass
@@ -57,6 +59,7 @@ class DriveServer:
         self.config = config
         self.started = time.time()
         self.sessions: dict[str, DriveSession] = {}
+        self.metrics = Metrics()
         self.recorder = DrivingLogWriter(config.record_dir) if config.record_dir else None
         if self.recorder is not None:
             how = (f"adding to the existing recording of {self.recorder.appended_to} rows"
@@ -70,6 +73,11 @@ class DriveServer:
         self.sio.on("telemetry", self._on_telemetry)
         self.flask = Flask("bidil-drive")
         self.flask.add_url_rule("/healthz", "healthz", self._healthz)
+        self.flask.add_url_rule("/metrics", "metrics", self._metrics)
+        self.flask.add_url_rule("/", "dashboard", lambda: send_from_directory(DASHBOARD, "index.html"))
+        self.flask.add_url_rule("/dashboard/<path:name>", "assets", lambda name: send_from_directory(DASHBOARD, name))
+        self.flask.add_url_rule("/api/state", "state", self._state)
+        self.flask.add_url_rule("/api/frame/<sid>.jpg", "frame", self._frame)
         self.wsgi = socketio.WSGIApp(self.sio, self.flask)
 
     # Socket.IO handlers
@@ -77,8 +85,9 @@ class DriveServer:
         session = DriveSession(sid, DrivePolicy(self.net, self.record, self.config.state_mode, self.config.device),
                                PIController(self.config.set_speed_mph, self.config.kp, self.config.ki,
                                             self.config.slowdown),
-                               self.recorder, self.config.report_every_s)
+                               self.recorder, self.config.report_every_s, self.metrics)
         self.sessions[sid] = session
+        self.metrics.connects += 1
         log.info("%s: connected from %s (%d sessions)", sid, environ.get("REMOTE_ADDR", "?"), len(self.sessions))
         self.sio.emit("steer", protocol.steer_payload(*SAFE), to=sid)  # starts the simulator's loop
 
@@ -102,6 +111,21 @@ class DriveServer:
     def _healthz(self):
         return jsonify(status="ok", model=self.model_name, arch=self.net.arch, sessions=len(self.sessions),
                        uptime_s=round(time.time() - self.started, 3))
+
+    def _metrics(self):
+        return Response(self.metrics.render(len(self.sessions)), mimetype="text/plain; version=0.0.4")
+
+    def _state(self):
+        return jsonify(model=self.model_name, arch=self.net.arch, time_unit=self.record["time_unit"],
+                       uptime_s=round(time.time() - self.started, 1), frames=self.metrics.frames,
+                       errors=self.metrics.errors, set_speed_mph=self.config.set_speed_mph,
+                       sessions=[s.status() for s in list(self.sessions.values())])
+
+    def _frame(self, sid):
+        s = self.sessions.get(sid)
+        if s is None or s.last_jpeg is None:
+            abort(404)
+        return Response(s.last_jpeg, mimetype="image/jpeg", headers={"Cache-Control": "no-store"})
 
     def serve(self, host: str = "127.0.0.1", port: int = 4567, listener=None) -> None:
         """Serve until interrupted (eventlet WSGI server)."""

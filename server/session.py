@@ -15,6 +15,7 @@ from models.policy import DrivePolicy
 from models.preprocess import decode_jpeg
 from server import protocol
 from server.controller import PIController
+from server.metrics import Metrics
 
 log = logging.getLogger("bidil.session")
 
@@ -31,8 +32,9 @@ class DriveSession:
     """
 
     def __init__(self, sid: str, policy: DrivePolicy, controller: PIController, recorder=None,
-                 report_every_s: float = 10.0, clock=time.monotonic) -> None:
+                 report_every_s: float = 10.0, metrics: Metrics | None = None, clock=time.monotonic) -> None:
         self.sid = sid
+        self.metrics = metrics or Metrics()
         self.policy = policy
         self.controller = controller
         self.recorder = recorder
@@ -45,6 +47,8 @@ class DriveSession:
         self.decimal_mark = "."
         self.last = {"steering": 0.0, "throttle": 0.0, "speed": 0.0}
         self.latencies_ms: deque[float] = deque(maxlen=2000)
+        self.frame_times: deque[float] = deque(maxlen=100)
+        self.last_jpeg: bytes | None = None  # the latest camera frame, for the dashboard
         self._last_frame_t: float | None = None
         self._report_t = self.connected_at
         self._report_frames = 0
@@ -58,6 +62,7 @@ class DriveSession:
     def safe(self, reason: str) -> tuple[str, dict]:
         """The safe control, counted and logged once."""
         self.errors += 1
+        self.metrics.errors += 1
         log.warning("%s: bad telemetry (%s): sent steering 0, throttle 0", self.sid, reason)
         return "steer", protocol.steer_payload(*SAFE, self.decimal_mark)
 
@@ -69,6 +74,7 @@ class DriveSession:
             return self.safe(str(e))
         if telemetry is None:
             self.manual += 1
+            self.metrics.manual += 1
             return "manual", {}
         self.decimal_mark = telemetry.decimal_mark
         try:
@@ -99,7 +105,11 @@ class DriveSession:
                 log.error("%s: recording failed: %s", self.sid, e)
         self.frames += 1
         self.last = {"steering": steering, "throttle": throttle, "speed": telemetry.speed_mph}
-        self.latencies_ms.append((time.perf_counter() - start) * 1e3)
+        self.last_jpeg = jpeg
+        latency_s = time.perf_counter() - start
+        self.latencies_ms.append(latency_s * 1e3)
+        self.frame_times.append(now)
+        self.metrics.observe_frame(latency_s)
         self._maybe_report(now)
         return "steer", protocol.steer_payload(steering, throttle, self.decimal_mark)
 
@@ -109,6 +119,22 @@ class DriveSession:
             return float("nan"), float("nan")
         p50, p99 = np.percentile(np.fromiter(self.latencies_ms, float), [50, 99])
         return float(p50), float(p99)
+
+    def frames_per_s(self) -> float:
+        """Recent frame rate (the last 100 frames)."""
+        if len(self.frame_times) < 2 or self.frame_times[-1] == self.frame_times[0]:
+            return 0.0
+        return (len(self.frame_times) - 1) / (self.frame_times[-1] - self.frame_times[0])
+
+    def status(self, recent: int = 120) -> dict:
+        """What the dashboard shows of this session."""
+        p50, p99 = self.latency_percentiles()
+        return {"sid": self.sid, "frames": self.frames, "errors": self.errors, "manual": self.manual,
+                "frames_per_s": round(self.frames_per_s(), 2), **{k: round(v, 4) for k, v in self.last.items()},
+                "latency_ms_p50": None if math.isnan(p50) else round(p50, 3),
+                "latency_ms_p99": None if math.isnan(p99) else round(p99, 3),
+                "recent_latency_ms": [round(x, 3) for x in list(self.latencies_ms)[-recent:]],
+                "connected_s": round(self.clock() - self.connected_at, 1), "state_mode": self.policy.state_mode}
 
     def _maybe_report(self, now: float) -> None:
         if now - self._report_t < self.report_every_s:
