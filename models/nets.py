@@ -106,10 +106,14 @@ class DriveNet(nn.Module):
         """Frames (B, T, H, W, 3) -> steering (B, T) and the state after the last frame."""
         batch, steps = frames.shape[:2]
         f = self.encode(frames.reshape(batch * steps, *frames.shape[2:])).reshape(batch, steps, -1)
-        if self.head is not None:
-            return self.head(f)[..., 0], ()
-        ys, new_state = run_cells(list(self.ncps), f, list(state) if state else [None] * len(self.ncps), dt)
-        return torch.stack([y[..., 0] for y in ys]).mean(0), tuple(new_state)
+        # under autocast (bidil-train --precision bf16) only the CNN trunk runs in low precision:
+        # the head and the LTC ODE stay in float32
+        with torch.autocast(device_type=f.device.type, enabled=False):
+            f = f.float()
+            if self.head is not None:
+                return self.head(f)[..., 0], ()
+            ys, new_state = run_cells(list(self.ncps), f, list(state) if state else [None] * len(self.ncps), dt)
+            return torch.stack([y[..., 0] for y in ys]).mean(0), tuple(new_state)
 
     def step(self, frame: torch.Tensor, state: State | None = None, dt=1.0):
         """One frame (B, H, W, 3) -> steering (B,) and the new state."""

@@ -5,7 +5,8 @@
 cnn_dncp_v2 in sequence mode, batch 40 windows x 16 frames, forward + backward + Adam step on
 the same preprocessed inputs: bidil's DriveNet against the same network whose two NCPs are
 ncps.torch.LTCCell stepped frame by frame (the usual ncps loop), with identical weights and
-outputs. Both use all the machine's threads, as bidil-train does.
+outputs. Both use all the machine's threads, as bidil-train does. A third row runs bidil with
+`--precision bf16` (the CNN trunk under bfloat16 autocast; the LTC stays float32).
 """
 
 from __future__ import annotations
@@ -50,12 +51,14 @@ class NcpsDriveNet(torch.nn.Module):
         return torch.stack(outs).mean(0)
 
 
-def time_steps(model, forward, x, y, dt, steps: int) -> float:
+def time_steps(model, forward, x, y, dt, steps: int, bf16: bool = False) -> float:
     opt = torch.optim.Adam(model.parameters(), lr=1e-4)
     times = []
     for i in range(steps + 2):
         t = time.perf_counter()
-        loss = torch.nn.functional.mse_loss(forward(x, dt), y)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            out = forward(x, dt)
+        loss = torch.nn.functional.mse_loss(out.float(), y)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -85,14 +88,17 @@ def main() -> None:
     ours.train(), ref.train()
     t_ref = time_steps(ref, ref, x, y, dt, a.steps)
     t_ours = time_steps(ours, lambda x_, dt_: ours(x_, None, dt_)[0], x, y, dt, a.steps)
+    t_bf16 = time_steps(ours, lambda x_, dt_: ours(x_, None, dt_)[0], x, y, dt, a.steps, bf16=True)
     frames = x.shape[0] * x.shape[1]
     print(f"machine: {platform.machine()}, {torch.get_num_threads()} threads, torch {torch.__version__}\n")
     print("cnn_dncp_v2 sequence-mode training step, batch 40 x 16 frames (forward + backward + Adam)")
     print("| loop | s/step | frames/s |")
     print("|---|---|---|")
     print(f"| ncps LTCCell per frame | {t_ref:.3f} | {frames / t_ref:.0f} |")
-    print(f"| bidil DriveNet | {t_ours:.3f} | {frames / t_ours:.0f} |")
-    print(f"\nspeed-up {t_ref / t_ours:.2f}x; max |output difference| {diff:.1e}")
+    print(f"| bidil DriveNet, float32 | {t_ours:.3f} | {frames / t_ours:.0f} |")
+    print(f"| bidil DriveNet, --precision bf16 (CNN trunk in bfloat16) | {t_bf16:.3f} | {frames / t_bf16:.0f} |")
+    print(f"\nspeed-up over the ncps loop: {t_ref / t_ours:.2f}x at float32, {t_ref / t_bf16:.2f}x with bf16; "
+          f"max |output difference| at float32 {diff:.1e}")
 
 
 if __name__ == "__main__":
