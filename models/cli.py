@@ -36,8 +36,9 @@ def predict_main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="bidil-predict", description="Print '<file>,<steering>' per image, in order.")
     p.add_argument("model", type=Path)
     p.add_argument("images", type=Path, nargs="+")
-    p.add_argument("--state", choices=STATE_MODES, default="reset",
-                   help="keep: carry the hidden state through the images as a drive does (default: reset)")
+    p.add_argument("--state", choices=STATE_MODES, default="auto",
+                   help="keep: carry the hidden state through the images as a drive does; reset: every image "
+                        "from a zero state; auto (default): keep for models trained with state, else reset")
     p.add_argument("--dt", type=float, default=None,
                    help="seconds between consecutive images (models trained in seconds; default: their nominal)")
     a = p.parse_args(argv)

@@ -53,7 +53,7 @@ def predict_segments(policy: DrivePolicy, segs: list[Segment], desc: str) -> np.
     return np.array(out, dtype=np.float64)
 
 
-def evaluate(models: list[Path], logs: list[Path], state: str = "keep", part: str = "all",
+def evaluate(models: list[Path], logs: list[Path], state: str = "auto", part: str = "all",
              val_frac: float = 0.2, comma_scale_deg: float = DEFAULT_COMMA_SCALE_DEG,
              names: list[str] | None = None) -> list[Result]:
     """Every model on every log; the first rows per log are the always-zero predictor."""
@@ -134,7 +134,8 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="bidil-eval", fromfile_prefix_chars="@", description=__doc__.splitlines()[0])
     p.add_argument("models", nargs="+", type=Path)
     p.add_argument("--log", nargs="+", type=Path, required=True, help="recordings or comma.ai files")
-    p.add_argument("--state", choices=STATE_MODES, default="keep")
+    p.add_argument("--state", choices=STATE_MODES, default="auto",
+                   help="auto (default): keep for models trained with state, reset for per-frame models")
     p.add_argument("--part", choices=("all", "val"), default="all",
                    help="val: only the held-out last --val-frac of each log, as bidil-train splits it")
     p.add_argument("--val-frac", type=float, default=0.2)

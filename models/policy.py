@@ -10,20 +10,28 @@ import torch
 from models.nets import DriveNet, State
 from models.preprocess import preprocess
 
-STATE_MODES = ("keep", "reset")
+STATE_MODES = ("auto", "keep", "reset")
 # Real elapsed time fed to a model trained in seconds is clamped to this range (seconds):
 # a stall of the simulator must not throw the LTC's state far ahead in time.
 DT_RANGE_S = (0.01, 0.5)
+
+
+def default_state_mode(record: dict) -> str:
+    """keep for models trained with a carried state (time unit "second"), reset otherwise."""
+    return "keep" if record["time_unit"] == "second" else "reset"
 
 
 class DrivePolicy:
     """Stateful steering for one drive.
 
     ``state_mode="keep"`` carries the LTC state from frame to frame (reset only by ``reset()``);
-    ``"reset"`` starts every frame from the zero state, as the paper's code did.
+    ``"reset"`` starts every frame from the zero state, as the paper's code did; ``"auto"``
+    (the default) keeps the state for models trained with it (sequence mode, time unit
+    "second") and resets it for models trained one frame at a time from a zero state (the
+    authors' and frame-mode models), whose LTCs never saw a carried state.
     """
 
-    def __init__(self, net: DriveNet, record: dict, state_mode: str = "keep",
+    def __init__(self, net: DriveNet, record: dict, state_mode: str = "auto",
                  device: str | torch.device = "cpu") -> None:
         if state_mode not in STATE_MODES:
             raise ValueError(f"state mode must be one of {STATE_MODES}, got {state_mode!r}")
@@ -32,7 +40,7 @@ class DrivePolicy:
         self.spec = record["preprocess"]
         self.time_unit = record["time_unit"]
         self.nominal_dt_s = float(record["nominal_dt_s"])
-        self.state_mode = state_mode
+        self.state_mode = default_state_mode(record) if state_mode == "auto" else state_mode
         self.device = torch.device(device)
         self.state: State = ()
         self.reset()

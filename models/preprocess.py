@@ -36,6 +36,31 @@ def preprocess(frame_rgb: np.ndarray, spec: dict = UDACITY_YUV) -> np.ndarray:
     return a.astype(np.float32)
 
 
+def jpeg_size(data: bytes) -> tuple[int, int]:
+    """(width, height) declared by a JPEG's frame header, read without decoding anything.
+
+    Raises ValueError for data that is not a whole JPEG: no SOI marker, no frame header, or no
+    EOI marker at the end (truncated). A tiny file may declare a huge size: check it first.
+    """
+    if data[:3] != b"\xff\xd8\xff":
+        raise ValueError("not a JPEG (no start-of-image marker)")
+    if not data.rstrip(b"\x00").endswith(b"\xff\xd9"):
+        raise ValueError("truncated JPEG (no end-of-image marker)")
+    i = 2
+    while i + 9 < len(data):
+        if data[i] != 0xFF:
+            raise ValueError("corrupt JPEG (bad marker)")
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte
+            i += 1
+            continue
+        length = int.from_bytes(data[i + 2:i + 4], "big")
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):  # a start-of-frame
+            return int.from_bytes(data[i + 7:i + 9], "big"), int.from_bytes(data[i + 5:i + 7], "big")
+        i += 2 + length
+    raise ValueError("corrupt JPEG (no frame header)")
+
+
 def decode_jpeg(data: bytes) -> np.ndarray:
     """JPEG (or PNG) bytes -> RGB uint8 (H, W, 3). Raises ValueError on undecodable data."""
     buf = np.frombuffer(data, dtype=np.uint8)

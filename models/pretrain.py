@@ -3,8 +3,10 @@
     python -m models.pretrain ../shared/data/udacity/lake_curves ../shared/data/udacity/lake_recover
 
 Each architecture is trained in frame mode and in sequence mode with bidil-train's defaults
-(10 epochs, batch 40, Adam 1e-4, last 20% of each log held out); the mode with the lower
-validation MSE is copied to models/pretrained/<arch>.pt, with its metrics and loss curve, and
+(10 epochs, batch 40, Adam 1e-4, last 20% of each log held out). Both are then replayed
+through the held-out part of every log the way the server drives them (bidil-eval, state mode
+auto: frame models reset per frame, sequence models keep their state), and the mode with the
+lower mean MSE is copied to models/pretrained/<arch>.pt with its metrics and loss curve;
 models/pretrained/metrics.json records both modes' figures.
 """
 
@@ -18,6 +20,7 @@ import time
 from pathlib import Path
 
 from models.checkpoint import read_record
+from models.evaluate import evaluate
 from models.nets import ARCHITECTURES
 from models.train import MODES, TrainConfig, paths_for, train
 
@@ -41,10 +44,14 @@ def main(argv=None) -> None:
             if not out.exists():
                 train(TrainConfig(logs=a.logs, arch=arch, out=str(out), mode=mode, epochs=a.epochs, progress=False))
             rec = read_record(out)
-            runs[mode] = {"val_mse": rec["metrics"]["val_mse"], "best_epoch": rec["metrics"]["epoch"],
+            replayed = evaluate([out], a.logs, state="auto", part="val")
+            runs[mode] = {"window_val_mse": rec["metrics"]["val_mse"], "best_epoch": rec["metrics"]["epoch"],
+                          "replay_val_mse": {r.log: r.mse for r in replayed if r.model == out.stem},
                           "seconds": round(time.perf_counter() - t0, 1), "file": out}
-            print(f"{arch} {mode}: val MSE {runs[mode]['val_mse']:.5f}", file=sys.stderr, flush=True)
-        best = min(MODES, key=lambda m: runs[m]["val_mse"])
+            runs[mode]["replay_val_mse_mean"] = sum(runs[mode]["replay_val_mse"].values()) / len(a.logs)
+            print(f"{arch} {mode}: replayed val MSE {runs[mode]['replay_val_mse_mean']:.5f}", file=sys.stderr,
+                  flush=True)
+        best = min(MODES, key=lambda m: runs[m]["replay_val_mse_mean"])
         src = runs[best]["file"]
         dst = PRETRAINED / f"{arch}.pt"
         shutil.copyfile(src, dst)

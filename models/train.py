@@ -38,6 +38,7 @@ class TrainConfig:
     out: str
     mode: str = "frame"
     seq_len: int = 16
+    stride: int = 1
     epochs: int = 10
     batch: int = 40
     lr: float = 1e-4
@@ -136,7 +137,7 @@ def train(cfg: TrainConfig) -> Path:
     seq_len = cfg.seq_len if cfg.mode == "sequence" else 1
     time_unit = "second" if cfg.mode == "sequence" else "frame"
     dt0 = nominal_dt_s(recordings)
-    ds_train = WindowDataset(train_segs, seq_len, max(1, seq_len // 4), time_unit, dt0, cfg.augment_p, cfg.seed)
+    ds_train = WindowDataset(train_segs, seq_len, cfg.stride, time_unit, dt0, cfg.augment_p, cfg.seed)
     ds_val = WindowDataset(val_segs, seq_len, seq_len, time_unit, dt0)
     if len(ds_train) == 0 or len(ds_val) == 0:
         raise ValueError(f"not enough frames for {seq_len}-frame windows: {len(ds_train)} train, {len(ds_val)} val")
@@ -152,7 +153,7 @@ def train(cfg: TrainConfig) -> Path:
     model = torch.nn.parallel.DistributedDataParallel(net) if ddp.world > 1 else net
     meta = dict(preprocess=spec, time_unit=time_unit, steering=recordings[0].steering_note, nominal_dt_s=dt0,
                 provenance={"source": "bidil-train", "logs": [str(p) for p in cfg.logs], "mode": cfg.mode,
-                            "seq_len": seq_len, "epochs": cfg.epochs, "batch": cfg.batch, "lr": cfg.lr,
+                            "seq_len": seq_len, "stride": cfg.stride, "epochs": cfg.epochs, "batch": cfg.batch, "lr": cfg.lr,
                             "seed": cfg.seed, "augment_p": cfg.augment_p, "val_frac": cfg.val_frac,
                             "precision": cfg.precision,
                             "torch": str(torch.__version__), "world_size": ddp.world})
@@ -255,6 +256,8 @@ def main(argv=None) -> None:
     p.add_argument("--mode", choices=MODES, default="frame",
                    help="frame: every frame from a zero state (the paper); sequence: stateful windows")
     p.add_argument("--seq-len", type=int, default=16)
+    p.add_argument("--stride", type=int, default=1,
+                   help="frames between the starts of consecutive training windows (default 1: every start)")
     p.add_argument("--epochs", type=int, default=10)
     p.add_argument("--batch", type=int, default=40, help="windows per batch")
     p.add_argument("--lr", type=float, default=1e-4)
@@ -274,8 +277,8 @@ def main(argv=None) -> None:
     try:
         if not 0 < a["val_frac"] < 1:
             raise ValueError("--val-frac must be in (0, 1)")
-        if a["seq_len"] < 1 or a["epochs"] < 1 or a["batch"] < 1:
-            raise ValueError("--seq-len, --epochs and --batch must be >= 1")
+        if min(a["seq_len"], a["stride"], a["epochs"], a["batch"]) < 1:
+            raise ValueError("--seq-len, --stride, --epochs and --batch must be >= 1")
         out = train(TrainConfig(**a))
     except (ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)

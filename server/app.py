@@ -25,14 +25,14 @@ from models.nets import DriveNet
 from models.policy import DrivePolicy
 from recordings.driving_log import DrivingLogWriter
 from server import protocol
-from server import fast_unmask
+from server import eventlet_ws
 from server.controller import PIController
 from server.metrics import Metrics
 from server.session import SAFE, DriveSession
 from server.sim_compat import SimulatorCompatibleServer
 
 log = logging.getLogger("bidil.server")
-fast_unmask.install()
+eventlet_ws.install()
 DASHBOARD = Path(__file__).resolve().parent / "dashboard"
 
 

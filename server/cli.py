@@ -9,7 +9,7 @@ from pathlib import Path
 
 from models.checkpoint import ModelFileError, load_model
 from models.cli import fail
-from models.policy import STATE_MODES
+from models.policy import STATE_MODES, default_state_mode
 from recordings.driving_log import DrivingLogError
 
 
@@ -21,8 +21,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--speed", type=float, default=9.0, help="set speed, mph (default 9)")
     p.add_argument("--slowdown", type=float, default=0.0,
                    help="fraction of the set speed shed at full steering, 0..1 (default 0)")
-    p.add_argument("--state", choices=STATE_MODES, default="keep",
-                   help="keep the LTC state across frames (default) or reset it every frame (the paper)")
+    p.add_argument("--state", choices=STATE_MODES, default="auto",
+                   help="keep the LTC state across frames, or reset it every frame (the paper); auto (default): "
+                        "keep for models trained with state (sequence mode), reset for per-frame models")
     p.add_argument("--record", type=Path, metavar="DIR", help="write a Udacity-format recording of the drive")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
     p.add_argument("--stats-every", type=float, default=10.0, metavar="SECONDS",
@@ -66,7 +67,8 @@ def main(argv=None) -> None:
     except OSError as e:
         fail(f"cannot listen on {a.host}:{a.port}: {e.strerror or e}")
     log.info("serving %s (%s, time unit %s) on http://%s:%d, device %s, state %s, set speed %.1f mph",
-             model, net.arch, record["time_unit"], a.host, listener.getsockname()[1], device, a.state, a.speed)
+             model, net.arch, record["time_unit"], a.host, listener.getsockname()[1], device,
+             default_state_mode(record) if a.state == "auto" else a.state, a.speed)
     try:
         server.serve(listener=listener)
     except KeyboardInterrupt:

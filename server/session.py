@@ -12,7 +12,7 @@ from collections import deque
 import numpy as np
 
 from models.policy import DrivePolicy
-from models.preprocess import decode_jpeg
+from models.preprocess import decode_jpeg, jpeg_size
 from server import protocol
 from server.controller import PIController
 from server.metrics import Metrics
@@ -82,11 +82,17 @@ class DriveSession:
         except (binascii.Error, ValueError):
             return self.safe("field 'image' is not valid base64")
         try:
+            width, height = jpeg_size(jpeg)  # before decoding: a tiny file may declare a huge image
+        except ValueError as e:
+            return self.safe(f"field 'image': {e}")
+        if (height, width) != FRAME_HW:
+            return self.safe(f"image is {width}x{height}, expected 320x160")
+        try:
             frame = decode_jpeg(jpeg)
         except ValueError:
-            return self.safe("field 'image' is not a JPEG")
+            return self.safe("field 'image' is not a decodable JPEG")
         if frame.shape[:2] != FRAME_HW:
-            return self.safe(f"image is {frame.shape[1]}x{frame.shape[0]}, expected 320x160")
+            return self.safe(f"image decodes to {frame.shape[1]}x{frame.shape[0]}, expected 320x160")
         now = self.clock()
         elapsed = None if self._last_frame_t is None else now - self._last_frame_t
         self._last_frame_t = now

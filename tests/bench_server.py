@@ -34,10 +34,10 @@ def null_server(port: int) -> None:
     import eventlet.wsgi
     import socketio
 
-    from server import fast_unmask, protocol
+    from server import eventlet_ws, protocol
     from server.sim_compat import SimulatorCompatibleServer
 
-    fast_unmask.install()  # the same stack as bidil-drive
+    eventlet_ws.install()  # the same stack as bidil-drive
 
     sio = SimulatorCompatibleServer(async_mode="eventlet", async_handlers=False, always_connect=True)
     reply = protocol.steer_payload(0.0, 0.0)

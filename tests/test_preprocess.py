@@ -47,3 +47,20 @@ def test_matches_the_keras_reference_inputs():
         # the same libjpeg decodes the same bytes; allow a little for a different decoder build
         assert np.abs(x - expected).max() <= 2.0
         assert np.abs(x - expected).mean() <= 0.05
+
+
+def test_jpeg_size_reads_the_header_only():
+    from models.preprocess import jpeg_size
+
+    ok, buf = cv2.imencode(".jpg", np.zeros((160, 320, 3), dtype=np.uint8))
+    data = buf.tobytes()
+    assert jpeg_size(data) == (320, 160)
+    with pytest.raises(ValueError, match="truncated"):
+        jpeg_size(data[: len(data) // 2])
+    with pytest.raises(ValueError, match="not a JPEG"):
+        jpeg_size(b"\x89PNG\r\n")
+    # a 200-byte file that declares 65000 x 65000: known huge without decoding a pixel
+    huge = bytearray(data)
+    i = huge.index(b"\xff\xc0")
+    huge[i + 5:i + 9] = (65000).to_bytes(2, "big") * 2
+    assert jpeg_size(bytes(huge[:200]) + b"\xff\xd9") == (65000, 65000)

@@ -42,7 +42,7 @@ def model_file(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def server(model_file):
-    with start_server(str(model_file), "--stats-every", "0.5") as s:
+    with start_server(str(model_file), "--stats-every", "0.5", "--state", "keep") as s:
         yield s
 
 
@@ -291,3 +291,15 @@ def test_start_up_errors(tmp_path):
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
     r = run_cli("bidil-drive", str(tmp_path / "none.pt"), "--port", "0")
     assert r.returncode == 2 and "no such model file" in r.stderr
+
+
+def test_auto_state_mode_follows_how_the_model_was_trained(tmp_path, model_file):
+    from models.policy import default_state_mode
+
+    net, rec = load_model(model_file)
+    assert rec["time_unit"] == "frame" and default_state_mode(rec) == "reset"
+    seq = save_model(tmp_path / "seq.pt", net, time_unit="second", nominal_dt_s=0.07)
+    assert default_state_mode(load_model(seq)[1]) == "keep"
+    for path, mode in ((model_file, "reset"), (seq, "keep")):
+        with start_server(str(path)) as s:
+            assert f"state {mode}" in s.lines[-1]

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from server.fast_unmask import apply_mask, eventlet_apply_mask
+from server.eventlet_ws import apply_mask, eventlet_apply_mask
 
 
 @pytest.mark.parametrize("length", [0, 1, 3, 4, 5, 1016, 20001])
