@@ -42,7 +42,10 @@ def main(argv=None) -> None:
             out = a.work / f"{arch}_{mode}.pt"
             t0 = time.perf_counter()
             if not out.exists():
-                train(TrainConfig(logs=a.logs, arch=arch, out=str(out), mode=mode, epochs=a.epochs, progress=False))
+                # sequence windows are 16x the frames of a frame-mode epoch: bf16 autocast for the CNN
+                # trunk halves that on CPUs with AMX (the LTC stays float32; provenance records it)
+                train(TrainConfig(logs=a.logs, arch=arch, out=str(out), mode=mode, epochs=a.epochs, progress=False,
+                                  precision="bf16" if mode == "sequence" else "fp32"))
             rec = read_record(out)
             replayed = evaluate([out], a.logs, state="auto", part="val")
             runs[mode] = {"window_val_mse": rec["metrics"]["val_mse"], "best_epoch": rec["metrics"]["epoch"],

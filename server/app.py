@@ -49,6 +49,7 @@ class DriveConfig:
     device: str = "cpu"
     report_every_s: float = 10.0
     max_image_chars: int = protocol.MAX_IMAGE_CHARS
+    allowed_origins: tuple[str, ...] = ()  # browser origins admitted besides the server's own
 
 
 class DriveServer:
@@ -67,6 +68,7 @@ class DriveServer:
             log.info("recording to %s (%s)", config.record_dir, how)
         self.sio = SimulatorCompatibleServer(
             async_mode="eventlet", async_handlers=False, always_connect=True,
+            cors_allowed_origins=self._origin_allowed if config.allowed_origins else None,
             max_event_chars=config.max_image_chars + 4096, on_bad_event=self._on_bad_event)
         self.sio.on("connect", self._on_connect)
         self.sio.on("disconnect", self._on_disconnect)
@@ -79,6 +81,12 @@ class DriveServer:
         self.flask.add_url_rule("/api/state", "state", self._state)
         self.flask.add_url_rule("/api/frame/<sid>.jpg", "frame", self._frame)
         self.wsgi = socketio.WSGIApp(self.sio, self.flask)
+
+    def _origin_allowed(self, origin, environ) -> bool:
+        """Browser origin policy: the server's own origin and --allow-origin ones. Clients that
+        send no Origin header (the simulator, python clients) are not browsers and always pass."""
+        own = f"{environ.get('wsgi.url_scheme', 'http')}://{environ.get('HTTP_HOST', '')}"
+        return origin is None or origin == own or origin in self.config.allowed_origins
 
     # Socket.IO handlers
     def _on_connect(self, sid, environ, auth=None):

@@ -26,6 +26,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                         "keep for models trained with state (sequence mode), reset for per-frame models")
     p.add_argument("--record", type=Path, metavar="DIR", help="write a Udacity-format recording of the drive")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
+    p.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
+                   help="a browser origin (scheme://host:port) allowed to open Socket.IO connections besides "
+                        "this server's own; repeatable (default: same origin only)")
     p.add_argument("--stats-every", type=float, default=10.0, metavar="SECONDS",
                    help="period of the per-session frames/s and latency log line (default 10)")
     p.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
@@ -53,7 +56,8 @@ def main(argv=None) -> None:
         device = resolve_device(a.device)
         net, record = load_model(model, device)
         config = DriveConfig(set_speed_mph=a.speed, slowdown=a.slowdown, state_mode=a.state,
-                             record_dir=a.record, device=device, report_every_s=a.stats_every)
+                             record_dir=a.record, device=device, report_every_s=a.stats_every,
+                             allowed_origins=tuple(a.allow_origin))
         server = DriveServer(net, record, model.name, config)
     except (ModelFileError, DrivingLogError, ValueError) as e:
         fail(str(e))

@@ -85,14 +85,15 @@ def start_server(*args: str, timeout: float = 60.0):
     @contextlib.contextmanager
     def run():
         exe = Path(sys.executable).parent / "bidil-drive"
-        proc = subprocess.Popen([str(exe), *args, "--port", "0", "--host", "127.0.0.1"], stderr=subprocess.PIPE,
+        host = [] if "--host" in args else ["--host", "127.0.0.1"]
+        proc = subprocess.Popen([str(exe), *args, "--port", "0", *host], stderr=subprocess.PIPE,
                                 stdout=subprocess.DEVNULL, text=True, cwd=ROOT)
         lines: list[str] = []
         port = None
         try:
             for line in proc.stderr:
                 lines.append(line.rstrip("\n"))
-                m = re.search(r"serving .* on http://127\.0\.0\.1:(\d+)", line)
+                m = re.search(r"serving .* on http://[^ ]+:(\d+),", line)
                 if m:
                     port = int(m.group(1))
                     break
