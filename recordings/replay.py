@@ -10,13 +10,13 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import math
 import re
 import subprocess
 import sys
 import threading
 import time
 from contextlib import contextmanager
+from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
@@ -33,40 +33,56 @@ class ReplayInputError(ValueError):
     """The log, model or report folder cannot be used (exit code 2)."""
 
 
+@dataclass
+class ServerProcess:
+    """A running `bidil-drive` child process: its ws:// URL, port, and the log lines so far."""
+
+    proc: subprocess.Popen
+    port: int
+    lines: list[str]
+
+    @property
+    def url(self) -> str:
+        return f"ws://127.0.0.1:{self.port}"
+
+
 @contextmanager
-def drive_server(model: Path, extra_args: tuple[str, ...] = (), timeout_s: float = 60.0):
-    """Start `bidil-drive MODEL` as a child process on a free loopback port; yields its ws:// URL.
+def drive_server(args: list[str], timeout_s: float = 60.0):
+    """Start `bidil-drive ARGS` on a free port (loopback unless ARGS name --host) and wait for
+    its start line; yields a ServerProcess whose `lines` keep collecting its log.
 
     A child process, not a thread: a server sharing the client's interpreter (and GIL) doubles the
     round trip, and this way the figures are those a user sees against the real simulator.
     """
     exe = Path(sys.executable).parent / "bidil-drive"
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "server"]
-    proc = subprocess.Popen([*cmd, str(model), "--host", "127.0.0.1", "--port", "0", *extra_args],
-                            stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    host = [] if "--host" in args else ["--host", "127.0.0.1"]
+    proc = subprocess.Popen([*cmd, *args, "--port", "0", *host], stderr=subprocess.PIPE,
+                            stdout=subprocess.DEVNULL, text=True)
     lines: list[str] = []
     try:
         deadline = time.monotonic() + timeout_s
-        url = None
+        port = None
         for line in proc.stderr:
-            lines.append(line.rstrip())
-            m = re.search(r"serving .* on http://127\.0\.0\.1:(\d+)", line)
+            lines.append(line.rstrip("\n"))
+            m = re.search(r"serving .* on http://[^ ]+:(\d+),", line)
             if m:
-                url = f"ws://127.0.0.1:{m.group(1)}"
+                port = int(m.group(1))
                 break
             if time.monotonic() > deadline:
                 break
-        if url is None:
+        if port is None:
             last = next((l for l in reversed(lines) if l.strip()), "no output")
             raise ReplayInputError(f"bidil-drive did not start: {last}")
-        threading.Thread(target=lambda: [None for _ in proc.stderr], daemon=True).start()
-        yield url
+        threading.Thread(target=lambda: [lines.append(x.rstrip("\n")) for x in proc.stderr], daemon=True).start()
+        yield ServerProcess(proc, port, lines)
     finally:
         proc.terminate()
         try:
             proc.wait(10)
         except subprocess.TimeoutExpired:
             proc.kill()
+            proc.wait(10)
 
 
 def replay(log_dir: Path, url: str, frames: int | None = None, timeout_s: float = 10.0,
@@ -190,8 +206,8 @@ def main(argv=None) -> None:
         if a.model is not None:
             if not a.model.exists():
                 raise ReplayInputError(f"{a.model}: no such model file")
-            with drive_server(a.model) as url:
-                rows, summary = replay(a.log_dir, url, a.frames, a.timeout, realtime=a.realtime)
+            with drive_server([str(a.model)]) as server:
+                rows, summary = replay(a.log_dir, server.url, a.frames, a.timeout, realtime=a.realtime)
         else:
             rows, summary = replay(a.log_dir, a.url, a.frames, a.timeout, realtime=a.realtime)
     except (ReplayInputError, DrivingLogError) as e:

@@ -53,7 +53,8 @@ class DriveConfig:
 
 
 class DriveServer:
-    def __init__(self, net: DriveNet, record: dict, model_name: str, config: DriveConfig = DriveConfig()) -> None:
+    def __init__(self, net: DriveNet, record: dict, model_name: str, config: DriveConfig | None = None) -> None:
+        config = config or DriveConfig()
         self.net = net.to(config.device).eval()
         self.record = record
         self.model_name = model_name

@@ -55,10 +55,10 @@ def run_cli(*args: str, timeout: float = 120):
 class RunningServer:
     """A `bidil-drive` subprocess on a free loopback port; its log lines collect in `lines`."""
 
-    def __init__(self, proc, port: int, lines: list[str]) -> None:
-        self.proc, self.port, self.lines = proc, port, lines
-        self.url = f"ws://127.0.0.1:{port}"
-        self.http = f"http://127.0.0.1:{port}"
+    def __init__(self, server) -> None:
+        self.proc, self.port, self.lines = server.proc, server.port, server.lines
+        self.url = server.url
+        self.http = f"http://127.0.0.1:{self.port}"
 
     def log_since(self, mark: int) -> list[str]:
         return self.lines[mark:]
@@ -75,42 +75,30 @@ class RunningServer:
         raise AssertionError(f"no log line with {text!r}; got:\n" + "\n".join(self.lines[-20:]))
 
 
-def start_server(*args: str, timeout: float = 60.0):
-    """Start bidil-drive with `args` on port 0 and wait for its start line. Use as a context."""
+def start_server(*args: str):
+    """Start `bidil-drive ARGS` on a free port and wait for its start line. Use as a context."""
     import contextlib
-    import re
-    import subprocess
-    import threading
+
+    from recordings.replay import drive_server
 
     @contextlib.contextmanager
     def run():
-        exe = Path(sys.executable).parent / "bidil-drive"
-        host = [] if "--host" in args else ["--host", "127.0.0.1"]
-        proc = subprocess.Popen([str(exe), *args, "--port", "0", *host], stderr=subprocess.PIPE,
-                                stdout=subprocess.DEVNULL, text=True, cwd=ROOT)
-        lines: list[str] = []
-        port = None
-        try:
-            for line in proc.stderr:
-                lines.append(line.rstrip("\n"))
-                m = re.search(r"serving .* on http://[^ ]+:(\d+),", line)
-                if m:
-                    port = int(m.group(1))
-                    break
-            if port is None:
-                raise AssertionError("bidil-drive did not start:\n" + "\n".join(lines))
-            t = threading.Thread(target=lambda: [lines.append(x.rstrip("\n")) for x in proc.stderr], daemon=True)
-            t.start()
-            yield RunningServer(proc, port, lines)
-        finally:
-            proc.terminate()
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(10)
+        with drive_server(list(args)) as server:
+            yield RunningServer(server)
 
     return run()
+
+
+@pytest.fixture(scope="session")
+def model_file(tmp_path_factory):
+    """A seeded, untrained cnn_dncp_v2 model file (time unit "frame"), shared by a session."""
+    import torch
+
+    from models.checkpoint import save_model
+    from models.nets import DriveNet
+
+    torch.manual_seed(0)
+    return save_model(tmp_path_factory.mktemp("model") / "v2.pt", DriveNet("cnn_dncp_v2").eval())
 
 
 def synthetic_jpeg(seed: int, size=(320, 160), quality: int = 90) -> bytes:

@@ -1,7 +1,6 @@
 """What people run next to the simulator: /healthz, /metrics, the live dashboard in a real
 headless Chromium, and bidil-video."""
 
-import json
 import os
 import shutil
 import subprocess
@@ -17,17 +16,6 @@ from tests.test_server import FRAMES, drive
 
 SAMPLE = ROOT / "recordings" / "sample"
 ARTIFACTS = ROOT / "test-artifacts"
-
-
-@pytest.fixture(scope="module")
-def model_file(tmp_path_factory):
-    import torch
-
-    from models.checkpoint import save_model
-    from models.nets import DriveNet
-
-    torch.manual_seed(0)
-    return save_model(tmp_path_factory.mktemp("m") / "v2.pt", DriveNet("cnn_dncp_v2").eval())
 
 
 @pytest.fixture(scope="module")

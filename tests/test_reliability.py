@@ -27,17 +27,6 @@ RSS_BOUND_MB = 30  # growth allowed over 200 connect/disconnect cycles
 
 
 @pytest.fixture(scope="module")
-def model_file(tmp_path_factory):
-    import torch
-
-    from models.checkpoint import save_model
-    from models.nets import DriveNet
-
-    torch.manual_seed(0)
-    return save_model(tmp_path_factory.mktemp("m") / "v2.pt", DriveNet("cnn_dncp_v2").eval())
-
-
-@pytest.fixture(scope="module")
 def server(model_file):
     with start_server(str(model_file), "--state", "keep") as s:
         yield s

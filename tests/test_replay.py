@@ -13,17 +13,6 @@ from tests.conftest import ROOT, UDACITY, need, run_cli, start_server
 SAMPLE = ROOT / "recordings" / "sample"
 
 
-@pytest.fixture(scope="module")
-def model_file(tmp_path_factory):
-    import torch
-
-    from models.checkpoint import save_model
-    from models.nets import DriveNet
-
-    torch.manual_seed(0)
-    return save_model(tmp_path_factory.mktemp("m") / "v2.pt", DriveNet("cnn_dncp_v2").eval())
-
-
 def summary_of(r):
     assert r.stdout.strip(), r.stderr
     return json.loads(r.stdout.strip().splitlines()[-1])  # the last line is the summary

@@ -2,11 +2,9 @@
 python-socketio client, bad input, concurrent sessions, recording, logging and start-up errors."""
 
 import base64
-import json
 import threading
 import time
 
-import numpy as np
 import pytest
 import requests
 import socketio
@@ -14,7 +12,7 @@ import torch
 
 from models.checkpoint import load_model, save_model
 from recordings.driving_log import read_driving_log
-from recordings.sim_client import ProtocolError, SimulatorClient
+from recordings.sim_client import SimulatorClient
 from server import protocol
 from tests.conftest import UDACITY, need, run_cli, start_server, synthetic_jpeg
 
@@ -30,14 +28,6 @@ def check_steer(kind, payload, mark="."):
     if "," in payload["steering_angle"] or "." in payload["steering_angle"]:
         assert m1 == mark
     return steering, throttle
-
-
-@pytest.fixture(scope="module")
-def model_file(tmp_path_factory):
-    torch.manual_seed(0)
-    from models.nets import DriveNet
-
-    return save_model(tmp_path_factory.mktemp("model") / "v2.pt", DriveNet("cnn_dncp_v2").eval())
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +54,6 @@ def test_simulator_bytes_drive_300_real_frames(server):
     with SimulatorClient(server.url) as c:
         assert c.open_packet.startswith('0{"sid"')
         sent = replies = manual = 0
-        pending = []
         # the simulator fires two telemetries at open; with the server's connect steer, three
         # request/response loops run interleaved on the connection from then on
         for f in frames[:2]:
@@ -303,3 +292,12 @@ def test_auto_state_mode_follows_how_the_model_was_trained(tmp_path, model_file)
     for path, mode in ((model_file, "reset"), (seq, "keep")):
         with start_server(str(path)) as s:
             assert f"state {mode}" in s.lines[-1]
+
+
+def test_without_model_it_serves_the_shipped_default():
+    from server.app import default_model_path
+
+    assert default_model_path().name == "cnn_dncp_v2.pt" and default_model_path().exists()
+    with start_server() as s:
+        assert "pretrained/cnn_dncp_v2.pt (cnn_dncp_v2" in s.lines[-1]
+        assert drive(s.url, FRAMES[:3])

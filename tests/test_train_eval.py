@@ -1,7 +1,6 @@
 """bidil-train and bidil-eval end to end on small data (the sample recording, synthetic comma.ai)."""
 
 import csv
-import json
 import os
 import subprocess
 import sys
