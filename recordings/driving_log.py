@@ -151,23 +151,31 @@ class DrivingLogWriter:
         return name
 
     def write(self, jpeg: bytes, steering: float, throttle: float, speed_mph: float, brake: float = 0.0,
-              when: datetime | None = None) -> Path:
-        """Store one centre frame (JPEG bytes as received) and its row; returns the image path."""
+              when: datetime | None = None, left: bytes | None = None, right: bytes | None = None) -> Path:
+        """Store one frame (JPEG bytes as received; side cameras if given) and its row; returns
+        the centre image's path."""
         when = when or datetime.now(timezone.utc)
-        path = self.root / "IMG" / self._name(when)
-        tmp = path.with_suffix(".part")
-        with open(tmp, "wb") as f:
-            f.write(jpeg)
-            if self.fsync:
-                os.fsync(f.fileno())
-        os.replace(tmp, path)
-        stored = path.resolve() if self.absolute_paths else f"IMG/{path.name}"
-        self._csv.write(f"{stored},,,{steering:.6f},{throttle:.6f},{brake:.6f},{speed_mph:.6f}\n")
+        name = self._name(when)
+        stored = []
+        for cam, data in (("center", jpeg), ("left", left), ("right", right)):
+            if data is None:
+                stored.append("")
+                continue
+            path = self.root / "IMG" / name.replace("center_", f"{cam}_", 1)
+            tmp = path.with_suffix(".part")
+            with open(tmp, "wb") as f:
+                f.write(data)
+                if self.fsync:
+                    os.fsync(f.fileno())
+            os.replace(tmp, path)
+            stored.append(str(path.resolve()) if self.absolute_paths else f"IMG/{path.name}")
+        self._csv.write(f"{stored[0]},{stored[1]},{stored[2]},{steering:.6f},{throttle:.6f},{brake:.6f},"
+                        f"{speed_mph:.6f}\n")
         self._csv.flush()
         if self.fsync:
             os.fsync(self._csv.fileno())
         self.rows += 1
-        return path
+        return self.root / "IMG" / name
 
     def close(self) -> None:
         self._csv.close()

@@ -1,0 +1,76 @@
+"""A camera renderer for the headless simulator: 320x160 RGB frames from the car's pose.
+
+Ground-plane projection with numpy: each image row below the horizon is a distance ahead,
+each column a lateral position; the track's centre line ahead of the car, in the camera's
+frame, gives the road's position per row. Weather and lighting change the palette, the haze,
+the light (night: headlights only) and add rain streaks. Left and right cameras sit 1.2 m to
+either side of the centre one, as the Udacity simulator's do.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from recordings.track import Track
+
+W, H = 320, 160
+HORIZON = 62
+FOCAL_PX = 260.0
+CAMERA_HEIGHT_M = 1.3
+VIEW_M = 90.0
+SIDE_CAMERA_M = 1.2
+WEATHERS = ("day", "dusk", "night", "rain")
+_SKY = {"day": ((150, 190, 235), (205, 220, 240)), "dusk": ((70, 60, 110), (240, 150, 90)),
+        "night": ((5, 8, 20), (20, 25, 40)), "rain": ((120, 125, 130), (160, 165, 170))}
+_LIGHT = {"day": 1.0, "dusk": 0.7, "night": 0.18, "rain": 0.75}
+
+_rows = np.arange(HORIZON + 1, H)
+_z = FOCAL_PX * CAMERA_HEIGHT_M / (_rows - HORIZON)           # metres ahead of each row
+_cols = (np.arange(W) - W / 2) / FOCAL_PX                     # lateral metres per metre ahead
+
+
+def render(track: Track, x: float, y: float, yaw: float, weather: str = "day", camera: str = "center",
+           index_hint: int | None = None, rng: np.random.Generator | None = None) -> np.ndarray:
+    """The RGB uint8 (160, 320, 3) view from the car at (x, y) metres, heading yaw radians."""
+    if weather not in WEATHERS:
+        raise ValueError(f"weather must be one of {WEATHERS}")
+    shift = {"center": 0.0, "left": SIDE_CAMERA_M, "right": -SIDE_CAMERA_M}[camera]
+    cx, cy = x - shift * np.sin(yaw), y + shift * np.cos(yaw)  # +left of the heading
+    i0 = track.nearest(cx, cy, index_hint)
+    ahead = (i0 + np.arange(int(VIEW_M / 0.5) + 40)) % len(track.centre)
+    d = track.centre[ahead] - (cx, cy)
+    u = d[:, 0] * np.cos(yaw) + d[:, 1] * np.sin(yaw)           # forward
+    v = d[:, 0] * np.sin(yaw) - d[:, 1] * np.cos(yaw)           # to the right
+    s = track.s[ahead] + np.where(ahead < i0, track.length_m, 0.0)
+    keep = u >= np.maximum.accumulate(u)                         # the part of the road that runs away
+    u, v, s = u[keep], v[keep], s[keep]
+    visible = _z <= u.max()
+    centre = np.interp(_z, u, v)
+    along = np.interp(_z, u, s)
+    lateral = _cols[None, :] * _z[:, None] - centre[:, None]    # metres from the centre line, per pixel
+    hw = track.half_width_m
+    road = (np.abs(lateral) < hw) & visible[:, None]
+    edge = road & (np.abs(np.abs(lateral) - (hw - 0.25)) < 0.12)
+    dash = road & (np.abs(lateral) < 0.1) & (((along[:, None] + 0.0) % 6.0) < 3.0)
+    texture = 0.85 + 0.15 * np.sin(_z[:, None] * 1.7 + np.arange(W)[None, :] * 0.05)
+    ground = np.array(track.ground_rgb, np.float32) * texture[..., None]
+    img_ground = np.where(road[..., None], np.array(track.road_rgb, np.float32), ground)
+    img_ground = np.where((edge | dash)[..., None], np.array(track.line_rgb, np.float32), img_ground)
+    top, bottom = (np.array(c, np.float32) for c in _SKY[weather])
+    haze = np.clip((_z - 35.0) / 55.0, 0, 1)[:, None, None]
+    img_ground = img_ground * _LIGHT[weather] * (1 - haze) + bottom * haze
+    if weather == "night":  # headlights: a bright cone near the car
+        cone = np.exp(-(_z[:, None] / 18.0) ** 2 - (_cols[None, :] * 2.2) ** 2)
+        img_ground = img_ground * (1 + 4.5 * cone[..., None])
+    img = np.empty((H, W, 3), np.float32)
+    t = np.linspace(0, 1, HORIZON + 1)[:, None, None]
+    img[: HORIZON + 1] = top * (1 - t) + bottom * t
+    img[HORIZON + 1:] = img_ground
+    if weather == "rain":
+        rng = rng or np.random.default_rng(0)
+        streaks = rng.random((H, W)) < 0.015
+        img[streaks] = img[streaks] * 0.5 + 110
+        img = 0.85 * img + 0.15 * img.mean(axis=(0, 1))
+    if rng is not None:
+        img += rng.normal(0, 3, img.shape)
+    return np.clip(img, 0, 255).astype(np.uint8)
