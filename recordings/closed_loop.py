@@ -23,6 +23,7 @@ import math
 import sys
 import time
 from dataclasses import dataclass, field
+from datetime import datetime, timedelta
 from pathlib import Path
 
 import cv2
@@ -33,6 +34,11 @@ from recordings.render import WEATHERS, render
 from recordings.track import TRACKS, Track
 
 FRAME_HZ = 15.0
+
+
+def encode_jpeg(rgb: np.ndarray) -> bytes:
+    """JPEG at quality 75, the default of the Unity encoder the simulator uses."""
+    return cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 75])[1].tobytes()
 
 
 def pure_pursuit(track: Track, car: Car, index: int, lookahead_m: float = 8.0, offset_m: float = 0.0) -> float:
@@ -70,12 +76,16 @@ class DriveReport:
 
 
 def drive(track: Track, weather: str, laps: float, control, max_sim_s: float = 600.0, realtime: bool = False,
-          recorder=None, seed: int = 0) -> DriveReport:
-    """Drive `laps` laps. control(frame_jpeg, car, index) -> (steering, throttle)."""
+          recorder=None, seed: int = 0, start_speed_mph: float = 0.0, clock_start: datetime | None = None) -> DriveReport:
+    """Drive `laps` laps from the start line. control(frame_jpeg, car, index) -> (steering, throttle).
+
+    recorder: a DrivingLogWriter for the three cameras; its rows are stamped with simulated time
+    from `clock_start` when given (deterministic logs), else with the wall clock.
+    """
     rng = np.random.default_rng(seed)
     i0 = 0
     h0 = float(track.heading(i0))
-    car = Car(*track.centre[i0], h0)
+    car = Car(*track.centre[i0], h0, start_speed_mph * MPH)
     rep = DriveReport(track.name, weather)
     index, travelled, last_s = i0, 0.0, 0.0
     off_streak = 0.0
@@ -86,13 +96,13 @@ def drive(track: Track, weather: str, laps: float, control, max_sim_s: float = 6
         travelled += delta_s if rep.frames else 0.0
         last_s = s
         frame = render(track, car.x, car.y, car.yaw, weather, index_hint=index, rng=rng)
-        ok, jpeg = cv2.imencode(".jpg", cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
-        steering, throttle = control(jpeg.tobytes(), car, index)
+        jpeg = encode_jpeg(frame)
+        steering, throttle = control(jpeg, car, index)
         if recorder is not None:
-            sides = [cv2.imencode(".jpg", cv2.cvtColor(render(track, car.x, car.y, car.yaw, weather, cam, index, rng),
-                                                       cv2.COLOR_RGB2BGR))[1].tobytes() for cam in ("left", "right")]
-            recorder.write(jpeg.tobytes(), steering, max(throttle, 0.0), car.speed_mph,
-                           brake=max(-throttle, 0.0), left=sides[0], right=sides[1])
+            sides = [encode_jpeg(render(track, car.x, car.y, car.yaw, weather, cam, index, rng)) for cam in ("left", "right")]
+            when = None if clock_start is None else clock_start + timedelta(seconds=rep.frames / FRAME_HZ)
+            recorder.write(jpeg, steering, max(0.0, throttle), car.speed_mph,
+                           brake=max(0.0, -throttle), when=when, left=sides[0], right=sides[1])
         car.step(steering, throttle, 1.0 / FRAME_HZ)
         rep.frames += 1
         rep.sim_time_s += 1.0 / FRAME_HZ

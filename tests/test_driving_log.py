@@ -97,11 +97,12 @@ def test_sample_recording_is_what_the_generator_makes(tmp_path):
     assert len(shipped) == len(made) == 150
     assert [f.steering for f in shipped.frames] == [f.steering for f in made.frames]
     assert [f.center.name for f in shipped.frames] == [f.center.name for f in made.frames]
+    assert all(f.left is not None and f.right is not None for f in shipped.frames)
     a = cv2.imread(str(shipped.frames[40].center)).astype(int)
     b = cv2.imread(str(made.frames[40].center)).astype(int)
     assert np.abs(a - b).mean() < 1.0
     steering = np.array([f.steering for f in shipped.frames])
-    assert steering.min() < -0.2 and steering.max() > 0.2  # it turns both ways
+    assert steering.min() < -0.2 and steering.max() > 0.2  # drifts and recoveries both ways
     dt = np.diff([f.timestamp_s for f in shipped.frames])
     assert np.allclose(dt, 1 / 15, atol=0.002)
 

@@ -12,7 +12,8 @@ import pytest
 from models.checkpoint import load_model
 from models.evaluate import ZERO, evaluate, table_rows
 from recordings.comma import write_comma
-from recordings.sample import render_road
+from recordings.render import render
+from recordings.track import TRACKS
 from tests.conftest import ROOT, run_cli
 
 SAMPLE = ROOT / "recordings" / "sample"
@@ -57,8 +58,10 @@ def test_train_sequence_mode_learns(tmp_path):
 def test_train_on_synthetic_comma_files(tmp_path):
     rng = np.random.default_rng(0)
     n = 60
-    curv = 0.006 * np.sin(np.arange(n) / 6)
-    frames = np.stack([render_road(c, 0.0, 0.0, i * 0.5, rng).transpose(2, 0, 1) for i, c in enumerate(curv)])
+    track = TRACKS["lake"]
+    curv = track.curvature()[: n * 4 : 4]
+    frames = np.stack([render(track, *track.centre[4 * i], float(track.heading(4 * i)), rng=rng).transpose(2, 0, 1)
+                       for i in range(n)])
     for name in ("sunny_a", "sunny_b"):
         write_comma(tmp_path / "comma", name, frames, curv * 3000, np.full(n, 12.0))
     listing = tmp_path / "sunny.txt"
