@@ -11,8 +11,9 @@ laps completed, time off the road, mean and max cross-track error, mean speed. W
 report and a PNG of the driven path over the track map.
 
 Simulated time runs lock-step with the server's answers, faster than real time, unless
---realtime paces it; models trained in seconds (sequence mode) see the server's wall clock, so
-drive those with --realtime.
+--realtime paces it. With --model the server is told the simulated frame period (--fixed-dt);
+a server you start yourself for --url should get `--fixed-dt 0.0667` too, or --realtime here,
+so that models trained in seconds see the time that passed in the simulation.
 """
 
 from __future__ import annotations
@@ -201,7 +202,9 @@ def main(argv=None) -> None:
     p.add_argument("--realtime", action="store_true")
     p.add_argument("--report", type=Path, metavar="DIR", help="folder for sim.json and path.png (default ./sim_<track>_<weather>)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--state", choices=("auto", "keep", "reset"), default="auto", help="passed to bidil-drive (--model)")
     a = p.parse_args(argv)
+    a.server_args = ["--state", a.state]
     track = TRACKS[a.track]
     report = a.report or Path.cwd() / f"sim_{a.track}_{a.weather}"
     recorder = None
@@ -218,7 +221,8 @@ def main(argv=None) -> None:
         elif a.model is not None:
             if not a.model.exists():
                 raise ReplayInputError(f"{a.model}: no such model file")
-            with drive_server([str(a.model), "--speed", str(a.speed)]) as server, \
+            clock = [] if a.realtime else ["--fixed-dt", f"{1 / FRAME_HZ:.6f}"]  # simulated, not wall, time
+            with drive_server([str(a.model), "--speed", str(a.speed), *clock, *a.server_args]) as server, \
                     SimulatorClient(server.url) as client:
                 client.recv_reply()
                 rep = drive(track, a.weather, a.laps, server_control(client), a.max_time, a.realtime, recorder, a.seed)

@@ -50,6 +50,7 @@ class DriveConfig:
     report_every_s: float = 10.0
     max_image_chars: int = protocol.MAX_IMAGE_CHARS
     allowed_origins: tuple[str, ...] = ()  # browser origins admitted besides the server's own
+    fixed_dt_s: float | None = None  # feed this elapsed time instead of the wall clock (fast simulators)
 
 
 class DriveServer:
@@ -94,7 +95,7 @@ class DriveServer:
         session = DriveSession(sid, DrivePolicy(self.net, self.record, self.config.state_mode, self.config.device),
                                PIController(self.config.set_speed_mph, self.config.kp, self.config.ki,
                                             self.config.slowdown),
-                               self.recorder, self.config.report_every_s, self.metrics)
+                               self.recorder, self.config.report_every_s, self.metrics, fixed_dt_s=self.config.fixed_dt_s)
         self.sessions[sid] = session
         self.metrics.connects += 1
         log.info("%s: connected from %s (%d sessions)", sid, environ.get("REMOTE_ADDR", "?"), len(self.sessions))

@@ -29,6 +29,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
                    help="a browser origin (scheme://host:port) allowed to open Socket.IO connections besides "
                         "this server's own; repeatable (default: same origin only)")
+    p.add_argument("--fixed-dt", type=float, metavar="SECONDS",
+                   help="feed the model this time between frames instead of the wall clock: for simulators that "
+                        "run faster than real time (bidil-sim passes 1/15)")
     p.add_argument("--stats-every", type=float, default=10.0, metavar="SECONDS",
                    help="period of the per-session frames/s and latency log line (default 10)")
     p.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
@@ -50,6 +53,8 @@ def main(argv=None) -> None:
             fail(f"no MODEL given and no default model at {model}; pass a model file (see bidil-import)")
     if not 0.0 <= a.slowdown <= 1.0:
         fail("--slowdown must be in [0, 1]")
+    if a.fixed_dt is not None and not 0 < a.fixed_dt <= 1:
+        fail("--fixed-dt must be in (0, 1] seconds")
     if not 0 <= a.port < 65536:
         fail("--port must be in 0..65535 (0: any free port)")
     try:
@@ -57,7 +62,7 @@ def main(argv=None) -> None:
         net, record = load_model(model, device)
         config = DriveConfig(set_speed_mph=a.speed, slowdown=a.slowdown, state_mode=a.state,
                              record_dir=a.record, device=device, report_every_s=a.stats_every,
-                             allowed_origins=tuple(a.allow_origin))
+                             allowed_origins=tuple(a.allow_origin), fixed_dt_s=a.fixed_dt)
         server = DriveServer(net, record, model.name, config)
     except (ModelFileError, DrivingLogError, ValueError) as e:
         fail(str(e))

@@ -32,8 +32,10 @@ class DriveSession:
     """
 
     def __init__(self, sid: str, policy: DrivePolicy, controller: PIController, recorder=None,
-                 report_every_s: float = 10.0, metrics: Metrics | None = None, clock=time.monotonic) -> None:
+                 report_every_s: float = 10.0, metrics: Metrics | None = None, clock=time.monotonic,
+                 fixed_dt_s: float | None = None) -> None:
         self.sid = sid
+        self.fixed_dt_s = fixed_dt_s
         self.metrics = metrics or Metrics()
         self.policy = policy
         self.controller = controller
@@ -94,7 +96,7 @@ class DriveSession:
         if frame.shape[:2] != FRAME_HW:
             return self.safe(f"image decodes to {frame.shape[1]}x{frame.shape[0]}, expected 320x160")
         now = self.clock()
-        elapsed = None if self._last_frame_t is None else now - self._last_frame_t
+        elapsed = None if self._last_frame_t is None else (self.fixed_dt_s or now - self._last_frame_t)
         self._last_frame_t = now
         try:
             steering = self.policy.step(frame, elapsed)
