@@ -48,6 +48,8 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--work", type=Path, default=Path("sim-experiment"))
     p.add_argument("--epochs", type=int, default=10)
+    p.add_argument("--lr", type=float, default=1e-3,
+                   help="Adam learning rate (default 1e-3: at 1e-4, 10 epochs of 2 laps leave every model understeering)")
     p.add_argument("--laps", type=float, default=2.0, help="expert laps recorded for training")
     p.add_argument("--archs", nargs="+", default=list(ARCHITECTURES))
     p.add_argument("--ship", type=Path, default=SHIP)
@@ -71,7 +73,7 @@ def main(argv=None) -> None:
                 continue
             model = a.work / f"{arch}_{mode}.pt"
             if not model.exists():
-                train(TrainConfig(logs=[str(data)], arch=arch, out=str(model), mode=mode, epochs=a.epochs,
+                train(TrainConfig(logs=[str(data)], arch=arch, out=str(model), mode=mode, epochs=a.epochs, lr=a.lr,
                                   stride=4, precision="bf16" if mode == "sequence" else "fp32", progress=False))
             runs = {}
             for track, weather, _ in CONDITIONS:

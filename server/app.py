@@ -44,7 +44,7 @@ class DriveConfig:
     kp: float = 0.1
     ki: float = 0.002
     slowdown: float = 0.0
-    state_mode: str = "keep"
+    state_mode: str = "auto"
     record_dir: Path | None = None
     device: str = "cpu"
     report_every_s: float = 10.0
