@@ -91,6 +91,9 @@ class Ddp:
 
     def close(self) -> None:
         if self.world > 1:
+            # every rank reaches this point before any tears the group down: a rank that exits
+            # while another still talks to it can abort inside gloo ("terminate called ...")
+            dist.barrier()
             dist.destroy_process_group()
 
 

@@ -24,6 +24,7 @@ _SKY = {"day": ((150, 190, 235), (205, 220, 240)), "dusk": ((70, 60, 110), (240,
         "night": ((5, 8, 20), (20, 25, 40)), "rain": ((120, 125, 130), (160, 165, 170))}
 _LIGHT = {"day": 1.0, "dusk": 0.7, "night": 0.18, "rain": 0.75}
 
+_RAIN_STREAKS = np.random.default_rng(1).random((8, H, W)) < 0.015  # a few precomputed rain layers
 _rows = np.arange(HORIZON + 1, H)
 _z = FOCAL_PX * CAMERA_HEIGHT_M / (_rows - HORIZON)           # metres ahead of each row
 _cols = (np.arange(W) - W / 2) / FOCAL_PX                     # lateral metres per metre ahead
@@ -67,8 +68,7 @@ def render(track: Track, x: float, y: float, yaw: float, weather: str = "day", c
     img[: HORIZON + 1] = top * (1 - t) + bottom * t
     img[HORIZON + 1:] = img_ground
     if weather == "rain":
-        rng = rng or np.random.default_rng(0)
-        streaks = rng.random((H, W)) < 0.015
+        streaks = _RAIN_STREAKS[int(rng.integers(8)) if rng is not None else int(abs(x * 7 + y * 3)) % 8]
         img[streaks] = img[streaks] * 0.5 + 110
         img = 0.85 * img + 0.15 * img.mean(axis=(0, 1))
     if rng is not None:
