@@ -19,6 +19,7 @@ so that models trained in seconds see the time that passed in the simulation.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import sys
@@ -185,7 +186,8 @@ def plot_path(track: Track, rep: DriveReport, path: Path) -> None:
 
 
 def main(argv=None) -> None:
-    from recordings.replay import DEFAULT_MODEL, ReplayInputError, drive_server
+    from models.checkpoint import DEFAULT_MODEL
+    from recordings.replay import ReplayInputError, drive_server
     from recordings.sim_client import ProtocolError, SimulatorClient
 
     p = argparse.ArgumentParser(prog="bidil-sim", description=__doc__.splitlines()[0])
@@ -218,16 +220,16 @@ def main(argv=None) -> None:
         if a.expert:
             rep = drive(track, a.weather, a.laps, expert_control(track, a.speed, a.seed), a.max_time, a.realtime,
                         recorder, a.seed)
-        elif a.model is not None:
-            if not a.model.exists():
-                raise ReplayInputError(f"{a.model}: no such model file")
-            clock = [] if a.realtime else ["--fixed-dt", f"{1 / FRAME_HZ:.6f}"]  # simulated, not wall, time
-            with drive_server([str(a.model), "--speed", str(a.speed), *clock, *a.server_args]) as server, \
-                    SimulatorClient(server.url) as client:
-                client.recv_reply()
-                rep = drive(track, a.weather, a.laps, server_control(client), a.max_time, a.realtime, recorder, a.seed)
         else:
-            with SimulatorClient(a.url) as client:
+            with contextlib.ExitStack() as stack:
+                url = a.url
+                if a.model is not None:
+                    if not a.model.exists():
+                        raise ReplayInputError(f"{a.model}: no such model file")
+                    clock = [] if a.realtime else ["--fixed-dt", f"{1 / FRAME_HZ:.6f}"]  # simulated, not wall, time
+                    url = stack.enter_context(
+                        drive_server([str(a.model), "--speed", str(a.speed), *clock, *a.server_args])).url
+                client = stack.enter_context(SimulatorClient(url))
                 client.recv_reply()
                 rep = drive(track, a.weather, a.laps, server_control(client), a.max_time, a.realtime, recorder, a.seed)
     except (ReplayInputError, ValueError) as e:

@@ -22,11 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
+from models.checkpoint import DEFAULT_MODEL
 from recordings.driving_log import DrivingLogError, read_driving_log
 from recordings.sim_client import ProtocolError, SimulatorClient
 from server import protocol
 
-DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "models" / "pretrained" / "cnn_dncp_v2.pt"
 
 
 class ReplayInputError(ValueError):

@@ -163,6 +163,4 @@ def resolve_device(name: str) -> str:
     return name
 
 
-def default_model_path() -> Path:
-    return Path(__file__).resolve().parents[1] / "models" / "pretrained" / "cnn_dncp_v2.pt"
 

@@ -7,7 +7,7 @@ import logging
 import sys
 from pathlib import Path
 
-from models.checkpoint import ModelFileError, load_model
+from models.checkpoint import DEFAULT_MODEL, ModelFileError, load_model
 from models.cli import fail
 from models.policy import STATE_MODES, default_state_mode
 from recordings.driving_log import DrivingLogError
@@ -44,11 +44,11 @@ def main(argv=None) -> None:
                         stream=sys.stderr)
     for noisy in ("engineio", "socketio", "werkzeug"):
         logging.getLogger(noisy).setLevel(max(logging.WARNING, logging.getLogger().level))
-    from server.app import DriveConfig, DriveServer, default_model_path, resolve_device
+    from server.app import DriveConfig, DriveServer, resolve_device
 
     model = a.model
     if model is None:
-        model = default_model_path()
+        model = DEFAULT_MODEL
         if not model.exists():
             fail(f"no MODEL given and no default model at {model}; pass a model file (see bidil-import)")
     if not 0.0 <= a.slowdown <= 1.0:

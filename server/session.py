@@ -19,7 +19,6 @@ from server.metrics import Metrics
 
 log = logging.getLogger("bidil.session")
 
-FRAME_HW = (160, 320)
 SAFE = (0.0, 0.0)  # steering, throttle sent when a frame cannot be used
 
 
@@ -87,14 +86,15 @@ class DriveSession:
             width, height = jpeg_size(jpeg)  # before decoding: a tiny file may declare a huge image
         except ValueError as e:
             return self.safe(f"field 'image': {e}")
-        if (height, width) != FRAME_HW:
-            return self.safe(f"image is {width}x{height}, expected 320x160")
+        frame_hw = tuple(self.policy.spec["frame_hw"])  # the camera size the model's preprocessing takes
+        if (height, width) != frame_hw:
+            return self.safe(f"image is {width}x{height}, expected {frame_hw[1]}x{frame_hw[0]}")
         try:
             frame = decode_jpeg(jpeg)
         except ValueError:
             return self.safe("field 'image' is not a decodable JPEG")
-        if frame.shape[:2] != FRAME_HW:
-            return self.safe(f"image decodes to {frame.shape[1]}x{frame.shape[0]}, expected 320x160")
+        if frame.shape[:2] != frame_hw:
+            return self.safe(f"image decodes to {frame.shape[1]}x{frame.shape[0]}, expected {frame_hw[1]}x{frame_hw[0]}")
         now = self.clock()
         elapsed = None if self._last_frame_t is None else (self.fixed_dt_s or now - self._last_frame_t)
         self._last_frame_t = now

@@ -295,9 +295,9 @@ def test_auto_state_mode_follows_how_the_model_was_trained(tmp_path, model_file)
 
 
 def test_without_model_it_serves_the_shipped_default():
-    from server.app import default_model_path
+    from models.checkpoint import DEFAULT_MODEL
 
-    assert default_model_path().name == "cnn_dncp_v2.pt" and default_model_path().exists()
+    assert DEFAULT_MODEL.name == "cnn_dncp_v2.pt" and DEFAULT_MODEL.exists()
     with start_server() as s:
         assert "pretrained/cnn_dncp_v2.pt (cnn_dncp_v2" in s.lines[-1]
         assert drive(s.url, FRAMES[:3])
