@@ -37,25 +37,42 @@ class Augmentation:
         s = -s if self.flip else s
         return s + STEER_PER_PX * self.shift_x
 
-    def apply(self, frame: np.ndarray) -> np.ndarray:
-        """RGB uint8 (H, W, 3) -> augmented RGB uint8 (the camera is chosen by the caller)."""
+    def apply(self, frames: np.ndarray) -> np.ndarray:
+        """RGB uint8 frames (H, W, 3) or a window (T, H, W, 3) -> augmented, same shape, uint8.
+
+        The camera is chosen by the caller. Shadow and brightness are two gains per pixel
+        (shadowed or not), applied through 256-entry tables computed once per call, so a window
+        of T frames costs T table look-ups instead of T float passes over every pixel.
+        """
         if not (self.flip or self.shift_x or self.shift_y or self.shadow or self.brightness != 1.0):
-            return frame  # nothing to draw (the camera itself is chosen by the caller)
-        img = frame[:, ::-1] if self.flip else frame
-        h, w = img.shape[:2]
-        if self.shift_x or self.shift_y:
-            m = np.float32([[1, 0, self.shift_x], [0, 1, self.shift_y]])
-            img = cv2.warpAffine(np.ascontiguousarray(img), m, (w, h), borderMode=cv2.BORDER_REPLICATE)
-        img = img.astype(np.float32)
-        if self.shadow is not None:
-            x1, x2, side, dark = self.shadow
-            ys, xs = np.mgrid[0:h, 0:w]
-            left_of_line = (xs - x1 * w) * h - (x2 * w - x1 * w) * ys < 0
-            mask = left_of_line if side < 0.5 else ~left_of_line
-            img[mask] *= dark
-        if self.brightness != 1.0:
-            img *= self.brightness
-        return np.clip(img, 0, 255).astype(np.uint8)
+            return frames  # nothing to draw (the camera itself is chosen by the caller)
+        window = frames if frames.ndim == 4 else frames[None]
+        h, w = window.shape[1:3]
+        lit, shadowed, mask = self._tables(h, w)
+        out = np.empty(window.shape, np.uint8)
+        m = np.float32([[1, 0, self.shift_x], [0, 1, self.shift_y]])
+        for img, dst in zip(window, out):
+            img = cv2.flip(img, 1) if self.flip else img
+            if self.shift_x or self.shift_y:
+                img = cv2.warpAffine(np.ascontiguousarray(img), m, (w, h), borderMode=cv2.BORDER_REPLICATE)
+            img = np.ascontiguousarray(img)
+            cv2.LUT(img, lit, dst=dst)
+            if mask is not None:
+                cv2.copyTo(cv2.LUT(img, shadowed), mask, dst)
+        return out if frames.ndim == 4 else out[0]
+
+    def _tables(self, h: int, w: int):
+        """(lit, shadowed) uint8 look-up tables and the (h, w) uint8 shadow mask, or None."""
+        v = np.arange(256, dtype=np.float32)
+        lit = np.clip(v * np.float32(self.brightness), 0, 255).astype(np.uint8)
+        if self.shadow is None:
+            return lit, None, None
+        x1, x2, side, dark = self.shadow
+        shadowed = np.clip(v * np.float32(dark) * np.float32(self.brightness), 0, 255).astype(np.uint8)
+        ys, xs = np.mgrid[0:h, 0:w]
+        left_of_line = (xs - x1 * w) * h - (x2 * w - x1 * w) * ys < 0
+        mask = left_of_line if side < 0.5 else ~left_of_line
+        return lit, shadowed, mask.astype(np.uint8)
 
 
 def draw(rng: np.random.Generator, p: float = 0.6, cameras: tuple[str, ...] = ("center",)) -> Augmentation:

@@ -165,7 +165,7 @@ def nominal_dt_s(recordings: list[Recording]) -> float:
 class WindowDataset(torch.utils.data.Dataset):
     """Samples of `seq_len` consecutive frames (1 in frame mode) with labels and dt.
 
-    Item: (frames (T, h, w, 3) float32 0..255, steering (T,), dt (T,)). In "second" time unit dt
+    Item: (frames (T, h, w, 3) uint8 0..255, steering (T,), dt (T,)). In "second" time unit dt
     is the real elapsed time clamped as the server clamps it, and the window's first step gets
     the nominal frame period (the server's first frame does too); in "frame" unit dt is 1.0.
     Augmentation is drawn once per window from (seed, epoch, index): reproducible, and fresh
@@ -195,7 +195,8 @@ class WindowDataset(torch.utils.data.Dataset):
             rng = np.random.default_rng((self.seed, self.epoch, i))
             aug = augment.draw(rng, self.augment_p, tuple(rec.cameras))
         frames = rec.cameras[aug.camera]
-        x = np.stack([preprocess(aug.apply(np.asarray(frames[int(rec.frame_index[r])])), rec.spec) for r in rows])
+        window = aug.apply(np.stack([frames[int(rec.frame_index[r])] for r in rows]))
+        x = np.stack([preprocess(f, rec.spec, np.uint8) for f in window])
         y = np.clip(aug.steering(rec.steering[rows]), -1.0, 1.0).astype(np.float32)
         if self.time_unit == "frame":
             dt = np.ones(self.seq_len, np.float32)

@@ -1,6 +1,6 @@
 """The paper's six networks: one builder and a table of configs.
 
-Every network maps preprocessed frames (..., H, W, 3), float 0..255, to normalised steering.
+Every network maps preprocessed frames (..., H, W, 3), 0..255 as float or uint8, to normalised steering.
 The same interface serves all of them:
 
     y, state = net(frames (B, T, H, W, 3), state, dt (B, T))   # sequences, for training
@@ -98,8 +98,8 @@ class DriveNet(nn.Module):
         return tuple(cell.initial_state(batch) for cell in self.ncps)
 
     def encode(self, frames: torch.Tensor) -> torch.Tensor:
-        """Frames (N, H, W, 3), float 0..255 -> features (N, 100)."""
-        x = frames.permute(0, 3, 1, 2) / 127.5 - 1.0
+        """Frames (N, H, W, 3), 0..255 (float, or uint8 as the data loader gives them) -> features (N, 100)."""
+        x = frames.permute(0, 3, 1, 2) / 127.5 - 1.0  # true division: a uint8 batch becomes float32 here
         return torch.relu(self.features(self.trunk(x).flatten(1)))
 
     def forward(self, frames: torch.Tensor, state: State | None = None, dt=1.0):

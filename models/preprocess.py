@@ -23,8 +23,12 @@ def _crop(a: np.ndarray, lo: int, hi: int, axis: int) -> np.ndarray:
     return a[lo:stop] if axis == 0 else a[:, lo:stop]
 
 
-def preprocess(frame_rgb: np.ndarray, spec: dict = UDACITY_YUV) -> np.ndarray:
-    """Crop, resize (bilinear) and convert one RGB uint8 frame; returns float32 (h, w, 3), 0..255."""
+def preprocess(frame_rgb: np.ndarray, spec: dict = UDACITY_YUV, dtype=np.float32) -> np.ndarray:
+    """Crop, resize (bilinear) and convert one RGB uint8 frame; returns (h, w, 3), 0..255.
+
+    float32 by default; ``dtype=np.uint8`` holds the very same integer values in a quarter of the
+    memory (the training data loader uses it; the networks take either).
+    """
     expected = tuple(spec["frame_hw"])
     if frame_rgb.ndim != 3 or frame_rgb.shape[2] != 3 or frame_rgb.shape[:2] != expected:
         raise ValueError(f"expected an RGB frame of {expected[0]}x{expected[1]}, got shape {frame_rgb.shape}")
@@ -33,7 +37,7 @@ def preprocess(frame_rgb: np.ndarray, spec: dict = UDACITY_YUV) -> np.ndarray:
     a = cv2.resize(np.ascontiguousarray(a), (w, h), interpolation=cv2.INTER_LINEAR)
     if spec["color"] == "yuv":
         a = cv2.cvtColor(a, cv2.COLOR_RGB2YUV)
-    return a.astype(np.float32)
+    return a.astype(dtype, copy=False)
 
 
 def jpeg_size(data: bytes) -> tuple[int, int]:

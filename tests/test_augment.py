@@ -44,3 +44,35 @@ def test_draws_are_seeded_and_respect_p():
     assert all(d == Augmentation() for d in (draw(rng, 0.0) for _ in range(100)))
     shifts = [d.shift_x for d in draws if d != Augmentation()]
     assert -50 <= min(shifts) < -45 and 45 < max(shifts) <= 50
+
+
+def reference_apply(a: Augmentation, img: np.ndarray) -> np.ndarray:
+    """The recipe written plainly, in float32, one frame at a time (the oracle for the fast path)."""
+    import cv2
+
+    img = img[:, ::-1] if a.flip else img
+    h, w = img.shape[:2]
+    if a.shift_x or a.shift_y:
+        m = np.float32([[1, 0, a.shift_x], [0, 1, a.shift_y]])
+        img = cv2.warpAffine(np.ascontiguousarray(img), m, (w, h), borderMode=cv2.BORDER_REPLICATE)
+    img = img.astype(np.float32)
+    if a.shadow is not None:
+        x1, x2, side, dark = a.shadow
+        ys, xs = np.mgrid[0:h, 0:w]
+        left_of_line = (xs - x1 * w) * h - (x2 * w - x1 * w) * ys < 0
+        img[left_of_line if side < 0.5 else ~left_of_line] *= dark
+    img *= a.brightness
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def test_window_path_equals_the_plain_recipe_bit_for_bit():
+    rng = np.random.default_rng(1)
+    for i in range(40):
+        a = draw(rng, 1.0, ("center",))
+        if i % 4 == 0:
+            a = Augmentation(flip=a.flip, brightness=a.brightness)  # no shadow, no shift
+        # channel-first storage seen through a transposed view, as comma.ai frames are
+        window = rng.integers(0, 256, (3, 3, 160, 320), dtype=np.uint8).transpose(0, 2, 3, 1)
+        expected = np.stack([reference_apply(a, f) for f in window])
+        np.testing.assert_array_equal(a.apply(window), expected)
+        np.testing.assert_array_equal(a.apply(window[1]), expected[1])
