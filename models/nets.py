@@ -99,7 +99,8 @@ class DriveNet(nn.Module):
 
     def encode(self, frames: torch.Tensor) -> torch.Tensor:
         """Frames (N, H, W, 3), 0..255 (float, or uint8 as the data loader gives them) -> features (N, 100)."""
-        x = frames.permute(0, 3, 1, 2) / 127.5 - 1.0  # true division: a uint8 batch becomes float32 here
+        # a float32 copy (a uint8 batch is converted here), normalised in place: one pass fewer
+        x = frames.permute(0, 3, 1, 2).to(torch.float32, copy=True).div_(127.5).sub_(1.0)
         return torch.relu(self.features(self.trunk(x).flatten(1)))
 
     def forward(self, frames: torch.Tensor, state: State | None = None, dt=1.0):

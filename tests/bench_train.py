@@ -1,35 +1,52 @@
-"""Benchmark training (a script that prints a table; not a test).
+"""Benchmark training (a script that prints tables; not a test).
 
-    .venv/bin/python tests/bench_train.py [--steps 8]
+    .venv/bin/python tests/bench_train.py [--steps 10]
 
 cnn_dncp_v2 in sequence mode, batch 40 windows x 16 frames, forward + backward + Adam step on
-the same preprocessed inputs: bidil's DriveNet against the same network whose two NCPs are
-ncps.torch.LTCCell stepped frame by frame (the usual ncps loop), with identical weights and
-outputs. Both use all the machine's threads, as bidil-train does. A third row runs bidil with
-`--precision bf16` (the CNN trunk under bfloat16 autocast; the LTC stays float32).
+the same uint8 batch, with identical weights and outputs. All loops use all the machine's
+threads, as bidil-train does, and take turns step by step. Rows:
+- the ncps-based equivalent loop: PilotNet in PyTorch's default (NCHW) layout and the two NCPs as
+  ``ncps.torch.LTCCell`` stepped frame by frame. (``ncps.torch.LTC`` itself cannot be used: it
+  squeezes the timespans to (B,), which does not broadcast against (B, units) for B > 1.)
+- the same loop given a copy of bidil's encoder (channels-last trunk), so that only the LTC differs;
+- bidil's DriveNet at float32, and with ``--precision bf16`` (trunk in bfloat16, LTC in float32).
+A second table times bidil-train's data loader on ../shared/data/udacity (skipped when absent):
+reading, augmenting (p 0.6) and preprocessing one batch, which the step above does not include.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import platform
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
 
 from models.nets import ARCHITECTURES, DriveNet
 
+SHARED_LOGS = Path(__file__).resolve().parents[2] / "shared" / "data" / "udacity"
+
 
 class NcpsDriveNet(torch.nn.Module):
-    """cnn_dncp_v2 with ncps' LTCCell in place of bidil's solver (same trunk, same weights)."""
+    """cnn_dncp_v2 with ncps' LTCCell in place of bidil's solver, same weights.
 
-    def __init__(self, ours: DriveNet) -> None:
+    shared_encoder=False: the trunk as one would write it, in PyTorch's default NCHW layout.
+    shared_encoder=True: a copy of bidil's own encoder (channels-last), so only the LTC differs.
+    """
+
+    def __init__(self, ours: DriveNet, shared_encoder: bool) -> None:
         super().__init__()
         from ncps.torch import LTCCell
         from ncps.wirings import NCP
 
-        self.trunk, self.features = ours.trunk, ours.features
+        self.shared_encoder = shared_encoder
+        self.net = copy.deepcopy(ours)
+        del self.net.ncps
+        if not shared_encoder:
+            self.net.trunk.to(memory_format=torch.contiguous_format)
         self.cells = torch.nn.ModuleList()
         for params, cell in zip(ARCHITECTURES[ours.arch]["ncps"], ours.ncps):
             ref = LTCCell(NCP(*params), in_features=100)
@@ -38,8 +55,13 @@ class NcpsDriveNet(torch.nn.Module):
 
     def forward(self, frames, dt):
         b, t = frames.shape[:2]
-        x = frames.reshape(b * t, *frames.shape[2:]).permute(0, 3, 1, 2) / 127.5 - 1.0
-        f = torch.relu(self.features(self.trunk(x).flatten(1))).reshape(b, t, -1)
+        frames = frames.reshape(b * t, *frames.shape[2:])
+        if self.shared_encoder:
+            f = self.net.encode(frames)
+        else:
+            x = frames.permute(0, 3, 1, 2).contiguous().float() / 127.5 - 1.0
+            f = torch.relu(self.net.features(self.net.trunk(x).flatten(1)))
+        f = f.reshape(b, t, -1)
         outs = []
         for cell in self.cells:
             h = torch.zeros(b, cell.state_size)
@@ -51,54 +73,91 @@ class NcpsDriveNet(torch.nn.Module):
         return torch.stack(outs).mean(0)
 
 
-def time_steps(model, forward, x, y, dt, steps: int, bf16: bool = False) -> float:
-    opt = torch.optim.Adam(model.parameters(), lr=1e-4)
-    times = []
+def time_interleaved(loops: dict, x, y, dt, steps: int) -> dict[str, float]:
+    """Median s/step of each (model, forward, bf16) loop. The loops take turns step by step, so a
+    slow spell of a shared machine hits them all alike."""
+    opts = {name: torch.optim.Adam(m.parameters(), lr=1e-4) for name, (m, _, _) in loops.items()}
+    times: dict[str, list[float]] = {name: [] for name in loops}
     for i in range(steps + 2):
+        for name, (model, forward, bf16) in loops.items():
+            t = time.perf_counter()
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                out = forward(x, dt)
+            loss = torch.nn.functional.mse_loss(out.float(), y)
+            opts[name].zero_grad()
+            loss.backward()
+            opts[name].step()
+            if i >= 2:  # warm-up
+                times[name].append(time.perf_counter() - t)
+    return {name: float(np.median(v)) for name, v in times.items()}
+
+
+def time_loader(batches: int) -> tuple[float, int] | None:
+    """Median seconds per 40x16 batch of bidil-train's loader on the shared lake logs."""
+    logs = [SHARED_LOGS / "lake_curves", SHARED_LOGS / "lake_recover"]
+    if not all(p.is_dir() for p in logs):
+        return None
+    from models.dataset import WindowDataset, load_recordings, nominal_dt_s, split
+    from models.train import batches as loader
+
+    recs = load_recordings(logs, ("center", "left", "right"))
+    train, _ = split(recs, 0.2)
+    ds = WindowDataset(train, 16, 1, "second", nominal_dt_s(recs), 0.6, 0)
+    order = np.random.default_rng(0).permutation(len(ds))
+    times, t = [], time.perf_counter()
+    for i, _ in enumerate(loader(ds, 40, order, 0)):
+        times.append(time.perf_counter() - t)
         t = time.perf_counter()
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-            out = forward(x, dt)
-        loss = torch.nn.functional.mse_loss(out.float(), y)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        if i >= 2:
-            times.append(time.perf_counter() - t)
-    return float(np.median(times))
+        if i + 1 == batches:
+            break
+    return float(np.median(times)), len(ds)
 
 
 def main() -> None:
     p = argparse.ArgumentParser()
-    p.add_argument("--steps", type=int, default=8)
+    p.add_argument("--steps", type=int, default=10)
     a = p.parse_args()
     torch.manual_seed(0)
     ours = DriveNet("cnn_dncp_v2").train()
-    ref = NcpsDriveNet(DriveNet("cnn_dncp_v2")).train()
-    ref.load_state_dict({**{k: v for k, v in ours.state_dict().items() if not k.startswith("ncps")},
-                         **{f"cells.{k[5:]}": v for k, v in ours.state_dict().items() if k.startswith("ncps")}},
-                        strict=False)
-    for c_ref, c_ours in zip(ref.cells, ours.ncps):
-        c_ref.load_state_dict(c_ours.state_dict())
-    x = torch.rand(40, 16, 66, 200, 3) * 255
+    ours_bf16 = copy.deepcopy(ours)
+    refs = {shared: NcpsDriveNet(ours, shared_encoder=shared) for shared in (False, True)}
+    x = (torch.rand(40, 16, 66, 200, 3) * 255).to(torch.uint8)
     y = torch.rand(40, 16) - 0.5
     dt = torch.rand(40, 16) * 0.05 + 0.06
-    ours.eval(), ref.eval()  # same dropout mask (none) for the output check
-    with torch.no_grad():
-        diff = (ours(x[:4], None, dt[:4])[0] - ref(x[:4], dt[:4])).abs().max().item()
-    ours.train(), ref.train()
-    t_ref = time_steps(ref, ref, x, y, dt, a.steps)
-    t_ours = time_steps(ours, lambda x_, dt_: ours(x_, None, dt_)[0], x, y, dt, a.steps)
-    t_bf16 = time_steps(ours, lambda x_, dt_: ours(x_, None, dt_)[0], x, y, dt, a.steps, bf16=True)
+    with torch.no_grad():  # eval mode: no dropout, so the outputs must agree
+        mine = ours.eval()(x[:4], None, dt[:4])[0]
+        diff = max((mine - r.eval()(x[:4], dt[:4])).abs().max().item() for r in refs.values())
+    for m in (ours, ours_bf16, *refs.values()):
+        m.train()
+
+    loops = {"ncps loop: PyTorch-default NCHW trunk + ncps LTCCell per frame": (refs[False], refs[False], False),
+             "ncps loop given bidil's channels-last encoder (only the LTC differs)": (refs[True], refs[True], False),
+             "bidil DriveNet, float32": (ours, lambda x_, dt_: ours(x_, None, dt_)[0], False),
+             "bidil DriveNet, --precision bf16 (CNN trunk in bfloat16)":
+                 (ours_bf16, lambda x_, dt_: ours_bf16(x_, None, dt_)[0], True)}
+    rows = list(time_interleaved(loops, x, y, dt, a.steps).items())
     frames = x.shape[0] * x.shape[1]
+    base, shared, fp32 = rows[0][1], rows[1][1], rows[2][1]
     print(f"machine: {platform.machine()}, {torch.get_num_threads()} threads, torch {torch.__version__}\n")
     print("cnn_dncp_v2 sequence-mode training step, batch 40 x 16 frames (forward + backward + Adam)")
-    print("| loop | s/step | frames/s |")
+    print("| loop | s/step | frames/s | vs the ncps loop |")
+    print("|---|---|---|---|")
+    for name, t in rows:
+        print(f"| {name} | {t:.3f} | {frames / t:.0f} | {base / t:.2f}x |")
+    print(f"\nbidil at float32: {base / fp32:.2f}x the ncps loop, {shared / fp32:.2f}x the ncps loop that shares "
+          f"its encoder. Max |output difference| at float32: {diff:.1e}. Medians of {a.steps} steps, the loops "
+          f"taking turns.")
+    loader = time_loader(8)
+    if loader is None:
+        print(f"\n(no {SHARED_LOGS}: data-loader table skipped)")
+        return
+    t_load, windows = loader
+    print(f"\nbidil-train's data loader on the shared lake logs ({windows} training windows, augment p 0.6)")
+    print("| | s/batch | frames/s |")
     print("|---|---|---|")
-    print(f"| ncps LTCCell per frame | {t_ref:.3f} | {frames / t_ref:.0f} |")
-    print(f"| bidil DriveNet, float32 | {t_ours:.3f} | {frames / t_ours:.0f} |")
-    print(f"| bidil DriveNet, --precision bf16 (CNN trunk in bfloat16) | {t_bf16:.3f} | {frames / t_bf16:.0f} |")
-    print(f"\nspeed-up over the ncps loop: {t_ref / t_ours:.2f}x at float32, {t_ref / t_bf16:.2f}x with bf16; "
-          f"max |output difference| at float32 {diff:.1e}")
+    print(f"| loading one 40 x 16 batch | {t_load:.3f} | {frames / t_load:.0f} |")
+    print(f"| loading + float32 step, in series (bidil-train, --workers 0) | {t_load + fp32:.3f} | "
+          f"{frames / (t_load + fp32):.0f} |")
 
 
 if __name__ == "__main__":
