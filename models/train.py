@@ -39,6 +39,7 @@ class TrainConfig:
     mode: str = "frame"
     seq_len: int = 16
     stride: int = 1
+    carry: int = 1
     epochs: int = 10
     batch: int = 40
     lr: float = 1e-4
@@ -137,13 +138,16 @@ def train(cfg: TrainConfig) -> Path:
     recordings = load_recordings(cfg.logs, cameras, cfg.comma_scale_deg)
     train_segs, val_segs = split(recordings, cfg.val_frac)
     spec = recordings[0].spec
+    if cfg.carry > 1 and cfg.mode != "sequence":
+        raise ValueError("--carry needs --mode sequence")
     seq_len = cfg.seq_len if cfg.mode == "sequence" else 1
+    run_len = seq_len * cfg.carry  # the frames one dataset item holds: `carry` windows back to back
     time_unit = "second" if cfg.mode == "sequence" else "frame"
     dt0 = nominal_dt_s(recordings)
-    ds_train = WindowDataset(train_segs, seq_len, cfg.stride, time_unit, dt0, cfg.augment_p, cfg.seed)
-    ds_val = WindowDataset(val_segs, seq_len, seq_len, time_unit, dt0)
+    ds_train = WindowDataset(train_segs, run_len, cfg.stride, time_unit, dt0, cfg.augment_p, cfg.seed)
+    ds_val = WindowDataset(val_segs, run_len, run_len, time_unit, dt0)
     if len(ds_train) == 0 or len(ds_val) == 0:
-        raise ValueError(f"not enough frames for {seq_len}-frame windows: {len(ds_train)} train, {len(ds_val)} val")
+        raise ValueError(f"not enough frames for {run_len}-frame windows: {len(ds_train)} train, {len(ds_val)} val")
 
     net = DriveNet(cfg.arch, spec["size_hw"]).to(ddp.device)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
@@ -156,14 +160,16 @@ def train(cfg: TrainConfig) -> Path:
     model = torch.nn.parallel.DistributedDataParallel(net) if ddp.world > 1 else net
     meta = dict(preprocess=spec, time_unit=time_unit, steering=recordings[0].steering_note, nominal_dt_s=dt0,
                 provenance={"source": "bidil-train", "logs": [str(p) for p in cfg.logs], "mode": cfg.mode,
-                            "seq_len": seq_len, "stride": cfg.stride, "epochs": cfg.epochs, "batch": cfg.batch, "lr": cfg.lr,
+                            "seq_len": seq_len, "carry": cfg.carry, "stride": cfg.stride, "epochs": cfg.epochs, "batch": cfg.batch, "lr": cfg.lr,
                             "seed": cfg.seed, "augment_p": cfg.augment_p, "val_frac": cfg.val_frac,
                             "precision": cfg.precision,
                             "torch": str(torch.__version__), "world_size": ddp.world})
 
     if ddp.main:
-        print(f"{cfg.arch} ({cfg.mode} mode, {seq_len}-frame windows): {len(ds_train)} train / {len(ds_val)} val "
-              f"windows from {len(recordings)} recordings, {ddp.world} process(es) on {ddp.device}", file=sys.stderr)
+        carried = f", state carried over {cfg.carry} windows" if cfg.carry > 1 else ""
+        print(f"{cfg.arch} ({cfg.mode} mode, {seq_len}-frame windows{carried}): {len(ds_train)} train / "
+              f"{len(ds_val)} val items from {len(recordings)} recordings, {ddp.world} process(es) on {ddp.device}",
+              file=sys.stderr)
     for epoch in range(start_epoch, cfg.epochs):
         ds_train.set_epoch(epoch)
         rng = np.random.default_rng((cfg.seed, epoch))
@@ -171,21 +177,24 @@ def train(cfg: TrainConfig) -> Path:
         order = order[: len(order) // ddp.world * ddp.world][ddp.rank :: ddp.world]  # equal shares
         model.train()
         t0, seen, loss_sum = time.perf_counter(), 0, 0.0
-        bar = tqdm(total=len(order) * seq_len, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="frame",
+        bar = tqdm(total=len(order) * run_len, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="frame",
                    disable=not (cfg.progress and ddp.main), file=sys.stderr, leave=False)
-        for x, y, dt in batches(ds_train, cfg.batch, order, cfg.workers):
-            x, y, dt = x.to(ddp.device), y.to(ddp.device), dt.to(ddp.device)
-            with torch.autocast(ddp.device.type, dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):
-                pred, _ = model(x, None, dt)
-            loss = torch.nn.functional.mse_loss(pred, y)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            net.apply_weight_constraints()
-            seen += y.numel()
-            loss_sum += loss.item() * y.numel()
-            bar.update(y.numel())
-            bar.set_postfix(loss=f"{loss_sum / seen:.4f}", fps=f"{seen / (time.perf_counter() - t0):.0f}")
+        for x_run, y_run, dt_run in batches(ds_train, cfg.batch, order, cfg.workers):
+            state = None  # each item starts from the zero state; with --carry its windows pass it on
+            for c in range(0, run_len, seq_len):  # truncated back-propagation through time
+                x, y, dt = (v[:, c : c + seq_len].to(ddp.device) for v in (x_run, y_run, dt_run))
+                with torch.autocast(ddp.device.type, dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):
+                    pred, state = model(x, state, dt)
+                state = tuple(s.detach() for s in state)
+                loss = torch.nn.functional.mse_loss(pred, y)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                net.apply_weight_constraints()
+                seen += y.numel()
+                loss_sum += loss.item() * y.numel()
+                bar.update(y.numel())
+                bar.set_postfix(loss=f"{loss_sum / seen:.4f}", fps=f"{seen / (time.perf_counter() - t0):.0f}")
         bar.close()
         train_time = time.perf_counter() - t0
         loss_sum, seen = ddp.sum(loss_sum, seen)
@@ -261,6 +270,9 @@ def main(argv=None) -> None:
     p.add_argument("--seq-len", type=int, default=16)
     p.add_argument("--stride", type=int, default=1,
                    help="frames between the starts of consecutive training windows (default 1: every start)")
+    p.add_argument("--carry", type=int, default=1,
+                   help="sequence mode: carry the state through this many consecutive windows, an optimiser "
+                        "step after each (truncated back-propagation through time); 1: each window from zero")
     p.add_argument("--epochs", type=int, default=10)
     p.add_argument("--batch", type=int, default=40, help="windows per batch")
     p.add_argument("--lr", type=float, default=1e-4)
@@ -280,8 +292,8 @@ def main(argv=None) -> None:
     try:
         if not 0 < a["val_frac"] < 1:
             raise ValueError("--val-frac must be in (0, 1)")
-        if min(a["seq_len"], a["stride"], a["epochs"], a["batch"]) < 1:
-            raise ValueError("--seq-len, --stride, --epochs and --batch must be >= 1")
+        if min(a["seq_len"], a["stride"], a["carry"], a["epochs"], a["batch"]) < 1:
+            raise ValueError("--seq-len, --stride, --carry, --epochs and --batch must be >= 1")
         out = train(TrainConfig(**a))
     except (ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)

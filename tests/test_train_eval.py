@@ -114,3 +114,28 @@ def test_torchrun_two_cpu_processes(tmp_path):
     assert "2 process(es)" in r.stderr and "ddp: 2 ranks, parameters in sync" in r.stderr
     net, rec = load_model(out)
     assert rec["provenance"]["world_size"] == 2
+
+
+def test_carry_passes_the_state_from_window_to_window(tmp_path, monkeypatch):
+    """--carry 3: each item is 3 windows back to back; the 2nd and 3rd start from the state the one
+    before left (detached), with an optimiser step per window."""
+    from models import train as tr
+
+    calls = []
+
+    class Spy(tr.DriveNet):
+        def forward(self, frames, state=None, dt=1.0):
+            if self.training:
+                calls.append((frames.shape[1], state is None or state[0].requires_grad))
+            return super().forward(frames, state, dt)
+
+    monkeypatch.setattr(tr, "DriveNet", Spy)
+    out = tr.train(tr.TrainConfig(logs=[str(SAMPLE)], arch="cnn_ncp", out=str(tmp_path / "c.pt"), mode="sequence",
+                                  seq_len=4, carry=3, stride=12, epochs=1, batch=4, augment_p=0.0, progress=False))
+    assert len(calls) >= 9 and len(calls) % 3 == 0 and all(t == 4 for t, _ in calls)
+    # True: started from zero (or from a state still attached to the last graph, which would be a bug)
+    assert [fresh for _, fresh in calls] == [True, False, False] * (len(calls) // 3)
+    _, rec = load_model(out)
+    assert rec["provenance"]["carry"] == 3 and rec["time_unit"] == "second"
+    r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_ncp", "--out", str(tmp_path / "f.pt"), "--carry", "2")
+    assert r.returncode == 2 and "--carry needs --mode sequence" in r.stderr
