@@ -160,7 +160,8 @@ def train(cfg: TrainConfig) -> Path:
     model = torch.nn.parallel.DistributedDataParallel(net) if ddp.world > 1 else net
     meta = dict(preprocess=spec, time_unit=time_unit, steering=recordings[0].steering_note, nominal_dt_s=dt0,
                 provenance={"source": "bidil-train", "logs": [str(p) for p in cfg.logs], "mode": cfg.mode,
-                            "seq_len": seq_len, "carry": cfg.carry, "stride": cfg.stride, "epochs": cfg.epochs, "batch": cfg.batch, "lr": cfg.lr,
+                            "seq_len": seq_len, "carry": cfg.carry, "stride": cfg.stride, "epochs": cfg.epochs,
+                            "batch": cfg.batch, "lr": cfg.lr,
                             "seed": cfg.seed, "augment_p": cfg.augment_p, "val_frac": cfg.val_frac,
                             "precision": cfg.precision,
                             "torch": str(torch.__version__), "world_size": ddp.world})

@@ -1,4 +1,4 @@
-"""bidil-train and bidil-eval end to end on small data (the sample recording, synthetic comma.ai)."""
+"""bidil-train and bidil-eval end to end: the sample recording, synthetic comma.ai, the shared lake logs."""
 
 import csv
 import os
@@ -14,7 +14,7 @@ from models.evaluate import ZERO, evaluate, table_rows
 from recordings.comma import write_comma
 from recordings.render import render
 from recordings.track import TRACKS
-from tests.conftest import ROOT, run_cli
+from tests.conftest import ROOT, UDACITY, need, run_cli
 
 SAMPLE = ROOT / "recordings" / "sample"
 
@@ -139,3 +139,21 @@ def test_carry_passes_the_state_from_window_to_window(tmp_path, monkeypatch):
     assert rec["provenance"]["carry"] == 3 and rec["time_unit"] == "second"
     r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_ncp", "--out", str(tmp_path / "f.pt"), "--carry", "2")
     assert r.returncode == 2 and "--carry needs --mode sequence" in r.stderr
+
+
+def test_train_and_eval_on_the_shared_lake_logs(tmp_path):
+    """The real data (skipped without ../shared): 3 frame-mode epochs of cnn_dncp_v2 on both lake
+    logs, then the held-out parts replayed; the model must beat always predicting 0."""
+    logs = [str(need(UDACITY / name)) for name in ("lake_curves", "lake_recover")]
+    out = tmp_path / "lake.pt"
+    r = run_cli("bidil-train", *logs, "--arch", "cnn_dncp_v2", "--out", str(out), "--epochs", "3", timeout=600)
+    assert r.returncode == 0, r.stderr
+    r = run_cli("bidil-eval", str(out), "--log", *logs, "--part", "val", "--report", str(tmp_path / "rep"),
+                timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "lake_curves" in r.stdout and "lake_recover" in r.stdout and ZERO in r.stdout
+    results = evaluate([out], [Path(p) for p in logs], part="val")
+    mse = {(x.model, x.log): x.mse for x in results}
+    model_mean = np.mean([mse[("lake", log)] for log in ("lake_curves", "lake_recover")])
+    zero_mean = np.mean([mse[(ZERO, log)] for log in ("lake_curves", "lake_recover")])
+    assert model_mean < 0.9 * zero_mean, (model_mean, zero_mean)
