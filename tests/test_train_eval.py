@@ -152,6 +152,7 @@ def test_train_and_eval_on_the_shared_lake_logs(tmp_path):
                 timeout=300)
     assert r.returncode == 0, r.stderr
     assert "lake_curves" in r.stdout and "lake_recover" in r.stdout and ZERO in r.stdout
+    assert list((tmp_path / "rep").glob("*.csv")) and list((tmp_path / "rep").glob("*.png"))
     results = evaluate([out], [Path(p) for p in logs], part="val")
     mse = {(x.model, x.log): x.mse for x in results}
     model_mean = np.mean([mse[("lake", log)] for log in ("lake_curves", "lake_recover")])
