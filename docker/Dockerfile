@@ -22,7 +22,7 @@ RUN python3 -c "import tomllib; print('\n'.join(tomllib.load(open('pyproject.tom
         > /tmp/requirements.txt \
     && /opt/bidil/bin/pip install ${PIP_EXTRA} -r /tmp/requirements.txt
 
-# then the source (the shipped models and the sample recording come with it)
+# then the source (the shipped models come with it)
 COPY models ./models
 COPY server ./server
 COPY recordings ./recordings

@@ -1,6 +1,9 @@
 """The project's own sample recording, made by this code: the headless simulator's expert driver.
 
-    python -m recordings.sample recordings/sample      # regenerate (deterministic)
+    python -m recordings.sample recordings/sample      # write it (deterministic)
+
+It is not kept in git: `.ci/install` (and the test suite, if it is missing) writes it with
+``ensure_sample``.
 
 The pure-pursuit expert of bidil-sim drives the start of the "lake" track by day at 9 mph,
 drifting off the centre line and back (recovery manoeuvres); the centre, left and right cameras
@@ -11,6 +14,7 @@ with relative paths.
 from __future__ import annotations
 
 import argparse
+import shutil
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -30,10 +34,25 @@ def make_sample(out_dir: str | Path, frames: int = 150, seed: int = 0) -> Path:
     return Path(out_dir)
 
 
+def ensure_sample(out_dir: str | Path) -> Path:
+    """The sample at `out_dir`, written first if it is not there. It is written beside the target
+    and renamed into place, so an interrupted run never leaves a half-written sample behind."""
+    out_dir = Path(out_dir)
+    if (out_dir / "driving_log.csv").is_file():
+        return out_dir
+    tmp = out_dir.with_name(out_dir.name + ".partial")
+    shutil.rmtree(tmp, ignore_errors=True)
+    make_sample(tmp)
+    tmp.rename(out_dir)
+    return out_dir
+
+
 if __name__ == "__main__":
     p = argparse.ArgumentParser(description="Write the sample recording.")
     p.add_argument("out_dir", type=Path)
     p.add_argument("--frames", type=int, default=150)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--if-missing", action="store_true",
+                   help="write the default sample only if OUT_DIR has none (what .ci/install does)")
     a = p.parse_args()
-    print(make_sample(a.out_dir, a.frames, a.seed))
+    print(ensure_sample(a.out_dir) if a.if_missing else make_sample(a.out_dir, a.frames, a.seed))

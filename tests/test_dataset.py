@@ -4,7 +4,7 @@ import pytest
 from models.dataset import Recording, WindowDataset, load_recordings, nominal_dt_s, segments, split
 from models.preprocess import UDACITY_YUV
 from recordings.comma import read_comma, write_comma
-from tests.conftest import ROOT
+from tests.conftest import SAMPLE
 
 
 def recording(n=40, gap_at=20, cams=("center", "left", "right")):
@@ -70,8 +70,8 @@ def test_comma_files_first_log_row_labels_and_preprocessing(tmp_path):
 def test_mixed_sources_are_refused(tmp_path):
     cam = write_comma(tmp_path, "a", np.zeros((4, 3, 160, 320), np.uint8), np.zeros(4), np.zeros(4))
     with pytest.raises(ValueError, match="different preprocessing"):
-        load_recordings([ROOT / "recordings" / "sample", cam])
+        load_recordings([SAMPLE, cam])
 
 
 def test_nominal_dt_of_the_sample():
-    assert nominal_dt_s(load_recordings([ROOT / "recordings" / "sample"])) == pytest.approx(1 / 15, abs=0.002)
+    assert nominal_dt_s(load_recordings([SAMPLE])) == pytest.approx(1 / 15, abs=0.002)

@@ -11,10 +11,9 @@ import numpy as np
 import pytest
 import requests
 
-from tests.conftest import ROOT, run_cli, start_server
+from tests.conftest import ROOT, SAMPLE, run_cli, start_server
 from tests.test_server import FRAMES, drive
 
-SAMPLE = ROOT / "recordings" / "sample"
 ARTIFACTS = ROOT / "test-artifacts"
 
 

@@ -7,7 +7,7 @@ import pytest
 from recordings.driving_log import (DrivingLogError, DrivingLogWriter, image_name, read_driving_log,
                                     timestamp_from_name)
 from recordings.sample import make_sample
-from tests.conftest import ROOT, UDACITY, need, synthetic_jpeg
+from tests.conftest import SAMPLE, UDACITY, need, synthetic_jpeg
 
 NAMES = ["center_2020_05_09_22_16_18_016.jpg", "center_2020_05_09_22_16_18_100.jpg",
          "center_2020_05_09_22_16_18_187.jpg"]
@@ -92,7 +92,7 @@ def test_writer_round_trip_and_unique_names(tmp_path):
 
 
 def test_sample_recording_is_what_the_generator_makes(tmp_path):
-    shipped = read_driving_log(ROOT / "recordings" / "sample")
+    shipped = read_driving_log(SAMPLE)  # the one .ci/install wrote
     made = read_driving_log(make_sample(tmp_path / "s"))
     assert len(shipped) == len(made) == 150
     assert [f.steering for f in shipped.frames] == [f.steering for f in made.frames]

@@ -17,7 +17,7 @@ import requests
 from recordings.driving_log import read_driving_log
 from recordings.sim_client import ProtocolError, SimulatorClient
 from server import protocol
-from tests.conftest import ROOT, run_cli, start_server, synthetic_jpeg
+from tests.conftest import SAMPLE, run_cli, start_server, synthetic_jpeg
 from tests.test_checkpoint import bad_files
 from tests.test_server import FRAMES, check_steer, drive
 
@@ -184,7 +184,7 @@ def test_unsafe_model_files_are_refused_by_every_command(tmp_path, model_file):
     marker, files = bad_files(tmp_path, model_file)
     img = tmp_path / "x.jpg"
     img.write_bytes(FRAMES[0])
-    sample = str(ROOT / "recordings" / "sample")
+    sample = str(SAMPLE)
     commands = {
         "bidil-drive": lambda m: ["bidil-drive", m, "--port", "0"],
         "bidil-predict": lambda m: ["bidil-predict", m, str(img)],

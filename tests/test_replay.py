@@ -8,9 +8,8 @@ import threading
 import cv2
 import pytest
 
-from tests.conftest import ROOT, UDACITY, need, run_cli, start_server
+from tests.conftest import SAMPLE, UDACITY, need, run_cli, start_server
 
-SAMPLE = ROOT / "recordings" / "sample"
 
 
 def summary_of(r):

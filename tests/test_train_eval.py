@@ -14,9 +14,8 @@ from models.evaluate import ZERO, evaluate, table_rows
 from recordings.comma import write_comma
 from recordings.render import render
 from recordings.track import TRACKS
-from tests.conftest import ROOT, UDACITY, need, run_cli
+from tests.conftest import ROOT, SAMPLE, UDACITY, need, run_cli
 
-SAMPLE = ROOT / "recordings" / "sample"
 
 
 def test_train_frame_mode_then_resume(tmp_path):
