@@ -146,11 +146,16 @@ def segments(rec: Recording, lo: int, hi: int) -> list[Segment]:
     return [Segment(rec, a, b) for a, b in zip(cuts, cuts[1:]) if b > a]
 
 
+def val_start(rec: Recording, val_frac: float) -> int:
+    """The first row of `rec`'s held-out part: its last `val_frac` (training and bidil-eval --part val)."""
+    return int(round(len(rec) * (1.0 - val_frac)))
+
+
 def split(recordings: list[Recording], val_frac: float) -> tuple[list[Segment], list[Segment]]:
     """(train, val): the last `val_frac` of every recording is validation."""
     train, val = [], []
     for r in recordings:
-        cut = int(round(len(r) * (1.0 - val_frac)))
+        cut = val_start(r, val_frac)
         train += segments(r, 0, cut)
         val += segments(r, cut, len(r))
     return train, val

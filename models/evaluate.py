@@ -21,7 +21,7 @@ import torch
 from tqdm import tqdm
 
 from models.checkpoint import ModelFileError, load_model
-from models.dataset import DEFAULT_COMMA_SCALE_DEG, Segment, load_recordings, segments
+from models.dataset import DEFAULT_COMMA_SCALE_DEG, Segment, load_recordings, segments, val_start
 from models.policy import STATE_MODES, DrivePolicy
 
 ZERO = "always 0"
@@ -65,7 +65,7 @@ def evaluate(models: list[Path], logs: list[Path], state: str = "auto", part: st
     names = names or [m.stem for m in models]
     results = []
     for r in recordings:
-        lo = int(round(len(r) * (1 - val_frac))) if part == "val" else 0
+        lo = val_start(r, val_frac) if part == "val" else 0
         segs = segments(r, lo, len(r))
         truth = np.concatenate([r.steering[s.lo:s.hi] for s in segs]).astype(np.float64)
         results.append(Result(ZERO, r.name, float(np.mean(truth ** 2)), float(np.mean(np.abs(truth))),
