@@ -66,7 +66,8 @@ class DrivePolicy:
     @torch.no_grad()
     def step(self, frame_rgb: np.ndarray, elapsed_s: float | None = None) -> float:
         """One RGB uint8 frame (as the camera gives it) -> normalised steering (may be NaN)."""
-        x = torch.from_numpy(preprocess(frame_rgb, self.spec)).to(self.device).unsqueeze(0)
+        # uint8: the network converts to float32 once (a float32 input would be copied again)
+        x = torch.from_numpy(preprocess(frame_rgb, self.spec, np.uint8)).to(self.device).unsqueeze(0)
         if self.state_mode == "reset":
             self.reset()
         y, state = self.net.step(x, self.state, self.model_dt(elapsed_s))
