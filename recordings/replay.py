@@ -47,15 +47,16 @@ class ServerProcess:
 
 
 @contextmanager
-def drive_server(args: list[str], timeout_s: float = 60.0):
+def drive_server(args: list[str], timeout_s: float = 60.0, command: list[str] | None = None):
     """Start `bidil-drive ARGS` on a free port (loopback unless ARGS name --host) and wait for
-    its start line; yields a ServerProcess whose `lines` keep collecting its log.
+    its start line; yields a ServerProcess whose `lines` keep collecting its log. `command`
+    replaces bidil-drive with another server that takes --port/--host and logs the same line.
 
     A child process, not a thread: a server sharing the client's interpreter (and GIL) doubles the
     round trip, and this way the figures are those a user sees against the real simulator.
     """
     exe = Path(sys.executable).parent / "bidil-drive"
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "server"]
+    cmd = command or ([str(exe)] if exe.exists() else [sys.executable, "-m", "server"])
     host = [] if "--host" in args else ["--host", "127.0.0.1"]
     proc = subprocess.Popen([*cmd, *args, "--port", "0", *host], stderr=subprocess.PIPE,
                             stdout=subprocess.DEVNULL, text=True)

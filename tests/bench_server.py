@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import base64
 import platform
-import subprocess
 import sys
 import threading
 import time
@@ -28,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def null_server(port: int) -> None:
+def null_server(host: str, port: int) -> None:
     """A do-nothing drive server on the same stack: fixed steer, no decoding, no model."""
     import eventlet
     import eventlet.wsgi
@@ -43,21 +42,10 @@ def null_server(port: int) -> None:
     reply = protocol.steer_payload(0.0, 0.0)
     sio.on("connect", lambda sid, environ, auth=None: sio.emit("steer", reply, to=sid))
     sio.on("telemetry", lambda sid, *args: sio.emit("steer", reply, to=sid))
-    listener = eventlet.listen(("127.0.0.1", port))
-    print(f"serving null on http://127.0.0.1:{listener.getsockname()[1]}", file=sys.stderr, flush=True)
+    listener = eventlet.listen((host, port))
+    # the start line recordings.replay.drive_server waits for, as bidil-drive writes it
+    print(f"serving null on http://{host}:{listener.getsockname()[1]}, fixed steer", file=sys.stderr, flush=True)
     eventlet.wsgi.server(listener, socketio.WSGIApp(sio), log_output=False)
-
-
-def start(cmd: list[str]):
-    import re
-
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, cwd=ROOT)
-    for line in proc.stderr:
-        m = re.search(r"serving .* on http://127\.0\.0\.1:(\d+)", line)
-        if m:
-            threading.Thread(target=lambda: [None for _ in proc.stderr], daemon=True).start()
-            return proc, f"ws://127.0.0.1:{m.group(1)}"
-    raise RuntimeError("server did not start")
 
 
 def round_trips(url: str, frames: list[bytes], n: int) -> np.ndarray:
@@ -119,15 +107,18 @@ def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--frames", type=int, default=1000)
     p.add_argument("--model", type=Path)
-    p.add_argument("--null-server", type=int, help=argparse.SUPPRESS)
+    p.add_argument("--null-server", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--host", default="127.0.0.1", help=argparse.SUPPRESS)
+    p.add_argument("--port", type=int, default=0, help=argparse.SUPPRESS)
     a = p.parse_args()
-    if a.null_server is not None:
-        return null_server(a.null_server)
+    if a.null_server:
+        return null_server(a.host, a.port)
 
     import torch
 
     from models.checkpoint import save_model
     from models.nets import DriveNet
+    from recordings.replay import drive_server
     from tests.conftest import UDACITY, synthetic_jpeg
 
     lake = sorted((UDACITY / "lake_curves" / "IMG").glob("center_*.jpg"))[:200]
@@ -136,17 +127,12 @@ def main() -> None:
     if model is None:
         torch.manual_seed(0)
         model = save_model(Path("/tmp/bidil-bench-v2.pt"), DriveNet("cnn_dncp_v2").eval(), overwrite=True)
-    bin_dir = Path(sys.executable).parent
-    drive, drive_url = start([str(bin_dir / "bidil-drive"), str(model), "--port", "0"])
-    null, null_url = start([sys.executable, __file__, "--null-server", "0"])
-    try:
-        rt = round_trips(drive_url, frames, a.frames)
-        rt_null = round_trips(null_url, frames, a.frames)
+    with drive_server([str(model)]) as drive, \
+            drive_server(["--null-server"], command=[sys.executable, __file__]) as null:
+        rt = round_trips(drive.url, frames, a.frames)
+        rt_null = round_trips(null.url, frames, a.frames)
         local = in_process(model, frames, a.frames)
-        fps2 = sustained(drive_url, frames)
-    finally:
-        drive.terminate()
-        null.terminate()
+        fps2 = sustained(drive.url, frames)
     print(f"machine: {platform.machine()}, {__import__('os').cpu_count()} cores, torch {torch.__version__}, "
           f"frames: {'lake_curves JPEGs' if lake else 'synthetic JPEGs'}, {a.frames} per measurement\n")
     print("| measurement | p50 ms | p99 ms |")
