@@ -16,6 +16,15 @@ STATE_MODES = ("auto", "keep", "reset")
 DT_RANGE_S = (0.01, 0.5)
 
 
+def resolve_device(name: str) -> str:
+    """auto -> cuda when available, else cpu; cuda without a GPU is an error."""
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda, but no CUDA device is available")
+    return name
+
+
 def default_state_mode(record: dict) -> str:
     """keep for models trained with a carried state (time unit "second"), reset otherwise."""
     return "keep" if record["time_unit"] == "second" else "reset"

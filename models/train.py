@@ -27,6 +27,7 @@ from tqdm import tqdm
 from models.checkpoint import model_record, read_record, save_model
 from models.dataset import DEFAULT_COMMA_SCALE_DEG, WindowDataset, load_recordings, nominal_dt_s, split
 from models.nets import ARCHITECTURES, DriveNet
+from models.policy import resolve_device
 
 MODES = ("frame", "sequence")
 
@@ -69,11 +70,8 @@ class Ddp:
         self.world = int(os.environ.get("WORLD_SIZE", "1"))
         self.rank = int(os.environ.get("RANK", "0"))
         self.local_rank = int(os.environ.get("LOCAL_RANK", "0"))
-        if device == "auto":
-            device = "cuda" if torch.cuda.is_available() else "cpu"
+        device = resolve_device(device)
         if device == "cuda":
-            if not torch.cuda.is_available():
-                raise ValueError("--device cuda, but no CUDA device is available")
             device = f"cuda:{self.local_rank}"
             torch.cuda.set_device(device)
         self.device = torch.device(device)

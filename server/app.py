@@ -18,7 +18,6 @@ warnings.filterwarnings("ignore", message=r"(?s).*Eventlet is deprecated")  # th
 import eventlet  # noqa: E402
 import eventlet.wsgi  # noqa: E402
 import socketio
-import torch
 from flask import Flask, Response, abort, jsonify, send_from_directory
 
 from models.nets import DriveNet
@@ -152,15 +151,3 @@ class _QuietLog:
 
     def write(self, msg: str) -> None:
         logging.getLogger("bidil.http").debug(msg.rstrip())
-
-
-def resolve_device(name: str) -> str:
-    """auto -> cuda when available, else cpu; cuda without a GPU is an error."""
-    if name == "auto":
-        return "cuda" if torch.cuda.is_available() else "cpu"
-    if name == "cuda" and not torch.cuda.is_available():
-        raise ValueError("--device cuda, but no CUDA device is available")
-    return name
-
-
-

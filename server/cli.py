@@ -44,7 +44,8 @@ def main(argv=None) -> None:
                         stream=sys.stderr)
     for noisy in ("engineio", "socketio", "werkzeug"):
         logging.getLogger(noisy).setLevel(max(logging.WARNING, logging.getLogger().level))
-    from server.app import DriveConfig, DriveServer, resolve_device
+    from models.policy import resolve_device
+    from server.app import DriveConfig, DriveServer
 
     model = a.model
     if model is None:
