@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from models.ltc import run_cells
 from models.nets import ARCHITECTURES, DriveNet
 
 SHARED_LOGS = Path(__file__).resolve().parents[2] / "shared" / "data" / "udacity"
@@ -61,7 +62,11 @@ class NcpsDriveNet(torch.nn.Module):
         else:
             x = frames.permute(0, 3, 1, 2).contiguous().float() / 127.5 - 1.0
             f = torch.relu(self.net.features(self.net.trunk(x).flatten(1)))
-        f = f.reshape(b, t, -1)
+        return self.ltc(f.reshape(b, t, -1), dt)
+
+    def ltc(self, f, dt):
+        """Features (B, T, 100) -> steering (B, T): the NCPs stepped frame by frame, as with ncps."""
+        b, t = f.shape[:2]
         outs = []
         for cell in self.cells:
             h = torch.zeros(b, cell.state_size)
@@ -92,6 +97,24 @@ def time_interleaved(loops: dict, x, y, dt, steps: int) -> dict[str, float]:
     return {name: float(np.median(v)) for name, v in times.items()}
 
 
+def time_ltc(ours: DriveNet, ref: NcpsDriveNet, dt, repeats: int) -> tuple[float, float]:
+    """Median s of forward + backward of the two NCPs alone on (40, 16, 100) features: (ncps, bidil)."""
+    f = torch.rand(*dt.shape, 100, requires_grad=True)
+    def bidil():  # what DriveNet.forward does after the encoder
+        ys, _ = run_cells(list(ours.ncps), f, [None] * len(ours.ncps), dt)
+        return torch.stack([y[..., 0] for y in ys]).mean(0)
+
+    runs = {"ncps": lambda: ref.ltc(f, dt), "bidil": bidil}
+    times: dict[str, list[float]] = {k: [] for k in runs}
+    for i in range(repeats + 2):
+        for name, run in runs.items():
+            t = time.perf_counter()
+            run().sum().backward()
+            if i >= 2:
+                times[name].append(time.perf_counter() - t)
+    return float(np.median(times["ncps"])), float(np.median(times["bidil"]))
+
+
 def time_loader(batches: int) -> tuple[float, int] | None:
     """Median seconds per 40x16 batch of bidil-train's loader on the shared lake logs."""
     logs = [SHARED_LOGS / "lake_curves", SHARED_LOGS / "lake_recover"]
@@ -116,7 +139,11 @@ def time_loader(batches: int) -> tuple[float, int] | None:
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--steps", type=int, default=10)
+    p.add_argument("--loader-only", action="store_true",
+                   help="only the data-loader table (to compare loaders: PYTHONPATH=OTHER_CHECKOUT ...)")
     a = p.parse_args()
+    if a.loader_only:
+        return print_loader(None)
     torch.manual_seed(0)
     ours = DriveNet("cnn_dncp_v2").train()
     ours_bf16 = copy.deepcopy(ours)
@@ -147,17 +174,29 @@ def main() -> None:
     print(f"\nbidil at float32: {base / fp32:.2f}x the ncps loop, {shared / fp32:.2f}x the ncps loop that shares "
           f"its encoder. Max |output difference| at float32: {diff:.1e}. Medians of {a.steps} steps, the loops "
           f"taking turns.")
+    ltc_ncps, ltc_ours = time_ltc(ours, refs[True], dt, a.steps)
+    print(f"\nThe two NCPs alone, forward + backward on the 100 features: ncps {ltc_ncps * 1e3:.1f} ms, bidil "
+          f"{ltc_ours * 1e3:.1f} ms ({ltc_ncps / ltc_ours:.1f}x), so the rest of bidil's float32 step (CNN trunk, "
+          f"loss, Adam) is {1 - ltc_ours / fp32:.0%} of it. Bound for the loop sharing the encoder, with an LTC "
+          f"that cost nothing: {shared / (shared - ltc_ncps):.2f}x.")
+    print_loader(fp32)
+
+
+def print_loader(step_s: float | None) -> None:
+    """The data-loader table; `step_s`, bidil's float32 step, adds the in-series row."""
     loader = time_loader(8)
     if loader is None:
         print(f"\n(no {SHARED_LOGS}: data-loader table skipped)")
         return
     t_load, windows = loader
+    frames = 40 * 16
     print(f"\nbidil-train's data loader on the shared lake logs ({windows} training windows, augment p 0.6)")
     print("| | s/batch | frames/s |")
     print("|---|---|---|")
     print(f"| loading one 40 x 16 batch | {t_load:.3f} | {frames / t_load:.0f} |")
-    print(f"| loading + float32 step, in series (bidil-train, --workers 0) | {t_load + fp32:.3f} | "
-          f"{frames / (t_load + fp32):.0f} |")
+    if step_s is not None:
+        print(f"| loading + float32 step, in series (bidil-train, --workers 0) | {t_load + step_s:.3f} | "
+              f"{frames / (t_load + step_s):.0f} |")
 
 
 if __name__ == "__main__":
