@@ -6,6 +6,11 @@ brake 0..1, speed in mph. Real logs come with or without a header, with ``,`` or
 between fields, with the recording machine's absolute Windows, Linux or macOS paths (spaces
 included) or relative ones, and with C#'s float format (``7.843922E-05``). Images are always
 found by file name under ``IMG/`` beside the CSV, never by the stored path.
+
+The simulator writes its numbers in the recording machine's locale, so a log from a German or
+French machine has decimal commas: ``..., -0,08581576, 0,1286689, 0, 12,1822``. With ``, ``
+between fields that is unambiguous. With ``,`` between fields each row is resolved from what C#
+can write (see ``parse_numbers``); a row that stays ambiguous is refused, naming its line.
 """
 
 from __future__ import annotations
@@ -53,6 +58,7 @@ class DrivingLog:
     frames: list[Frame]
     missing: list[str] = field(default_factory=list)  # image names of dropped rows
     header: bool = False
+    decimal_mark: str = "."  # ".", "," (a comma-decimal locale) or "mixed" (rows of both)
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -75,6 +81,89 @@ def timestamp_from_name(name: str) -> float | None:
         return None
 
 
+_INT = re.compile(r"-?(0|[1-9]\d*)")                 # C#: no leading zeros but "0"
+_FRACTION = re.compile(r"\d*[1-9]|\d+E[+-]\d+")      # C#: no trailing zeros, but 7,90E-05 is seen
+_INT_E = re.compile(r"-?[1-9]E[+-]\d+")               # 1E-05
+_MANTISSA_INT = re.compile(r"-?[1-9]")                 # the 7 of 7,843922E-05
+_EXACT = (re.compile(r"-?\d+(E[+-]?\d+)?"), re.compile(r"-?\d+,\d+(E[+-]?\d+)?"))  # one or two pieces
+# the value ranges of steering, throttle, brake and speed (mph; the simulator tops out near 30.2)
+RANGES = ((-1.0, 1.0), (0.0, 1.0), (0.0, 1.0), (0.0, 31.0))
+
+
+def _comma_value(tokens: list[str]) -> float | None:
+    """The number C# writes as these comma-separated pieces in a comma-decimal locale
+    (``["-0", "0858"]`` -> -0.0858, ``["12"]`` -> 12.0), or None where C# cannot write them."""
+    if len(tokens) == 1:
+        t = tokens[0]
+        return float(t) if _INT.fullmatch(t) or _INT_E.fullmatch(t) else None
+    whole, frac = tokens
+    if not _INT.fullmatch(whole) or not _FRACTION.fullmatch(frac):
+        return None
+    if "E" in frac and not _MANTISSA_INT.fullmatch(whole):
+        return None
+    return float(f"{whole}.{frac}")
+
+
+def _splits(tokens: list[str], fields: int, boundary: list[bool]):
+    """Every way to group tokens into `fields` numbers of one or two tokens; boundary[i] forces
+    a field to start at token i."""
+    if fields == 0:
+        if not tokens:
+            yield []
+        return
+    for take in (1, 2):
+        if len(tokens) < take or (take == 2 and boundary[1]):
+            continue
+        for rest in _splits(tokens[take:], fields - 1, boundary[take:]):
+            yield [tokens[:take], *rest]
+
+
+def parse_numbers(tokens: list[str]) -> tuple[tuple[float, float, float, float], str]:
+    """Steering, throttle, brake and speed from the comma-split fields after the three paths,
+    and the row's decimal mark ("." or ","; "" where the row has no fraction).
+
+    Each token keeps its leading white space: a token after ``, `` starts a field. Four tokens
+    are read as they are (dot decimals or integers). More tokens are a comma-decimal row: where
+    every field boundary is marked by ``, `` it is read exactly; otherwise every grouping of the
+    tokens is tried against what C# writes (``0`` for zero, no other leading zero, no trailing
+    zero in a fraction, E-notation such as ``7,843922E-05``) and the value ranges in RANGES.
+    Exactly one grouping must survive. Raises ValueError with the reason."""
+    stripped = [t.strip() for t in tokens]
+    if len(tokens) == 4:
+        values = tuple(float(t) for t in stripped)  # ValueError: not numbers
+        return values, "." if any("." in t for t in stripped) else ""
+    if len(tokens) < 4:
+        raise ValueError(f"expected 4 numbers after the paths, got {len(tokens)}")
+    if any("." in t for t in stripped):
+        raise ValueError(f"expected 4 numbers after the paths, got {len(tokens)} fields with decimal points")
+    if len(tokens) > 8:
+        raise ValueError(f"expected 4 numbers after the paths, got {len(tokens)} comma-separated parts")
+    boundary = [True] + [t[:1].isspace() for t in tokens[1:]]
+    if tokens[0][:1].isspace() and sum(boundary[1:]) == 3:  # ", " between every field: exact
+        groups = [stripped[i:j] for i, j in zip(*_group_edges(boundary))]
+        if any(len(g) > 2 or not _EXACT[len(g) - 1].fullmatch(",".join(g)) for g in groups):
+            raise ValueError(f"not numbers with a decimal comma: {stripped}")
+        return tuple(float(",".join(g).replace(",", ".")) for g in groups), ","
+    candidates = []
+    for groups in _splits(stripped, 4, boundary):
+        values = tuple(_comma_value(g) for g in groups)
+        if None not in values and all(lo <= v <= hi for v, (lo, hi) in zip(values, RANGES)):
+            candidates.append(values)
+    if not candidates:
+        raise ValueError(f"no reading of {','.join(stripped)} as steering, throttle, brake and speed "
+                         "with decimal commas fits their ranges")
+    if len(candidates) > 1:
+        readings = "; ".join(" ".join(f"{v:g}" for v in c) for c in candidates)
+        raise ValueError(f"ambiguous decimal commas in {','.join(stripped)}: it reads as {readings} "
+                         "(steering throttle brake speed)")
+    return candidates[0], ","
+
+
+def _group_edges(boundary: list[bool]) -> tuple[list[int], list[int]]:
+    starts = [i for i, b in enumerate(boundary) if b]
+    return starts, starts[1:] + [len(boundary)]
+
+
 def _csv_path(path: str | os.PathLike) -> Path:
     p = Path(path)
     return p / CSV_NAME if p.is_dir() else p
@@ -83,15 +172,17 @@ def _csv_path(path: str | os.PathLike) -> Path:
 def read_driving_log(path: str | os.PathLike) -> DrivingLog:
     """Read a recording folder (or its CSV). Rows whose centre image is missing are dropped,
     counted in ``missing`` and reported in one warning. A malformed row raises
-    DrivingLogError naming its line."""
+    DrivingLogError naming its line: a row that does not resolve to three paths and four numbers
+    is never truncated or guessed. Comma-decimal rows are read as ``parse_numbers`` says, row by
+    row (a file may mix locales); the log's decimal mark is in ``decimal_mark`` and logged once."""
     csv_path = _csv_path(path)
     if not csv_path.is_file():
         raise DrivingLogError(f"{path}: no {CSV_NAME} there")
     img_dir = csv_path.parent / "IMG"
-    frames, missing, header = [], [], False
+    frames, missing, header, marks = [], [], False, set()
     with open(csv_path, newline="", encoding="utf-8-sig") as f:
-        for line_no, row in enumerate(csv.reader(f, skipinitialspace=True), start=1):
-            row = [c.strip() for c in row]
+        for line_no, raw in enumerate(csv.reader(f), start=1):
+            row = [c.strip() for c in raw]
             if not any(row):
                 continue  # blank line
             if line_no == 1 and [c.lower() for c in row[:3]] == HEADER[:3]:
@@ -100,10 +191,11 @@ def read_driving_log(path: str | os.PathLike) -> DrivingLog:
             if len(row) < 7:
                 raise DrivingLogError(f"{csv_path}:{line_no}: expected 7 fields, got {len(row)}")
             try:
-                steering, throttle, brake, speed = (float(c) for c in row[3:7])
-            except ValueError:
-                raise DrivingLogError(f"{csv_path}:{line_no}: steering, throttle, brake and speed must be numbers, "
-                                      f"got {row[3:7]}") from None
+                (steering, throttle, brake, speed), mark = parse_numbers(raw[3:])
+            except ValueError as e:
+                raise DrivingLogError(f"{csv_path}:{line_no}: steering, throttle, brake and speed must be numbers: "
+                                      f"{e}") from None
+            marks.add(mark)
             if not row[0]:
                 raise DrivingLogError(f"{csv_path}:{line_no}: no centre image")
             cams = [img_dir / image_name(c) if c else None for c in row[:3]]
@@ -115,7 +207,12 @@ def read_driving_log(path: str | os.PathLike) -> DrivingLog:
     if missing:
         log.warning("%s: %d rows name images missing from %s (first: %s)", csv_path, len(missing), img_dir,
                     ", ".join(missing[:3]))
-    return DrivingLog(csv_path.parent, frames, missing, header)
+    marks.discard("")
+    decimal_mark = "mixed" if len(marks) == 2 else (marks.pop() if marks else ".")
+    if decimal_mark != ".":
+        log.warning("%s: %s decimal commas (recorded on a comma-decimal locale)", csv_path,
+                 "every row has" if decimal_mark == "," else "some rows have")
+    return DrivingLog(csv_path.parent, frames, missing, header, decimal_mark)
 
 
 class DrivingLogWriter:
