@@ -1,11 +1,14 @@
 """bidil-eval: replay logs in order through models, stateful by default, and compare them.
 
     bidil-eval MODEL.pt... --log DIR... [--state keep|reset] [--part all|val] [--report DIR]
+               [--perturb gaussian:0.1 brightness:-0.3 blur:2 ...] [--seed N]
 
-Prints a Markdown table of model x log: MSE, MAE, MSE relative to the first model, and
-skill = 1 - MSE / MSE(always 0). The always-zero predictor has its own row, so a model that
-only learned to drive straight is plain to see (skill near 0). Writes the table as CSV and an
-actual-vs-predicted plot per log.
+Prints a Markdown table of model x log (x perturbation): MSE, MAE, MSE relative to the first
+model, skill = 1 - MSE / MSE(always 0), thresholded relative error and left/straight/right
+accuracy (models.metrics). The always-zero predictor has its own row, so a model that only
+learned to drive straight is plain to see (skill near 0). With --perturb every model also sees
+each log's frames perturbed (models.perturb), seeded: every model gets the same noise. Writes
+the table as CSV and an actual-vs-predicted plot per log.
 """
 
 from __future__ import annotations
@@ -22,7 +25,10 @@ from tqdm import tqdm
 
 from models.checkpoint import ModelFileError, load_model
 from models.dataset import DEFAULT_COMMA_SCALE_DEG, Segment, load_recordings, segments, val_start
+from models import metrics
+from models.perturb import Perturbation, parse_perturbation
 from models.policy import STATE_MODES, DrivePolicy
+from models.threads import add_threads_argument, use_step_threads
 
 ZERO = "always 0"
 
@@ -31,15 +37,24 @@ ZERO = "always 0"
 class Result:
     model: str
     log: str
-    mse: float
-    mae: float
     predictions: np.ndarray
     truth: np.ndarray
+    perturb: str = "none"
+
+    @property
+    def mse(self) -> float:
+        return metrics.mse(self.predictions, self.truth)
+
+    @property
+    def mae(self) -> float:
+        return metrics.mae(self.predictions, self.truth)
 
 
-def predict_segments(policy: DrivePolicy, segs: list[Segment], desc: str) -> np.ndarray:
+def predict_segments(policy: DrivePolicy, segs: list[Segment], desc: str, perturb: Perturbation | None = None,
+                     rng: np.random.Generator | None = None) -> np.ndarray:
     """Steering for every row of the segments, in order; the state is reset at each gap, as a
-    new connection resets it, and carried within a segment (or reset per frame in reset mode)."""
+    new connection resets it, and carried within a segment (or reset per frame in reset mode).
+    With `perturb`, each camera frame is perturbed first (noise drawn from `rng`)."""
     out = []
     with tqdm(total=sum(map(len, segs)), desc=desc, unit="frame", leave=False, file=sys.stderr) as bar:
         for seg in segs:
@@ -48,15 +63,21 @@ def predict_segments(policy: DrivePolicy, segs: list[Segment], desc: str) -> np.
             frames = rec.cameras["center"]
             for r in range(seg.lo, seg.hi):
                 elapsed = None if r == seg.lo else float(rec.t[r] - rec.t[r - 1])
-                out.append(policy.step(np.asarray(frames[int(rec.frame_index[r])]), elapsed))
+                frame = np.asarray(frames[int(rec.frame_index[r])])
+                if perturb is not None:
+                    frame = perturb.apply(frame, rng)
+                out.append(policy.step(frame, elapsed))
                 bar.update()
     return np.array(out, dtype=np.float64)
 
 
 def evaluate(models: list[Path], logs: list[Path], state: str = "auto", part: str = "all",
              val_frac: float = 0.2, comma_scale_deg: float = DEFAULT_COMMA_SCALE_DEG,
-             names: list[str] | None = None) -> list[Result]:
-    """Every model on every log; the first rows per log are the always-zero predictor."""
+             names: list[str] | None = None, perturbations: list[Perturbation] = (),
+             seed: int = 0) -> list[Result]:
+    """Every model on every log, clean and under each perturbation; the first row per log is
+    the always-zero predictor. Perturbation noise is seeded by (seed, log, perturbation), so
+    every model sees the same perturbed frames."""
     recordings = load_recordings(logs, ("center",), comma_scale_deg)
     loaded = []
     for m in models:
@@ -68,37 +89,44 @@ def evaluate(models: list[Path], logs: list[Path], state: str = "auto", part: st
         lo = val_start(r, val_frac) if part == "val" else 0
         segs = segments(r, lo, len(r))
         truth = np.concatenate([r.steering[s.lo:s.hi] for s in segs]).astype(np.float64)
-        results.append(Result(ZERO, r.name, float(np.mean(truth ** 2)), float(np.mean(np.abs(truth))),
-                              np.zeros_like(truth), truth))
-        for name, (net, mrec) in zip(names, loaded):
-            if mrec["preprocess"]["name"] != r.spec["name"]:
-                raise ValueError(f"{name} expects {mrec['preprocess']['name']} frames, {r.name} gives {r.spec['name']}")
-            with torch.no_grad():
-                pred = predict_segments(DrivePolicy(net, mrec, state), segs, f"{name} on {r.name}")
-            err = pred - truth
-            results.append(Result(name, r.name, float(np.mean(err ** 2)), float(np.mean(np.abs(err))), pred, truth))
+        results.append(Result(ZERO, r.name, np.zeros_like(truth), truth))
+        for k, pert in enumerate([None, *perturbations]):
+            for name, (net, mrec) in zip(names, loaded):
+                if mrec["preprocess"]["name"] != r.spec["name"]:
+                    raise ValueError(f"{name} expects {mrec['preprocess']['name']} frames, {r.name} gives "
+                                     f"{r.spec['name']}")
+                rng = np.random.default_rng([seed, recordings.index(r), k])
+                label = "none" if pert is None else pert.name
+                with torch.no_grad():
+                    pred = predict_segments(DrivePolicy(net, mrec, state), segs, f"{name} on {r.name} ({label})",
+                                            pert, rng)
+                results.append(Result(name, r.name, pred, truth, label))
     return results
 
 
 def table_rows(results: list[Result]) -> list[dict]:
-    """Rows with MSE, MAE, % of the first model's MSE on the same log, and skill."""
+    """Rows with the metrics of models.metrics and % of the first model's MSE on the same log
+    under the same perturbation."""
     rows = []
     for log in dict.fromkeys(r.log for r in results):
         group = [r for r in results if r.log == log]
         zero = next(r for r in group if r.model == ZERO)
-        first = next((r for r in group if r.model != ZERO), zero)
         for r in group:
-            rows.append({"model": r.model, "log": log, "frames": len(r.truth), "mse": r.mse, "mae": r.mae,
+            first = next((g for g in group if g.model != ZERO and g.perturb == r.perturb), zero)
+            m = metrics.all_metrics(r.predictions, r.truth)
+            rows.append({"model": r.model, "log": log, "perturb": r.perturb, "frames": len(r.truth),
+                         "mse": m["mse"], "mae": m["mae"],
                          "vs_first_pct": 100.0 * (r.mse / first.mse - 1.0) if first.mse > 0 else float("nan"),
-                         "skill": 1.0 - r.mse / zero.mse if zero.mse > 0 else float("nan")})
+                         "skill": m["skill"], "tre": m["tre"], "quantised_acc": m["quantised_acc"]})
     return rows
 
 
 def markdown(rows: list[dict]) -> str:
-    lines = ["| model | log | frames | MSE | MAE | MSE vs first | skill |", "|---|---|---|---|---|---|---|"]
+    lines = [f"| model | log | perturb | frames | MSE | MAE | MSE vs first | skill | TRE (alpha {metrics.TRE_ALPHA:g}) "
+             f"| L/S/R acc (band {metrics.STRAIGHT_BAND:g}) |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['model']} | {r['log']} | {r['frames']} | {r['mse']:.5f} | {r['mae']:.4f} | "
-                     f"{r['vs_first_pct']:+.1f}% | {r['skill']:.3f} |")
+        lines.append(f"| {r['model']} | {r['log']} | {r['perturb']} | {r['frames']} | {r['mse']:.5f} | {r['mae']:.4f} | "
+                     f"{r['vs_first_pct']:+.1f}% | {r['skill']:.3f} | {r['tre']:.3f} | {r['quantised_acc']:.3f} |")
     return "\n".join(lines)
 
 
@@ -115,7 +143,7 @@ def write_report(report: Path, rows: list[dict], results: list[Result]) -> None:
         w.writerows(rows)
     (report / "eval.md").write_text(markdown(rows) + "\n")
     for log in dict.fromkeys(r.log for r in results):
-        group = [r for r in results if r.log == log and r.model != ZERO]
+        group = [r for r in results if r.log == log and r.model != ZERO and r.perturb == "none"]
         fig, ax = plt.subplots(figsize=(11, 3.8), dpi=100)
         ax.plot(group[0].truth if group else [], color="#222", lw=1.6, label="recorded")
         for r in group:
@@ -141,15 +169,24 @@ def main(argv=None) -> None:
     p.add_argument("--val-frac", type=float, default=0.2)
     p.add_argument("--comma-scale-deg", type=float, default=DEFAULT_COMMA_SCALE_DEG)
     p.add_argument("--report", type=Path, help="folder for eval.csv, eval.md and the plots")
+    p.add_argument("--perturb", nargs="+", default=[], metavar="KIND:X",
+                   help="also evaluate under these camera perturbations: gaussian:VAR (on [0, 1] images), "
+                        "brightness:DELTA, blur:SIGMA (pixels)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the perturbation noise (default 0)")
+    add_threads_argument(p)
     a = p.parse_args(argv)
     try:
+        perturbations = [parse_perturbation(t) for t in a.perturb]
+        threads = use_step_threads(a.threads)
         if a.report and a.report.exists() and any(a.report.iterdir()):
             raise ValueError(f"{a.report} is not empty; choose another --report folder")
-        results = evaluate(a.models, a.log, a.state, a.part, a.val_frac, a.comma_scale_deg)
+        results = evaluate(a.models, a.log, a.state, a.part, a.val_frac, a.comma_scale_deg,
+                           perturbations=perturbations, seed=a.seed)
     except (ModelFileError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         raise SystemExit(2)
     rows = table_rows(results)
+    print(f"bidil-eval: stepped frame by frame on {threads} CPU thread{'' if threads == 1 else 's'}", file=sys.stderr)
     print(markdown(rows))
     if a.report:
         write_report(a.report, rows, results)

@@ -167,7 +167,8 @@ def train(cfg: TrainConfig) -> Path:
     if ddp.main:
         carried = f", state carried over {cfg.carry} windows" if cfg.carry > 1 else ""
         print(f"{cfg.arch} ({cfg.mode} mode, {seq_len}-frame windows{carried}): {len(ds_train)} train / "
-              f"{len(ds_val)} val items from {len(recordings)} recordings, {ddp.world} process(es) on {ddp.device}",
+              f"{len(ds_val)} val items from {len(recordings)} recordings, {ddp.world} process(es) on {ddp.device}, "
+              f"{torch.get_num_threads()} intra-op CPU thread(s) each",
               file=sys.stderr)
     for epoch in range(start_epoch, cfg.epochs):
         ds_train.set_epoch(epoch)

@@ -188,7 +188,7 @@ def plot_path(track: Track, rep: DriveReport, path: Path) -> None:
 def main(argv=None) -> None:
     from models.checkpoint import DEFAULT_MODEL
     from models.policy import STATE_MODES
-    from recordings.replay import ReplayInputError, drive_server
+    from recordings.replay import ReplayInputError, add_server_arguments, drive_server, server_options
     from recordings.sim_client import ProtocolError, SimulatorClient
 
     p = argparse.ArgumentParser(prog="bidil-sim", description=__doc__.splitlines()[0])
@@ -206,6 +206,7 @@ def main(argv=None) -> None:
     p.add_argument("--report", type=Path, metavar="DIR", help="folder for sim.json and path.png (default ./sim_<track>_<weather>)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--state", choices=STATE_MODES, default="auto", help="passed to bidil-drive (--model)")
+    add_server_arguments(p)
     a = p.parse_args(argv)
     track = TRACKS[a.track]
     report = a.report or Path.cwd() / f"sim_{a.track}_{a.weather}"
@@ -228,7 +229,8 @@ def main(argv=None) -> None:
                         raise ReplayInputError(f"{a.model}: no such model file")
                     clock = [] if a.realtime else ["--fixed-dt", f"{1 / FRAME_HZ:.6f}"]  # simulated, not wall, time
                     url = stack.enter_context(
-                        drive_server([str(a.model), "--speed", str(a.speed), *clock, "--state", a.state])).url
+                        drive_server([str(a.model), "--speed", str(a.speed), *clock, "--state", a.state,
+                                      *server_options(a)])).url
                 client = stack.enter_context(SimulatorClient(url))
                 client.recv_reply()
                 rep = drive(track, a.weather, a.laps, server_control(client), a.max_time, a.realtime, recorder, a.seed)

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from models.checkpoint import DEFAULT_MODEL
+from models.threads import add_threads_argument
 from recordings.driving_log import DrivingLogError, read_driving_log
 from recordings.sim_client import ProtocolError, SimulatorClient
 from server import protocol
@@ -84,6 +85,17 @@ def drive_server(args: list[str], timeout_s: float = 60.0, command: list[str] | 
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait(10)
+
+
+def add_server_arguments(p: argparse.ArgumentParser) -> None:
+    """The options passed on to the bidil-drive that --model starts."""
+    add_threads_argument(p)
+    p.add_argument("--backend", choices=("auto", "torch", "onnxruntime"),
+                   help="passed to bidil-drive (--model); default: bidil-drive's")
+
+
+def server_options(a: argparse.Namespace) -> list[str]:
+    return [*(["--threads", str(a.threads)] if a.threads else []), *(["--backend", a.backend] if a.backend else [])]
 
 
 def replay(log_dir: Path, url: str, frames: int | None = None, timeout_s: float = 10.0,
@@ -196,6 +208,7 @@ def main(argv=None) -> None:
                    help="folder for report.csv, summary.json, steering.png (default ./replay_<log>_<time>)")
     p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for each reply (default 10)")
     p.add_argument("--realtime", action="store_true", help="pace frames at their recorded times")
+    add_server_arguments(p)
     a = p.parse_args(argv)
     report_dir = a.report or default_report_dir(a.log_dir)
     try:
@@ -207,7 +220,7 @@ def main(argv=None) -> None:
         if a.model is not None:
             if not a.model.exists():
                 raise ReplayInputError(f"{a.model}: no such model file")
-            with drive_server([str(a.model)]) as server:
+            with drive_server([str(a.model), *server_options(a)]) as server:
                 rows, summary = replay(a.log_dir, server.url, a.frames, a.timeout, realtime=a.realtime)
         else:
             rows, summary = replay(a.log_dir, a.url, a.frames, a.timeout, realtime=a.realtime)

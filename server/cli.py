@@ -7,9 +7,11 @@ import logging
 import sys
 from pathlib import Path
 
-from models.checkpoint import DEFAULT_MODEL, ModelFileError, load_model
+from models.checkpoint import DEFAULT_MODEL, ModelFileError
 from models.cli import fail
+from models.onnx_step import load_backend
 from models.policy import STATE_MODES, default_state_mode
+from models.threads import add_threads_argument, use_step_threads
 from recordings.driving_log import DrivingLogError
 
 
@@ -26,6 +28,10 @@ def parse_args(argv=None) -> argparse.Namespace:
                         "keep for models trained with state (sequence mode), reset for per-frame models")
     p.add_argument("--record", type=Path, metavar="DIR", help="write a Udacity-format recording of the drive")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
+    p.add_argument("--backend", choices=("auto", "torch", "onnxruntime"), default="auto",
+                   help="auto (default): onnxruntime on the CPU where it is installed (faster at batch 1), else "
+                        "torch; a .pt model is exported to ONNX once and cached, an .onnx model needs onnxruntime")
+    add_threads_argument(p)
     p.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
                    help="a browser origin (scheme://host:port) allowed to open Socket.IO connections besides "
                         "this server's own; repeatable (default: same origin only)")
@@ -60,7 +66,8 @@ def main(argv=None) -> None:
         fail("--port must be in 0..65535 (0: any free port)")
     try:
         device = resolve_device(a.device)
-        net, record = load_model(model, device)
+        threads = use_step_threads(a.threads)
+        net, record, backend = load_backend(model, a.backend, device, threads)
         config = DriveConfig(set_speed_mph=a.speed, slowdown=a.slowdown, state_mode=a.state,
                              record_dir=a.record, device=device, report_every_s=a.stats_every,
                              allowed_origins=tuple(a.allow_origin), fixed_dt_s=a.fixed_dt)
@@ -76,8 +83,9 @@ def main(argv=None) -> None:
         listener = eventlet.listen((a.host, a.port))
     except OSError as e:
         fail(f"cannot listen on {a.host}:{a.port}: {e.strerror or e}")
-    log.info("serving %s (%s, time unit %s) on http://%s:%d, device %s, state %s, set speed %.1f mph",
-             model, net.arch, record["time_unit"], a.host, listener.getsockname()[1], device,
+    log.info("serving %s (%s, time unit %s) on http://%s:%d, device %s, backend %s, %d thread%s, state %s, "
+             "set speed %.1f mph", model, net.arch, record["time_unit"], a.host, listener.getsockname()[1], device,
+             backend, threads, "" if threads == 1 else "s",
              default_state_mode(record) if a.state == "auto" else a.state, a.speed)
     try:
         server.serve(listener=listener)

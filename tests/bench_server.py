@@ -9,6 +9,16 @@ In one run, on loopback, with the simulator's exact bytes (recordings.sim_client
 3. in-process decode (base64 + JPEG) + preprocess + model step, no network;
 4. sustained frames/s with 2 clients driving at once.
 Overhead = (1) - ((2) + (3)), all at p50.
+
+    .venv/bin/python tests/bench_server.py --load [--frames 600]
+
+The simulator shares the CPU: the servers below, each with 1 and with 2 simulators connected
+(lock-step clients sending the simulator's bytes), quiet and with one core kept busy by a Python
+busy loop (standing in for the simulator's renderer). Per row: round-trip p50, p95 and p99,
+frames/s over all clients, and the server's CPU time per frame (utime + stime from /proc).
+Servers: bidil-drive as it was before the thread policy (torch, torch's default of one thread per
+core), bidil-drive's default (backend auto, 1 thread), each backend alone at 1 thread, and the
+do-nothing server. Conditions take turns per server, so drift hits them alike.
 """
 
 from __future__ import annotations
@@ -103,9 +113,100 @@ def sustained(url: str, frames: list[bytes], seconds: float = 5.0, clients: int 
     return sum(counts) / seconds
 
 
+def cpu_seconds(pid: int) -> float:
+    """utime + stime of a process, seconds."""
+    import os
+
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def lockstep_clients(url: str, frames: list[bytes], n: int, clients: int) -> tuple[np.ndarray, float]:
+    """`clients` simulators driving at once, n frames each after 20 of warm-up: (round trips ms, wall s)."""
+    from recordings.sim_client import SimulatorClient
+
+    times: list[list[float]] = [[] for _ in range(clients)]
+    barrier = threading.Barrier(clients + 1)
+    done = threading.Barrier(clients + 1)
+
+    def loop(k):
+        with SimulatorClient(url) as c:
+            c.recv_reply()
+            for i in range(20):
+                c.send_telemetry(0.0, 0.2, 9.0, frames[i % len(frames)])
+                c.recv_reply()
+            barrier.wait()
+            for i in range(n):
+                t = time.perf_counter()
+                c.send_telemetry(0.0, 0.2, 9.0, frames[(i + 7 * k) % len(frames)])
+                c.recv_reply()
+                times[k].append(time.perf_counter() - t)
+            done.wait()
+
+    threads = [threading.Thread(target=loop, args=(k,)) for k in range(clients)]
+    [t.start() for t in threads]
+    barrier.wait()
+    start = time.perf_counter()
+    done.wait()
+    wall = time.perf_counter() - start
+    [t.join() for t in threads]
+    return np.concatenate([np.array(t) for t in times]) * 1e3, wall
+
+
+def busy_core():
+    """A Python busy loop on one core (the simulator's stand-in); terminate() it when done."""
+    import subprocess
+
+    return subprocess.Popen([sys.executable, "-c", "while True: pass"])
+
+
+def load_benchmark(frames: list[bytes], model: Path, n: int) -> None:
+    import os
+
+    import torch
+
+    from recordings.replay import drive_server
+
+    servers = {
+        "bidil-drive before (torch, torch's default threads)": [str(model), "--backend", "torch",
+                                                                "--threads", str(torch.get_num_threads())],
+        "bidil-drive default (backend auto, 1 thread)": [str(model)],
+        "bidil-drive --backend torch (1 thread)": [str(model), "--backend", "torch"],
+        "bidil-drive --backend onnxruntime (1 thread)": [str(model), "--backend", "onnxruntime"],
+        "do-nothing server": None,
+    }
+    if torch.cuda.is_available():
+        servers["bidil-drive --device cuda (torch)"] = [str(model), "--device", "cuda", "--backend", "torch"]
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}; "
+          f"model {model.name}; {n} frames per client per row; busy = one Python busy loop\n")
+    print("| server | load | simulators | p50 ms | p95 ms | p99 ms | frames/s | server CPU ms/frame |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, args in servers.items():
+        cm = (drive_server(["--null-server"], command=[sys.executable, __file__]) if args is None
+              else drive_server(args))
+        with cm as server:
+            for clients in (1, 2):
+                for load in ("quiet", "busy"):
+                    hog = busy_core() if load == "busy" else None
+                    try:
+                        time.sleep(0.3 if hog else 0)
+                        cpu0 = cpu_seconds(server.proc.pid)
+                        rt, wall = lockstep_clients(server.url, frames, n, clients)
+                        cpu = cpu_seconds(server.proc.pid) - cpu0
+                    finally:
+                        if hog:
+                            hog.terminate()
+                            hog.wait()
+                    p50, p95, p99 = np.percentile(rt, [50, 95, 99])
+                    print(f"| {name} | {load} | {clients} | {p50:.2f} | {p95:.2f} | {p99:.2f} | "
+                          f"{len(rt) / wall:.0f} | {cpu / len(rt) * 1e3:.2f} |", flush=True)
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--frames", type=int, default=1000)
+    p.add_argument("--load", action="store_true", help="servers quiet and with one core busy, 1 and 2 simulators")
     p.add_argument("--model", type=Path)
     p.add_argument("--null-server", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--host", default="127.0.0.1", help=argparse.SUPPRESS)
@@ -123,6 +224,10 @@ def main() -> None:
 
     lake = sorted((UDACITY / "lake_curves" / "IMG").glob("center_*.jpg"))[:200]
     frames = [f.read_bytes() for f in lake] or [synthetic_jpeg(i) for i in range(50)]
+    if a.load:
+        from models.checkpoint import DEFAULT_MODEL
+
+        return load_benchmark(frames, a.model or DEFAULT_MODEL, a.frames)
     model = a.model
     if model is None:
         torch.manual_seed(0)

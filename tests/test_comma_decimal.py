@@ -129,6 +129,7 @@ def test_mixed_files_are_read_row_by_row(tmp_path, caplog):
 
 
 def comma_locale_or_skip() -> str:
+    before = locale.setlocale(locale.LC_NUMERIC)
     try:
         locale.setlocale(locale.LC_NUMERIC, COMMA_LOCALE)
     except locale.Error:
@@ -136,19 +137,20 @@ def comma_locale_or_skip() -> str:
             pytest.fail(f"CI must generate the {COMMA_LOCALE} locale (see .ci/run)")
         pytest.skip(f"the {COMMA_LOCALE} locale is not generated here (localedef -i de_DE -f UTF-8 de_DE.UTF-8)")
     finally:
-        locale.setlocale(locale.LC_NUMERIC, "C")
+        locale.setlocale(locale.LC_NUMERIC, before)
     return COMMA_LOCALE
 
 
 def test_writer_writes_dot_decimals_under_a_comma_locale(tmp_path):
     name = comma_locale_or_skip()
+    before = locale.setlocale(locale.LC_ALL)  # restored after: other tests decode UTF-8 output
     try:
         locale.setlocale(locale.LC_ALL, name)
         assert locale.str(1.5) == "1,5"  # the locale is in force
         with DrivingLogWriter(tmp_path / "rec", absolute_paths=False) as w:
             w.write(synthetic_jpeg(0), -0.125, 0.5, 12.25)
     finally:
-        locale.setlocale(locale.LC_ALL, "C")
+        locale.setlocale(locale.LC_ALL, before)
     row = (tmp_path / "rec" / "driving_log.csv").read_text().strip()
     assert row.endswith(",-0.125000,0.500000,0.000000,12.250000")
 
