@@ -113,3 +113,19 @@ def test_shared_lake_logs(name, rows):
     assert len(log) == rows and not log.missing and not log.header
     assert all(f.left is not None and f.right is not None for f in log.frames)
     assert all(math.isfinite(f.timestamp_s) for f in log.frames)
+
+
+def test_public_recordings_read_whole():
+    """The 8 public lake recordings (skipped where they are not under BIDIL_PUBLIC_DATA): every
+    row read, with its three cameras, whatever the separator style or the recording OS."""
+    from recordings.public import PUBLIC_RECORDINGS, found
+
+    present = found()
+    if not present:
+        pytest.skip("the public recordings are not present (see recordings/public.py)")
+    for rec, path in present:
+        log = read_driving_log(path)
+        assert len(log) == rec.rows and not log.missing and log.decimal_mark == ".", rec.repo
+        assert all(f.left is not None and f.right is not None for f in log.frames), rec.repo
+    if len(present) == len(PUBLIC_RECORDINGS):
+        assert sum(r.rows for r in PUBLIC_RECORDINGS) == 41_578

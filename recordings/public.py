@@ -1,0 +1,76 @@
+"""The public Udacity-simulator recordings of the lake track that bidil-drive trains on (issue 12).
+
+Eight drivers' recordings from public GitHub repositories, pinned by commit: 41,578 rows with
+centre, left and right cameras, recorded with the real simulator. They are not part of this
+repository (about 2 GB). Put each one's folder under one root, as
+``ROOT/<owner>+<name>/<folder>`` (``git archive COMMIT FOLDER | tar -x -C ROOT/<owner>+<name>``),
+and point ``BIDIL_PUBLIC_DATA`` at ROOT (default: ``../data/public`` beside the checkout).
+Other public recordings are kept for independent evaluation: train and select on these only.
+
+    python -m recordings.public [ROOT]      lists what is found and how many rows each has
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class PublicRecording:
+    repo: str      # owner/name on GitHub
+    commit: str
+    folder: str    # inside the repository ("" for its root)
+    rows: int
+    note: str = ""
+
+    @property
+    def name(self) -> str:
+        return self.repo.replace("/", "+")
+
+    def path(self, root: Path) -> Path:
+        return root / self.name / self.folder if self.folder else root / self.name
+
+
+PUBLIC_RECORDINGS = (
+    PublicRecording("2002Esala/Track2", "8a38a4e3f6ebfe4eba11e55260f611be7f6cd2f0", "", 5113),
+    PublicRecording("AdiJoost/Track_one", "f6c93b6074c8c0536e4994707e589886adc9507f", "", 5659),
+    PublicRecording("AkbariBengar/Data_AutonomousCar", "69ec8a175b0ee1770c5e0deb528fcd6bb0fc8e14", "", 1731),
+    PublicRecording("Chengal14/Track", "628d83aaf98f5b4ad08c539455fa85a67dd5f3db", "track", 5132),
+    PublicRecording("naicu09tudor/Track", "201403db88d819814c1a3e9496ae8c0b6be4bf9f", "Data", 5409, "macOS paths"),
+    PublicRecording("Yeok-c/DNN_Self_Driving_Course", "e25f9067f4ae366b5facebf136ac6fbcbfbf6070", "track", 7298),
+    PublicRecording("AVSSravan/Track", "ec990b7936a357acacf5353595f4435e9de203f4", "", 6471),
+    PublicRecording("Chabachib/self-driving-car-project", "96452fbd66d78aaa3cd255648b51fe3c35a25589", "data", 4765,
+                    "', ' between paths and ',' between numbers; two sessions in one file"),
+)
+
+
+def public_root() -> Path:
+    default = Path(__file__).resolve().parents[1].parent / "data" / "public"
+    return Path(os.environ.get("BIDIL_PUBLIC_DATA", default))
+
+
+def found(root: Path | None = None) -> list[tuple[PublicRecording, Path]]:
+    """The public recordings present under root (each as its folder holding driving_log.csv)."""
+    root = root or public_root()
+    return [(r, r.path(root)) for r in PUBLIC_RECORDINGS if (r.path(root) / "driving_log.csv").is_file()]
+
+
+def main(argv=None) -> None:
+    from recordings.driving_log import read_driving_log
+
+    args = sys.argv[1:] if argv is None else argv
+    root = Path(args[0]) if args else public_root()
+    present = dict((r.repo, p) for r, p in found(root))
+    for r in PUBLIC_RECORDINGS:
+        if r.repo in present:
+            log = read_driving_log(present[r.repo])
+            print(f"{r.repo}@{r.commit[:7]} {r.folder or '.'}: {len(log)} rows read ({r.rows} expected)")
+        else:
+            print(f"{r.repo}@{r.commit[:7]} {r.folder or '.'}: not under {root}")
+
+
+if __name__ == "__main__":
+    main()
