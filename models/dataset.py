@@ -23,8 +23,8 @@ from tqdm import tqdm
 from models import augment
 from models.policy import DT_RANGE_S
 from models.preprocess import COMMA_RGB, UDACITY_YUV, preprocess, read_image
-from recordings.comma import read_comma
-from recordings.driving_log import CSV_NAME, read_driving_log
+from recordings.logs.comma import read_comma
+from recordings.logs.driving_log import CSV_NAME, read_driving_log
 
 DEFAULT_COMMA_SCALE_DEG = 100.0  # comma.ai steering-wheel degrees per unit of normalised steering
 

@@ -21,139 +21,14 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import math
 import sys
-import time
-from dataclasses import dataclass, field
-from datetime import datetime, timedelta
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from recordings.car import MPH, STEER_LIMIT_DEG, WHEELBASE_M, Car
-from recordings.render import WEATHERS, render
+from recordings.render import WEATHERS
 from recordings.track import TRACKS, Track
-
-FRAME_HZ = 15.0
-
-
-def encode_jpeg(rgb: np.ndarray) -> bytes:
-    """JPEG at quality 75, the default of the Unity encoder the simulator uses."""
-    return cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 75])[1].tobytes()
-
-
-def pure_pursuit(track: Track, car: Car, index: int, lookahead_m: float = 8.0, offset_m: float = 0.0) -> float:
-    """The expert's normalised steering towards the centre line (shifted `offset_m` to the left)."""
-    j = (index + int(lookahead_m / 0.5)) % len(track.centre)
-    h = float(track.heading(j))
-    tx = track.centre[j, 0] - offset_m * math.sin(h)
-    ty = track.centre[j, 1] + offset_m * math.cos(h)
-    dx, dy = tx - car.x, ty - car.y
-    lat = -dx * math.sin(car.yaw) + dy * math.cos(car.yaw)  # + left
-    dist2 = max(dx * dx + dy * dy, 1e-6)
-    delta = math.atan(2.0 * lat * WHEELBASE_M / dist2)
-    return max(-1.0, min(1.0, -math.degrees(delta) / STEER_LIMIT_DEG))
-
-
-@dataclass
-class DriveReport:
-    track: str
-    weather: str
-    frames: int = 0
-    laps: float = 0.0
-    sim_time_s: float = 0.0
-    off_road_s: float = 0.0
-    cross_track: list[float] = field(default_factory=list)
-    speeds: list[float] = field(default_factory=list)
-    path: list[tuple[float, float]] = field(default_factory=list)
-
-    def summary(self) -> dict:
-        xte = np.abs(self.cross_track) if self.cross_track else np.zeros(1)
-        return {"track": self.track, "weather": self.weather, "frames": self.frames,
-                "laps_completed": int(self.laps + 1e-9), "distance_laps": round(self.laps, 3),
-                "sim_time_s": round(self.sim_time_s, 2), "time_off_road_s": round(self.off_road_s, 2),
-                "mean_cross_track_m": round(float(xte.mean()), 3), "max_cross_track_m": round(float(xte.max()), 3),
-                "mean_speed_mph": round(float(np.mean(self.speeds)) if self.speeds else 0.0, 2)}
-
-
-def drive(track: Track, weather: str, laps: float, control, max_sim_s: float = 600.0, realtime: bool = False,
-          recorder=None, seed: int = 0, start_speed_mph: float = 0.0, clock_start: datetime | None = None) -> DriveReport:
-    """Drive `laps` laps from the start line. control(frame_jpeg, car, index) -> (steering, throttle).
-
-    recorder: a DrivingLogWriter for the three cameras; its rows are stamped with simulated time
-    from `clock_start` when given (deterministic logs), else with the wall clock.
-    """
-    rng = np.random.default_rng(seed)
-    i0 = 0
-    h0 = float(track.heading(i0))
-    car = Car(*track.centre[i0], h0, start_speed_mph * MPH)
-    rep = DriveReport(track.name, weather)
-    index, travelled, last_s = i0, 0.0, 0.0
-    off_streak = 0.0
-    t_wall = time.monotonic()
-    while travelled < laps * track.length_m and rep.sim_time_s < max_sim_s:
-        index, s, lateral = track.frame_of(car.x, car.y, index)
-        delta_s = (s - last_s + track.length_m / 2) % track.length_m - track.length_m / 2
-        travelled += delta_s if rep.frames else 0.0
-        last_s = s
-        frame = render(track, car.x, car.y, car.yaw, weather, index_hint=index, rng=rng)
-        jpeg = encode_jpeg(frame)
-        steering, throttle = control(jpeg, car, index)
-        if recorder is not None:
-            sides = [encode_jpeg(render(track, car.x, car.y, car.yaw, weather, cam, index, rng)) for cam in ("left", "right")]
-            when = None if clock_start is None else clock_start + timedelta(seconds=rep.frames / FRAME_HZ)
-            recorder.write(jpeg, steering, max(0.0, throttle), car.speed_mph,
-                           brake=max(0.0, -throttle), when=when, left=sides[0], right=sides[1])
-        car.step(steering, throttle, 1.0 / FRAME_HZ)
-        rep.frames += 1
-        rep.sim_time_s += 1.0 / FRAME_HZ
-        rep.cross_track.append(lateral)
-        rep.speeds.append(car.speed_mph)
-        rep.path.append((car.x, car.y))
-        if abs(lateral) > track.half_width_m:
-            rep.off_road_s += 1.0 / FRAME_HZ
-            off_streak += 1.0 / FRAME_HZ
-            if off_streak > 5.0 or abs(lateral) > 4 * track.half_width_m:
-                break  # left the road for good
-        else:
-            off_streak = 0.0
-        if realtime:
-            time.sleep(max(0.0, t_wall + rep.sim_time_s - time.monotonic()))
-    rep.laps = travelled / track.length_m
-    return rep
-
-
-def expert_control(track: Track, set_speed_mph: float = 12.0, seed: int = 0):
-    """Pure pursuit with recovery manoeuvres: every few seconds the target line moves up to 2.5 m
-    to one side for a moment, so the log holds drifts away from the centre and the way back."""
-    rng = np.random.default_rng(seed)
-    state = {"offset": 0.0, "until": 0, "frame": 0}
-
-    def control(jpeg, car, index):
-        state["frame"] += 1
-        if state["frame"] >= state["until"]:
-            drifting = state["offset"] == 0.0 and rng.random() < 0.5
-            state["offset"] = float(rng.uniform(-2.5, 2.5)) if drifting else 0.0
-            state["until"] = state["frame"] + int(rng.integers(15, 45))
-        steering = pure_pursuit(track, car, index, offset_m=state["offset"])
-        throttle = max(-1.0, min(1.0, 0.3 * (set_speed_mph - car.speed_mph)))
-        return steering, throttle
-
-    return control
-
-
-def server_control(client):
-    from server import protocol
-
-    def control(jpeg, car, index):
-        client.send_telemetry(car.steering_deg, 0.0, car.speed_mph, jpeg)
-        kind, payload = client.recv_reply()
-        if kind != "steer":
-            return 0.0, 0.0
-        return (protocol.parse_number(payload["steering_angle"])[0], protocol.parse_number(payload["throttle"])[0])
-
-    return control
+from recordings.worlds.synthetic import FRAME_HZ, DriveReport, drive_track, expert_control
 
 
 def plot_path(track: Track, rep: DriveReport, path: Path) -> None:
@@ -189,6 +64,7 @@ def main(argv=None) -> None:
     from models.checkpoint import DEFAULT_MODEL
     from models.policy import STATE_MODES
     from recordings.replay import ReplayInputError, add_server_arguments, drive_server, server_options
+    from recordings.driver import server_control
     from recordings.sim_client import ProtocolError, SimulatorClient
 
     p = argparse.ArgumentParser(prog="bidil-sim", description=__doc__.splitlines()[0])
@@ -215,11 +91,11 @@ def main(argv=None) -> None:
         if report.exists() and any(report.iterdir()):
             raise ReplayInputError(f"{report} is not empty; choose another --report folder")
         if a.record:
-            from recordings.driving_log import DrivingLogWriter
+            from recordings.logs.driving_log import DrivingLogWriter
 
             recorder = DrivingLogWriter(a.record)
         if a.expert:
-            rep = drive(track, a.weather, a.laps, expert_control(track, a.speed, a.seed), a.max_time, a.realtime,
+            rep = drive_track(track, a.weather, a.laps, expert_control(track, a.speed, a.seed), a.max_time, a.realtime,
                         recorder, a.seed)
         else:
             with contextlib.ExitStack() as stack:
@@ -233,7 +109,8 @@ def main(argv=None) -> None:
                                       *server_options(a)])).url
                 client = stack.enter_context(SimulatorClient(url))
                 client.recv_reply()
-                rep = drive(track, a.weather, a.laps, server_control(client), a.max_time, a.realtime, recorder, a.seed)
+                rep = drive_track(track, a.weather, a.laps, server_control(client), a.max_time, a.realtime, recorder,
+                                  a.seed)
     except (ReplayInputError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         raise SystemExit(2)

@@ -59,7 +59,7 @@ def found(root: Path | None = None) -> list[tuple[PublicRecording, Path]]:
 
 
 def main(argv=None) -> None:
-    from recordings.driving_log import read_driving_log
+    from recordings.logs.driving_log import read_driving_log
 
     args = sys.argv[1:] if argv is None else argv
     root = Path(args[0]) if args else public_root()

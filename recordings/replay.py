@@ -3,6 +3,10 @@
 It speaks the simulator's exact bytes (recordings.sim_client), sends the recorded frames in
 order with the recorded speed and steering (in degrees, as the simulator reports it), waits
 for each reply in lock-step, and compares the predicted steering with the recorded one.
+
+With --closed-loop the recording becomes a world the model drives (recordings.worlds.recorded):
+each frame is warped to where the model's steering has put the car, and the report is NVIDIA's
+autonomy with the interventions, the offsets along the drive and a strip of synthesised frames.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ import numpy as np
 
 from models.checkpoint import DEFAULT_MODEL
 from models.threads import add_threads_argument
-from recordings.driving_log import DrivingLogError, read_driving_log
+from recordings.logs.driving_log import DrivingLogError, read_driving_log
 from recordings.sim_client import ProtocolError, SimulatorClient
 from server import protocol
 
@@ -145,6 +149,47 @@ def replay(log_dir: Path, url: str, frames: int | None = None, timeout_s: float 
     return rows, summarize(rows, wall, log_dir, url, len(log.missing))
 
 
+def closed_loop_replay(log_dir: Path, url: str, frames: int | None = None, timeout_s: float = 10.0,
+                       progress: bool = True, realtime: bool = False):
+    """Drive the recording at `log_dir` closed loop through the server at `url`; returns the
+    RecordedWorld with its rows and summary. Raises ProtocolError on any protocol breach."""
+    from tqdm import tqdm
+
+    from recordings.driver import drive, server_control
+    from recordings.worlds.recorded import RecordedWorld
+
+    try:
+        world = RecordedWorld.from_dir(log_dir, frames=frames)
+    except ValueError as e:
+        raise ReplayInputError(str(e)) from None
+    with SimulatorClient(url, timeout_s=timeout_s) as client:
+        client.recv_reply()  # the steer a drive server sends on connect
+        control = server_control(client, strict=True)
+        with tqdm(total=len(world.todo), desc=f"closed loop {log_dir.name}", unit="frame", disable=not progress,
+                  file=sys.stderr) as bar:
+            drive(world, control, realtime, bar)
+    return world
+
+
+def write_closed_loop_report(report_dir: Path, world, url: str) -> dict:
+    """report.csv (per frame), summary.json, offset.png and frames.png in `report_dir`."""
+    from dataclasses import asdict
+
+    from recordings.worlds.recorded import frame_strip, plot_offsets
+
+    report_dir.mkdir(parents=True, exist_ok=True)
+    summary = {**world.summary(), "url": url, "protocol_errors": 0, "report": str(report_dir)}
+    rows = [asdict(r) for r in world.rows]
+    with open(report_dir / "report.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    (report_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    plot_offsets(world, report_dir / "offset.png")
+    frame_strip(world, report_dir / "frames.png")
+    return summary
+
+
 def summarize(rows: list[dict], wall_s: float, log_dir: Path, url: str, missing: int) -> dict:
     err = np.array([r["predicted_steering"] - r["recorded_steering"] for r in rows])
     rtt = np.array([r["round_trip_ms"] for r in rows])
@@ -208,8 +253,13 @@ def main(argv=None) -> None:
                    help="folder for report.csv, summary.json, steering.png (default ./replay_<log>_<time>)")
     p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for each reply (default 10)")
     p.add_argument("--realtime", action="store_true", help="pace frames at their recorded times")
+    p.add_argument("--closed-loop", action="store_true",
+                   help="drive the recording closed loop: frames warped to where the model's steering puts the car, "
+                        "at the recorded speed; reports autonomy and interventions (report.csv, summary.json, "
+                        "offset.png, frames.png)")
     add_server_arguments(p)
     a = p.parse_args(argv)
+    run = closed_loop_replay if a.closed_loop else replay
     report_dir = a.report or default_report_dir(a.log_dir)
     try:
         if report_dir.exists() and any(report_dir.iterdir()):
@@ -221,9 +271,9 @@ def main(argv=None) -> None:
             if not a.model.exists():
                 raise ReplayInputError(f"{a.model}: no such model file")
             with drive_server([str(a.model), *server_options(a)]) as server:
-                rows, summary = replay(a.log_dir, server.url, a.frames, a.timeout, realtime=a.realtime)
+                result = run(a.log_dir, server.url, a.frames, a.timeout, realtime=a.realtime)
         else:
-            rows, summary = replay(a.log_dir, a.url, a.frames, a.timeout, realtime=a.realtime)
+            result = run(a.log_dir, a.url, a.frames, a.timeout, realtime=a.realtime)
     except (ReplayInputError, DrivingLogError) as e:
         print(f"error: {e}", file=sys.stderr)
         raise SystemExit(2)
@@ -231,6 +281,14 @@ def main(argv=None) -> None:
         print(f"protocol error: {e}", file=sys.stderr)
         print(json.dumps({"log": str(a.log_dir), "protocol_errors": 1, "error": str(e)}))
         raise SystemExit(1)
+    if a.closed_loop:
+        summary = write_closed_loop_report(report_dir, result, a.url if a.model is None else "bidil-drive --model")
+        print(f"closed loop: frames {summary['frames']} | autonomy {summary['autonomy_pct']:.1f}% | "
+              f"{summary['interventions']} interventions | mean |offset| {summary['mean_abs_offset_m']:.2f} m, max "
+              f"{summary['max_abs_offset_m']:.2f} m | report {report_dir}", file=sys.stderr)
+        print(json.dumps(summary))
+        return
+    rows, summary = result
     summary["report"] = str(report_dir)
     write_report(report_dir, rows, summary)
     print(f"frames {summary['frames']} | {summary['frames_per_s']:.1f} frames/s | round trip p50 "

@@ -18,8 +18,8 @@ import shutil
 from datetime import datetime, timezone
 from pathlib import Path
 
-from recordings.closed_loop import FRAME_HZ, drive, expert_control
-from recordings.driving_log import DrivingLogWriter
+from recordings.worlds.synthetic import FRAME_HZ, drive_track, expert_control
+from recordings.logs.driving_log import DrivingLogWriter
 from recordings.track import TRACKS
 
 START = datetime(2026, 1, 1, 12, 0, 0, tzinfo=timezone.utc)
@@ -29,7 +29,7 @@ def make_sample(out_dir: str | Path, frames: int = 150, seed: int = 0) -> Path:
     """Write `frames` frames of the expert's drive to `out_dir` (which must be empty or new)."""
     track = TRACKS["lake"]
     with DrivingLogWriter(out_dir, absolute_paths=False) as w:
-        drive(track, "day", 1.0, expert_control(track, 9.0, seed), max_sim_s=(frames - 0.5) / FRAME_HZ,
+        drive_track(track, "day", 1.0, expert_control(track, 9.0, seed), max_sim_s=(frames - 0.5) / FRAME_HZ,
               recorder=w, seed=seed, start_speed_mph=9.0, clock_start=START)
     return Path(out_dir)
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import cv2
 
-from recordings.driving_log import DrivingLogError, read_driving_log
+from recordings.logs.driving_log import DrivingLogError, read_driving_log
 
 
 def write_video(folder: Path, out: Path, fps: float = 60.0) -> int:

@@ -22,7 +22,7 @@ from flask import Flask, Response, abort, jsonify, send_from_directory
 
 from models.nets import DriveNet
 from models.policy import DrivePolicy
-from recordings.driving_log import DrivingLogWriter
+from recordings.logs.driving_log import DrivingLogWriter
 from server import protocol
 from server import eventlet_ws
 from server.controller import PIController

@@ -12,7 +12,7 @@ from models.cli import fail
 from models.onnx_step import load_backend
 from models.policy import STATE_MODES, default_state_mode
 from models.threads import add_threads_argument, use_step_threads
-from recordings.driving_log import DrivingLogError
+from recordings.logs.driving_log import DrivingLogError
 
 
 def parse_args(argv=None) -> argparse.Namespace:

@@ -53,7 +53,7 @@ def main() -> int:
 
     from models.checkpoint import save_model
     from models.nets import DriveNet
-    from recordings.driving_log import read_driving_log
+    from recordings.logs.driving_log import read_driving_log
     from recordings.sim_client import ProtocolError, SimulatorClient
     from tests.conftest import ROOT, start_server
     from tests.test_reliability import rss_mb

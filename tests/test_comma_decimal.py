@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from recordings.driving_log import DrivingLogError, DrivingLogWriter, parse_numbers, read_driving_log
+from recordings.logs.driving_log import DrivingLogError, DrivingLogWriter, parse_numbers, read_driving_log
 from tests.conftest import ROOT, SAMPLE, UDACITY, need, synthetic_jpeg
 from tests.test_server import FRAMES, drive
 

@@ -3,7 +3,7 @@ import pytest
 
 from models.dataset import Recording, WindowDataset, load_recordings, nominal_dt_s, segments, split
 from models.preprocess import UDACITY_YUV
-from recordings.comma import read_comma, write_comma
+from recordings.logs.comma import read_comma, write_comma
 from tests.conftest import SAMPLE
 
 

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from recordings.driving_log import (DrivingLogError, DrivingLogWriter, image_name, read_driving_log,
+from recordings.logs.driving_log import (DrivingLogError, DrivingLogWriter, image_name, read_driving_log,
                                     timestamp_from_name)
 from recordings.sample import make_sample
 from tests.conftest import SAMPLE, UDACITY, need, synthetic_jpeg

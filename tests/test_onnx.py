@@ -10,7 +10,7 @@ from models.checkpoint import load_model
 from models.nets import ARCHITECTURES
 from models.onnx_step import OnnxNet, export_onnx
 from models.policy import DrivePolicy
-from recordings.driving_log import read_driving_log
+from recordings.logs.driving_log import read_driving_log
 from tests.conftest import ROOT, SAMPLE, UDACITY, need, run_cli, start_server
 from tests.test_server import FRAMES, drive
 

@@ -14,7 +14,7 @@ import cv2
 import pytest
 import requests
 
-from recordings.driving_log import read_driving_log
+from recordings.logs.driving_log import read_driving_log
 from recordings.sim_client import ProtocolError, SimulatorClient
 from server import protocol
 from tests.conftest import SAMPLE, run_cli, start_server, synthetic_jpeg

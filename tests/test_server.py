@@ -11,7 +11,7 @@ import socketio
 import torch
 
 from models.checkpoint import load_model, save_model
-from recordings.driving_log import read_driving_log
+from recordings.logs.driving_log import read_driving_log
 from recordings.sim_client import SimulatorClient
 from server import protocol
 from tests.conftest import UDACITY, need, run_cli, start_server, synthetic_jpeg

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from recordings.car import MPH, TOP_SPEED_MPH, Car
-from recordings.closed_loop import drive, expert_control, pure_pursuit
+from recordings.worlds.synthetic import drive_track, expert_control, pure_pursuit
 from recordings.render import WEATHERS, render
 from recordings.track import TRACKS
 from tests.conftest import run_cli, start_server
@@ -65,7 +65,7 @@ def test_car_limits():
 @pytest.mark.parametrize("name", sorted(TRACKS))
 def test_the_expert_keeps_to_the_road(name):
     t = TRACKS[name]
-    rep = drive(t, "day", 0.25, expert_control(t, 12.0))
+    rep = drive_track(t, "day", 0.25, expert_control(t, 12.0))
     s = rep.summary()
     assert s["distance_laps"] >= 0.25 and s["time_off_road_s"] == 0.0
     assert s["max_cross_track_m"] < t.half_width_m
@@ -94,7 +94,7 @@ def test_bidil_sim_against_a_server(tmp_path, model_file):
 
 
 def test_expert_records_a_udacity_log(tmp_path):
-    from recordings.driving_log import read_driving_log
+    from recordings.logs.driving_log import read_driving_log
 
     r = run_cli("bidil-sim", "--track", "lake", "--expert", "--laps", "0.05", "--record", str(tmp_path / "rec"),
                 "--report", str(tmp_path / "rep"), timeout=120)

@@ -11,7 +11,7 @@ import pytest
 
 from models.checkpoint import load_model
 from models.evaluate import ZERO, evaluate, table_rows
-from recordings.comma import write_comma
+from recordings.logs.comma import write_comma
 from recordings.render import render
 from recordings.track import TRACKS
 from tests.conftest import ROOT, SAMPLE, UDACITY, need, run_cli

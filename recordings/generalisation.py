@@ -1,6 +1,6 @@
 """The paper's generalisation experiment, closed loop, in the headless simulator.
 
-    python -m models.generalisation --work sim-experiment [--epochs 10] [--laps 2]
+    python -m recordings.generalisation --work sim-experiment [--epochs 10] [--laps 2]
 
 1. The pure-pursuit expert records `--laps` laps of the "lake" track by day (three cameras,
    recovery manoeuvres included).
@@ -28,7 +28,7 @@ from models.train import TrainConfig, train
 
 CONDITIONS = [("lake", "day", "seen: training track, day"), ("jungle", "day", "unseen track"),
               ("lake", "night", "unseen light: night")]
-SHIP = Path(__file__).resolve().parent / "pretrained" / "sim_cnn_dncp_v2.pt"
+SHIP = Path(__file__).resolve().parents[1] / "models" / "pretrained" / "sim_cnn_dncp_v2.pt"
 
 
 def closed_loop(model: Path, track: str, weather: str, state: str, report: Path) -> dict:
@@ -54,8 +54,8 @@ def main(argv=None) -> None:
     p.add_argument("--archs", nargs="+", default=list(ARCHITECTURES))
     p.add_argument("--ship", type=Path, default=SHIP)
     a = p.parse_args(argv)
-    from recordings.closed_loop import drive, expert_control
-    from recordings.driving_log import DrivingLogWriter
+    from recordings.worlds.synthetic import drive_track, expert_control
+    from recordings.logs.driving_log import DrivingLogWriter
     from recordings.track import TRACKS
 
     a.work.mkdir(parents=True, exist_ok=True)
@@ -63,7 +63,7 @@ def main(argv=None) -> None:
     if not data.exists():
         t0 = time.perf_counter()
         with DrivingLogWriter(data) as w:
-            drive(TRACKS["lake"], "day", a.laps, expert_control(TRACKS["lake"], 12.0), recorder=w)
+            drive_track(TRACKS["lake"], "day", a.laps, expert_control(TRACKS["lake"], 12.0), recorder=w)
         print(f"recorded {w.rows} expert frames in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     results = json.loads((a.work / "results.json").read_text()) if (a.work / "results.json").exists() else {}
     for arch in a.archs:
