@@ -146,8 +146,9 @@ def segments(rec: Recording, lo: int, hi: int) -> list[Segment]:
     return [Segment(rec, a, b) for a, b in zip(cuts, cuts[1:]) if b > a]
 
 
-def val_start(rec: Recording, val_frac: float) -> int:
-    """The first row of `rec`'s held-out part: its last `val_frac` (training and bidil-eval --part val)."""
+def val_start(rec, val_frac: float) -> int:
+    """The first row of the held-out part of a recording (or of any sequence of its rows): its
+    last `val_frac` (training, bidil-eval --part val and bidil-replay --closed-loop --part val)."""
     return int(round(len(rec) * (1.0 - val_frac)))
 
 

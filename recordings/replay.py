@@ -150,7 +150,7 @@ def replay(log_dir: Path, url: str, frames: int | None = None, timeout_s: float 
 
 
 def closed_loop_replay(log_dir: Path, url: str, frames: int | None = None, timeout_s: float = 10.0,
-                       progress: bool = True, realtime: bool = False):
+                       progress: bool = True, realtime: bool = False, val_frac: float | None = None):
     """Drive the recording at `log_dir` closed loop through the server at `url`; returns the
     RecordedWorld with its rows and summary. Raises ProtocolError on any protocol breach."""
     from tqdm import tqdm
@@ -159,7 +159,7 @@ def closed_loop_replay(log_dir: Path, url: str, frames: int | None = None, timeo
     from recordings.worlds.recorded import RecordedWorld
 
     try:
-        world = RecordedWorld.from_dir(log_dir, frames=frames)
+        world = RecordedWorld.from_dir(log_dir, frames=frames, val_frac=val_frac)
     except ValueError as e:
         raise ReplayInputError(str(e)) from None
     with SimulatorClient(url, timeout_s=timeout_s) as client:
@@ -257,9 +257,15 @@ def main(argv=None) -> None:
                    help="drive the recording closed loop: frames warped to where the model's steering puts the car, "
                         "at the recorded speed; reports autonomy and interventions (report.csv, summary.json, "
                         "offset.png, frames.png)")
+    p.add_argument("--part", choices=("all", "val"), default="all",
+                   help="with --closed-loop, val: only the held-out last --val-frac of the log, as bidil-train splits it")
+    p.add_argument("--val-frac", type=float, default=0.2)
     add_server_arguments(p)
     a = p.parse_args(argv)
-    run = closed_loop_replay if a.closed_loop else replay
+    if a.part == "val" and not a.closed_loop:
+        p.error("--part val goes with --closed-loop")
+    held_out = {"val_frac": a.val_frac} if a.part == "val" else {}
+    run = (lambda *args, **kw: closed_loop_replay(*args, **kw, **held_out)) if a.closed_loop else replay
     report_dir = a.report or default_report_dir(a.log_dir)
     try:
         if report_dir.exists() and any(report_dir.iterdir()):

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import requests
 
+from server.screenshot import find_chromium, headless
 from tests.conftest import ROOT, SAMPLE, run_cli, start_server
 from tests.test_server import FRAMES, drive
 
@@ -48,20 +49,12 @@ def test_metrics_parse_as_prometheus_text(server):
 
 
 def chromium() -> str:
-    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    exe = find_chromium()
     if exe is None:
         if os.environ.get("CI"):
             pytest.fail("CI must install Debian's chromium (see .ci/run)")
         pytest.skip("chromium is not installed here (apt-get install chromium)")
     return exe
-
-
-def headless(exe, url, tmp_path, *args):
-    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-             "--disable-background-networking", "--disable-component-update", "--disable-sync",
-             f"--user-data-dir={tmp_path / 'chrome-profile'}", "--window-size=1280,720",
-             "--virtual-time-budget=2500", *args, url]
-    return subprocess.run([exe, *flags], capture_output=True, text=True, timeout=90)
 
 
 def test_dashboard_shows_a_replay_live(server, tmp_path):
@@ -78,11 +71,11 @@ def test_dashboard_shows_a_replay_live(server, tmp_path):
             assert time.monotonic() < deadline, "the replay did not connect"
             time.sleep(0.1)
         time.sleep(1.0)
-        dom = headless(exe, server.http + "/", tmp_path, "--dump-dom")
+        dom = headless(exe, server.http + "/", tmp_path / "profile", "--dump-dom")
         assert dom.returncode == 0, dom.stderr[-2000:]
         ARTIFACTS.mkdir(exist_ok=True)
         shot = ARTIFACTS / "dashboard.png"
-        r = headless(exe, server.http + "/", tmp_path, f"--screenshot={shot}")
+        r = headless(exe, server.http + "/", tmp_path / "profile", f"--screenshot={shot}")
         assert r.returncode == 0, r.stderr[-2000:]
         state = requests.get(server.http + "/api/state", timeout=5).json()
     finally:

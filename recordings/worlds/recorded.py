@@ -68,6 +68,7 @@ class RecordedWorld:
     max_offset_m: float = MAX_OFFSET_M
     max_heading_deg: float = MAX_HEADING_DEG
     frames: int | None = None
+    val_frac: float | None = None   # drive only the held-out part: the last val_frac of the rows
     offset_m: float = 0.0
     heading_rad: float = 0.0
     sim_time_s: float = 0.0
@@ -81,9 +82,10 @@ class RecordedWorld:
         return cls(read_driving_log(log_dir), **kw)
 
     def __post_init__(self) -> None:
-        from models.dataset import gap_threshold_s
+        from models.dataset import gap_threshold_s, val_start
 
-        self.todo = self.log.frames[: self.frames] if self.frames else self.log.frames
+        rows = self.log.frames[val_start(self.log.frames, self.val_frac):] if self.val_frac else self.log.frames
+        self.todo = rows[: self.frames] if self.frames else rows
         if not self.todo:
             raise ValueError(f"{self.log.root}: no usable frames")
         t = np.array([f.timestamp_s if f.timestamp_s is not None else np.nan for f in self.todo])
