@@ -1,8 +1,12 @@
 """Training and evaluation data: recordings -> segments without gaps -> (window, label, dt) samples.
 
 Sources: Udacity recordings (folders with driving_log.csv) and comma.ai segments (``camera/*.h5``
-with ``log/*.h5``). Udacity JPEGs are decoded once and cached on disk as .npy (memory-mapped
-afterwards); comma.ai frames are read lazily from their h5 files.
+with ``log/*.h5``). Udacity JPEGs are decoded once and cached on disk as .npy, memory-mapped
+afterwards: only the band of rows that preprocessing and augmentation can reach (rows 55 to 139 of
+160 for the Udacity crop 60:-25 and +-5 px of vertical shift), 53% of a frame. The cache is
+written frame by frame, so decoding holds one frame in memory, not the recording: 41,578 rows x 3
+cameras take 10.2 GB of disk and no more memory than the page cache lends. comma.ai frames are
+read lazily from their h5 files.
 
 Splits: the last ``val_frac`` of every recording is held out (no frame of it is trained on, and
 neighbouring near-identical frames cannot leak across). A segment is a run of consecutive
@@ -35,28 +39,55 @@ def cache_dir() -> Path:
     return Path(base)
 
 
-def decode_all(paths: list[Path], desc: str) -> np.ndarray:
-    """Decode JPEGs into one uint8 array (N, H, W, 3), cached on disk by file names, sizes, mtimes."""
-    key = hashlib.sha1()
+class BandFrames:
+    """Frames stored as a band of rows [lo, hi); item i is the whole (H, W, 3) frame with the rows
+    outside the band zero (no crop or augmentation of this spec ever reads them)."""
+
+    def __init__(self, band: np.ndarray, lo: int, height: int) -> None:
+        self.band, self.lo, self.height = band, lo, height
+
+    def __len__(self) -> int:
+        return len(self.band)
+
+    def __getitem__(self, i: int) -> np.ndarray:
+        out = np.zeros((self.height, *self.band.shape[2:]), np.uint8)
+        out[self.lo:self.lo + self.band.shape[1]] = self.band[i]
+        return out
+
+
+def band_rows(spec: dict) -> tuple[int, int]:
+    """The rows of a frame that preprocessing `spec` can read after augmentation's vertical shift."""
+    h = spec["frame_hw"][0]
+    lo, hi = spec["rows"]
+    margin = int(np.ceil(augment.SHIFT_Y))
+    return max(0, lo - margin), min(h, (h + hi if hi <= 0 else hi) + margin)
+
+
+def decode_all(paths: list[Path], desc: str, rows: tuple[int, int] | None = None) -> BandFrames:
+    """Decode JPEGs into uint8 frames, keeping rows [lo, hi) (default all), cached on disk by file
+    names, sizes, mtimes and the rows. Written one frame at a time: memory stays at one frame."""
+    key = hashlib.sha1(f"rows {rows}\n".encode())
     for p in paths:
         st = p.stat()
         key.update(f"{p.resolve()}|{st.st_size}|{st.st_mtime_ns}\n".encode())
     path = cache_dir() / f"frames-{key.hexdigest()[:20]}.npy"
-    if path.is_file():
-        return np.load(path, mmap_mode="r")
     first = read_image(paths[0])
-    out = np.empty((len(paths), *first.shape), dtype=np.uint8)
-    for i, p in enumerate(tqdm(paths, desc=desc, unit="img", leave=False)):
-        out[i] = read_image(p)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        with open(tmp, "wb") as f:
-            np.save(f, out)
-        os.replace(tmp, path)
-    except OSError:
-        pass  # a read-only cache is only slower
-    return out
+    height = first.shape[0]
+    lo, hi = rows or (0, height)
+    if not path.is_file():
+        shape = (len(paths), hi - lo, *first.shape[1:])
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            with open(tmp, "wb") as f:
+                np.lib.format.write_array_header_1_0(f, {"descr": "|u1", "fortran_order": False, "shape": shape})
+                for p in tqdm(paths, desc=desc, unit="img", leave=False):
+                    f.write(np.ascontiguousarray(read_image(p)[lo:hi]).tobytes())
+            os.replace(tmp, path)
+        except OSError:  # a read-only cache: decode into memory
+            band = np.stack([read_image(p)[lo:hi] for p in tqdm(paths, desc=desc, unit="img", leave=False)])
+            return BandFrames(band, lo, height)
+    return BandFrames(np.load(path, mmap_mode="r"), lo, height)
 
 
 @dataclass
@@ -84,7 +115,7 @@ def load_udacity(path: Path, cameras: tuple[str, ...] = ("center",)) -> Recordin
     for cam in cameras:
         files = [getattr(f, cam) for f in log.frames]
         if all(f is not None for f in files):
-            cams[cam] = decode_all(files, f"decode {path.name}/{cam}")
+            cams[cam] = decode_all(files, f"decode {path.name}/{cam}", band_rows(UDACITY_YUV))
     t = np.array([f.timestamp_s if f.timestamp_s is not None else i * 0.1 for i, f in enumerate(log.frames)])
     return Recording(path.name, UDACITY_YUV, cams, np.arange(len(log.frames)),
                      np.array([f.steering for f in log.frames], np.float32),

@@ -75,3 +75,79 @@ def test_mixed_sources_are_refused(tmp_path):
 
 def test_nominal_dt_of_the_sample():
     assert nominal_dt_s(load_recordings([SAMPLE])) == pytest.approx(1 / 15, abs=0.002)
+
+
+def test_band_cache_gives_the_same_training_samples_as_full_frames():
+    """Caching only rows 55..139 changes no sample: augmentation (shifts, flips, shadows) and the
+    crop read nothing outside the band."""
+    from dataclasses import replace
+
+    from models.dataset import BandFrames, band_rows
+
+    r = recording(cams=("center", "left", "right"))
+    lo, hi = band_rows(UDACITY_YUV)
+    assert (lo, hi) == (55, 140)
+    banded = replace(r, cameras={c: BandFrames(np.ascontiguousarray(f[:, lo:hi]), lo, 160) for c, f in r.cameras.items()})
+    for seq_len in (1, 4):
+        full = WindowDataset(segments(r, 0, 40), seq_len, time_unit="second", augment_p=1.0, seed=3)
+        band = WindowDataset(segments(banded, 0, 40), seq_len, time_unit="second", augment_p=1.0, seed=3)
+        for epoch in range(3):
+            full.set_epoch(epoch)
+            band.set_epoch(epoch)
+            for i in range(len(full)):
+                assert all(np.array_equal(a.numpy(), b.numpy()) for a, b in zip(full[i], band[i])), (seq_len, epoch, i)
+
+
+def test_loader_memory_is_bounded_on_a_10000_frame_recording(tmp_path):
+    """Decoding a generated 10,000-row recording into the cache holds one frame at a time: the
+    loading process's peak RSS grows by far less than the 1.5 GB that its full frames (or the
+    0.8 GB its bands) would take in memory, and the cache holds exactly the bands."""
+    import json
+    import subprocess
+    import sys
+
+    import cv2
+
+    from tests.conftest import ROOT, synthetic_jpeg
+
+    n = 10_000
+    rec = tmp_path / "big"
+    (rec / "IMG").mkdir(parents=True)
+    sources = []
+    for k in range(20):  # 20 distinct JPEGs, each named by 500 rows through links
+        p = tmp_path / f"src{k}.jpg"
+        p.write_bytes(synthetic_jpeg(k))
+        sources.append(p)
+    rows = []
+    for i in range(n):
+        name = f"center_2026_01_01_12_{i // 15 // 60 % 60:02d}_{i // 15 % 60:02d}_{int(i % 15 * 66.6):03d}.jpg"
+        (rec / "IMG" / name).symlink_to(sources[i % 20])
+        rows.append(f"IMG/{name},,,0.1,0.5,0,9.5\n")
+    (rec / "driving_log.csv").write_text("".join(rows))
+    code = ("import json, resource, sys; from models.dataset import load_udacity; from pathlib import Path; "
+            "base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss; r = load_udacity(Path(sys.argv[1])); "
+            "f = r.cameras['center']; print(json.dumps({'base': base, 'peak': resource.getrusage(resource.RUSAGE_SELF)"
+            ".ru_maxrss, 'len': len(f), 'band': list(f.band.shape), 'file': str(f.band.filename)}))")
+    env = {"BIDIL_CACHE": str(tmp_path / "cache"), "PATH": "/usr/bin:/bin"}
+    out = subprocess.run([sys.executable, "-c", code, str(rec)], capture_output=True, text=True, cwd=ROOT, env=env,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    s = json.loads(out.stdout.strip().splitlines()[-1])
+    growth_mb = (s["peak"] - s["base"]) / 1024
+    assert s["len"] == n and s["band"] == [n, 85, 320, 3]
+    assert growth_mb < 150, growth_mb  # one frame at a time, not 800+ MB
+    from pathlib import Path
+
+    assert Path(s["file"]).stat().st_size == pytest.approx(n * 85 * 320 * 3, abs=4096)
+    # and the cached band is the decoded frame
+    from models.dataset import load_udacity
+
+    import os
+    os.environ["BIDIL_CACHE"] = str(tmp_path / "cache")
+    try:
+        frames = load_udacity(rec).cameras["center"]
+    finally:
+        del os.environ["BIDIL_CACHE"]
+    img = cv2.cvtColor(cv2.imread(str(sources[7])), cv2.COLOR_BGR2RGB)
+    got = frames[7]
+    assert np.array_equal(got[55:140], img[55:140]) and not got[:55].any() and not got[140:].any()
