@@ -193,6 +193,24 @@ def split(recordings: list[Recording], val_frac: float) -> tuple[list[Segment], 
     return train, val
 
 
+def smoothed(rec: Recording, seconds: float) -> Recording:
+    """A copy of `rec` whose steering labels are a centred moving average over `seconds`, within
+    each gap-free segment (keyboard labels are pulses; the car's path is their integral). The
+    window shrinks at a segment's ends. Training targets only: scoring stays on raw labels."""
+    import dataclasses
+
+    if seconds <= 0 or len(rec) < 2:
+        return rec
+    out = rec.steering.astype(np.float64).copy()
+    for seg in segments(rec, 0, len(rec)):
+        y = rec.steering[seg.lo:seg.hi].astype(np.float64)
+        dt = float(np.median(np.diff(rec.t[seg.lo:seg.hi]))) if len(seg) > 1 else 0.1
+        half = int(round(seconds / max(dt, 1e-3) / 2))
+        kernel = np.ones(2 * half + 1)
+        out[seg.lo:seg.hi] = np.convolve(y, kernel, "same") / np.convolve(np.ones_like(y), kernel, "same")
+    return dataclasses.replace(rec, steering=out.astype(np.float32))
+
+
 def nominal_dt_s(recordings: list[Recording]) -> float:
     d = np.concatenate([np.diff(r.t) for r in recordings if len(r) > 1])
     d = d[d <= min(gap_threshold_s(r.t) for r in recordings)]

@@ -25,7 +25,7 @@ import torch.distributed as dist
 from tqdm import tqdm
 
 from models.checkpoint import model_record, read_record, save_model
-from models.dataset import DEFAULT_COMMA_SCALE_DEG, WindowDataset, load_recordings, nominal_dt_s, split
+from models.dataset import DEFAULT_COMMA_SCALE_DEG, WindowDataset, load_recordings, nominal_dt_s, smoothed, split
 from models.nets import ARCHITECTURES, DriveNet
 from models.policy import resolve_device
 
@@ -53,6 +53,8 @@ class TrainConfig:
     force: bool = False
     comma_scale_deg: float = DEFAULT_COMMA_SCALE_DEG
     precision: str = "fp32"
+    max_items: int = 0        # training items per epoch, a fresh random subset each epoch (0: all)
+    smooth_s: float = 0.0     # centred moving average of the training labels over this many seconds
     progress: bool = True
     extra: dict = field(default_factory=dict)
 
@@ -134,7 +136,8 @@ def train(cfg: TrainConfig) -> Path:
 
     cameras = ("center", "left", "right") if cfg.augment_p > 0 else ("center",)
     recordings = load_recordings(cfg.logs, cameras, cfg.comma_scale_deg)
-    train_segs, val_segs = split(recordings, cfg.val_frac)
+    train_segs, _ = split([smoothed(r, cfg.smooth_s) for r in recordings], cfg.val_frac)
+    _, val_segs = split(recordings, cfg.val_frac)  # validation stays on the raw labels
     spec = recordings[0].spec
     if cfg.carry > 1 and cfg.mode != "sequence":
         raise ValueError("--carry needs --mode sequence")
@@ -161,7 +164,7 @@ def train(cfg: TrainConfig) -> Path:
                             "seq_len": seq_len, "carry": cfg.carry, "stride": cfg.stride, "epochs": cfg.epochs,
                             "batch": cfg.batch, "lr": cfg.lr,
                             "seed": cfg.seed, "augment_p": cfg.augment_p, "val_frac": cfg.val_frac,
-                            "precision": cfg.precision,
+                            "precision": cfg.precision, "max_items": cfg.max_items, "smooth_s": cfg.smooth_s,
                             "torch": str(torch.__version__), "world_size": ddp.world})
 
     if ddp.main:
@@ -174,6 +177,8 @@ def train(cfg: TrainConfig) -> Path:
         ds_train.set_epoch(epoch)
         rng = np.random.default_rng((cfg.seed, epoch))
         order = rng.permutation(len(ds_train))
+        if cfg.max_items:
+            order = order[: cfg.max_items]  # a fresh random subset every epoch
         order = order[: len(order) // ddp.world * ddp.world][ddp.rank :: ddp.world]  # equal shares
         model.train()
         t0, seen, loss_sum = time.perf_counter(), 0, 0.0
@@ -286,6 +291,11 @@ def main(argv=None) -> None:
     p.add_argument("--precision", choices=("fp32", "bf16"), default="fp32",
                    help="bf16: the CNN trunk under bfloat16 autocast (the LTC stays float32); "
                         "about 1.8x faster on CPUs with AMX, and on recent GPUs")
+    p.add_argument("--max-items", type=int, default=0, metavar="N",
+                   help="train on a fresh random subset of N items (frames, or windows) each epoch (default: all)")
+    p.add_argument("--smooth-s", type=float, default=0.0, metavar="SECONDS",
+                   help="train on labels averaged over a centred window of this many seconds (keyboard steering "
+                        "is pulses); validation and bidil-eval score the raw labels (default 0: raw)")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--force", action="store_true", help="replace an existing --out")
     a = vars(p.parse_args(argv))
@@ -294,6 +304,8 @@ def main(argv=None) -> None:
             raise ValueError("--val-frac must be in (0, 1)")
         if min(a["seq_len"], a["stride"], a["carry"], a["epochs"], a["batch"]) < 1:
             raise ValueError("--seq-len, --stride, --carry, --epochs and --batch must be >= 1")
+        if a["max_items"] < 0 or a["smooth_s"] < 0:
+            raise ValueError("--max-items and --smooth-s must be >= 0")
         out = train(TrainConfig(**a))
     except (ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)

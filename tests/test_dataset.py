@@ -151,3 +151,18 @@ def test_loader_memory_is_bounded_on_a_10000_frame_recording(tmp_path):
     img = cv2.cvtColor(cv2.imread(str(sources[7])), cv2.COLOR_BGR2RGB)
     got = frames[7]
     assert np.array_equal(got[55:140], img[55:140]) and not got[:55].any() and not got[140:].any()
+
+
+def test_smoothed_labels_stay_within_segments():
+    from models.dataset import smoothed
+
+    r = recording(n=40, gap_at=20)
+    r.steering[:] = 0.0
+    r.steering[10] = 1.0  # a keyboard pulse
+    s = smoothed(r, 0.25)  # frames 0.05 s apart: a 5-frame window
+    assert s.steering[8:13] == pytest.approx([0.2] * 5) and s.steering[:8].sum() == 0 and s.steering[13:].sum() == 0
+    r.steering[19] = 1.0  # the last frame before the gap: its pulse does not reach past it
+    s = smoothed(r, 0.25)
+    assert s.steering[19] == pytest.approx(1 / 3) and s.steering[20] == 0.0
+    assert r.steering[10] == 1.0  # the recording itself is not changed
+    assert smoothed(r, 0.0) is r

@@ -1,0 +1,148 @@
+"""Leave-one-driver-out: train on every driver but one, score on the one left out.
+
+    python -m models.lodo --work lodo [--folds 4] [--cnn-folds 2] [--epochs 3] [--frames-per-epoch 6000]
+                          [--eval-frames 1500] [--seeds 1]
+
+Drivers: the 8 public lake recordings (recordings.public); the two shared lake logs (one more
+driver) are always in training. For each fold, trained on the same data with the same budget
+(the same number of training frames per epoch, bf16 trunk, labels smoothed over --smooth-s):
+
+- ``stateful``: cnn_dncp_v2 in sequence mode (--seq-len-frame windows, real dt), scored with
+  its state kept through the whole held-out recording (reset only at recording pauses), and
+  again on every 2nd frame (dt doubled, as a slower simulator would send them);
+- ``frame``: its frame-mode twin (every frame from a zero state), scored reset every frame;
+- ``cnn`` (the first --cnn-folds folds), frame mode;
+- the authors' six checkpoints (../shared/paper, imported), scored reset every frame, as trained.
+
+Scores against the raw labels of the first --eval-frames rows of the held-out recording:
+skill = 1 - MSE / MSE(always 0), TRE and left/straight/right accuracy (models.metrics).
+Results go to WORK/results.json as they come (a stopped run resumes where it was) and print as
+Markdown tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from models import metrics
+from models.checkpoint import load_model
+from models.dataset import load_recordings, segments
+from models.evaluate import predict_segments
+from models.policy import DrivePolicy
+from models.train import TrainConfig, train
+
+SHARED = Path(__file__).resolve().parents[2] / "shared"
+
+
+def held_out(path: Path, frames: int, every: int = 1):
+    """The held-out recording: its first `frames` rows, every `every`-th row of them."""
+    (rec,) = load_recordings([path], ("center",))
+    rows = np.arange(min(frames, len(rec)))[::every]
+    return dataclasses.replace(rec, frame_index=rec.frame_index[rows], steering=rec.steering[rows],
+                               speed_mph=rec.speed_mph[rows], t=rec.t[rows])
+
+
+def score(model: Path, rec, state: str) -> dict:
+    net, record = load_model(model)
+    with torch.no_grad():
+        pred = predict_segments(DrivePolicy(net, record, state), segments(rec, 0, len(rec)), f"{model.stem} ({state})")
+    return metrics.all_metrics(pred, rec.steering.astype(np.float64))
+
+
+def authors_models(work: Path) -> dict[str, Path]:
+    """The authors' six checkpoints imported once into WORK/authors (skipped where ../shared lacks them)."""
+    from models.checkpoint import save_model
+    from models.keras_import import import_keras
+
+    out = {}
+    for h5 in sorted((SHARED / "paper" / "checkpoints" / "udacity").glob("*_model-*.h5")):
+        arch = h5.name.split("_model-")[0]
+        pt = work / "authors" / f"{arch}.pt"
+        if not pt.exists():
+            net, provenance = import_keras(h5)
+            save_model(pt, net, time_unit="frame", provenance=provenance)
+        out[f"authors_{arch}"] = pt
+    return out
+
+
+def main(argv=None) -> None:
+    from recordings.public import found
+
+    p = argparse.ArgumentParser(prog="python -m models.lodo", description=__doc__.splitlines()[0])
+    p.add_argument("--work", type=Path, required=True)
+    p.add_argument("--folds", type=int, default=4)
+    p.add_argument("--cnn-folds", type=int, default=2)
+    p.add_argument("--epochs", type=int, default=3)
+    p.add_argument("--frames-per-epoch", type=int, default=6000)
+    p.add_argument("--seq-len", type=int, default=32)
+    p.add_argument("--smooth-s", type=float, default=1.5)
+    p.add_argument("--eval-frames", type=int, default=1500)
+    p.add_argument("--seeds", type=int, default=1, help="seeds of the stateful and frame models per fold")
+    a = p.parse_args(argv)
+    drivers = found()
+    if len(drivers) < a.folds + 1:
+        raise SystemExit(f"error: {len(drivers)} public recordings found (see recordings/public.py), need {a.folds + 1}")
+    shared = [str(SHARED / "data" / "udacity" / n) for n in ("lake_curves", "lake_recover")
+              if (SHARED / "data" / "udacity" / n).exists()]
+    a.work.mkdir(parents=True, exist_ok=True)
+    results_path = a.work / "results.json"
+    results = json.loads(results_path.read_text()) if results_path.exists() else {}
+    authors = authors_models(a.work)
+    budget = {"epochs": a.epochs, "frames_per_epoch": a.frames_per_epoch, "smooth_s": a.smooth_s,
+              "eval_frames": a.eval_frames, "seq_len": a.seq_len}
+    for k, (driver, path) in enumerate(drivers[: a.folds]):
+        fold = driver.repo
+        results.setdefault(fold, {})
+        train_logs = shared + [str(q) for d, q in drivers if d.repo != fold]
+        rec, rec2 = held_out(path, a.eval_frames), held_out(path, a.eval_frames, every=2)
+        runs = [(f"stateful_s{s}", "sequence", "cnn_dncp_v2", s) for s in range(a.seeds)]
+        runs += [(f"frame_s{s}", "frame", "cnn_dncp_v2", s) for s in range(a.seeds)]
+        runs += [("cnn", "frame", "cnn", 0)] if k < a.cnn_folds else []
+        for name, mode, arch, seed in runs:
+            if name in results[fold]:
+                continue
+            out = a.work / fold.replace("/", "+") / f"{name}.pt"
+            t0 = time.perf_counter()
+            seq = a.seq_len if mode == "sequence" else 1
+            train(TrainConfig(train_logs, arch, str(out), mode=mode, seq_len=seq, stride=seq // 2 or 1,
+                              epochs=a.epochs, batch=40 if mode == "frame" else 16, lr=1e-3 if mode == "frame" else 3e-4,
+                              seed=seed, precision="bf16", max_items=a.frames_per_epoch // seq, smooth_s=a.smooth_s,
+                              force=True))
+            minutes = (time.perf_counter() - t0) / 60
+            state = "keep" if mode == "sequence" else "reset"
+            row = {"score": score(out, rec, state), "train_minutes": round(minutes, 1), "mode": mode, "arch": arch}
+            if mode == "sequence":
+                row["every_2nd_frame"] = score(out, rec2, state)
+                row["reset"] = score(out, rec, "reset")
+            results[fold][name] = row
+            results_path.write_text(json.dumps({**results, "_budget": budget}, indent=1))
+            print(f"{fold} {name}: skill {row['score']['skill']:.3f} ({minutes:.1f} min)", file=sys.stderr, flush=True)
+        for name, pt in authors.items():
+            if name not in results[fold]:
+                results[fold][name] = {"score": score(pt, rec, "reset")}
+                results_path.write_text(json.dumps({**results, "_budget": budget}, indent=1))
+    print(markdown(results, [d.repo for d, _ in drivers[: a.folds]]))
+
+
+def markdown(results: dict, folds: list[str]) -> str:
+    names = sorted({n for f in folds for n in results.get(f, {})}, key=lambda n: (n.startswith("authors"), n))
+    lines = ["| model | " + " | ".join(f.split("/")[0] for f in folds) + " | mean |",
+             "|---|" + "---|" * (len(folds) + 1)]
+    for n in names:
+        cells = [results[f][n]["score"]["skill"] if n in results.get(f, {}) else None for f in folds]
+        got = [c for c in cells if c is not None]
+        lines.append(f"| {n} | " + " | ".join("" if c is None else f"{c:+.1%}" for c in cells)
+                     + f" | {np.mean(got):+.1%} |" if got else " |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()
