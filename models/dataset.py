@@ -206,8 +206,10 @@ def smoothed(rec: Recording, seconds: float) -> Recording:
         y = rec.steering[seg.lo:seg.hi].astype(np.float64)
         dt = float(np.median(np.diff(rec.t[seg.lo:seg.hi]))) if len(seg) > 1 else 0.1
         half = int(round(seconds / max(dt, 1e-3) / 2))
-        kernel = np.ones(2 * half + 1)
-        out[seg.lo:seg.hi] = np.convolve(y, kernel, "same") / np.convolve(np.ones_like(y), kernel, "same")
+        c = np.concatenate([[0.0], np.cumsum(y)])
+        i = np.arange(len(y))
+        lo, hi = np.maximum(i - half, 0), np.minimum(i + half + 1, len(y))
+        out[seg.lo:seg.hi] = (c[hi] - c[lo]) / (hi - lo)
     return dataclasses.replace(rec, steering=out.astype(np.float32))
 
 

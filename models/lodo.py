@@ -113,7 +113,7 @@ def main(argv=None) -> None:
             t0 = time.perf_counter()
             seq = a.seq_len if mode == "sequence" else 1
             train(TrainConfig(train_logs, arch, str(out), mode=mode, seq_len=seq, stride=seq // 2 or 1,
-                              epochs=a.epochs, batch=40 if mode == "frame" else 16, lr=1e-3 if mode == "frame" else 3e-4,
+                              epochs=a.epochs, batch=40 if mode == "frame" else 8, lr=1e-3,
                               seed=seed, precision="bf16", max_items=a.frames_per_epoch // seq, smooth_s=a.smooth_s,
                               force=True))
             minutes = (time.perf_counter() - t0) / 60

@@ -38,6 +38,9 @@ class DrivePolicy:
     (the default) keeps the state for models trained with it (sequence mode, time unit
     "second") and resets it for models trained one frame at a time from a zero state (the
     authors' and frame-mode models), whose LTCs never saw a carried state.
+
+    `net` is a DriveNet, or an exported step in onnxruntime (models.onnx_step.OnnxNet), which
+    has the same initial_state / step interface.
     """
 
     def __init__(self, net: DriveNet, record: dict, state_mode: str = "auto",

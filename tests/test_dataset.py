@@ -166,3 +166,5 @@ def test_smoothed_labels_stay_within_segments():
     assert s.steering[19] == pytest.approx(1 / 3) and s.steering[20] == 0.0
     assert r.steering[10] == 1.0  # the recording itself is not changed
     assert smoothed(r, 0.0) is r
+    long = smoothed(r, 10.0)  # a window longer than the segments: each segment's mean
+    assert long.steering[:20] == pytest.approx([2 / 20] * 20) and long.steering[20:] == pytest.approx([0.0] * 20)
