@@ -3,7 +3,7 @@
     python -m models.lodo --work lodo [--folds 4] [--cnn-folds 2] [--epochs 3] [--frames-per-epoch 6000]
                           [--eval-frames 1500] [--seeds 1]
 
-Drivers: the 8 public lake recordings (recordings.public); the two shared lake logs (one more
+Drivers: the 8 public lake recordings (recordings.logs.public); the two shared lake logs (one more
 driver) are always in training. For each fold, trained on the same data with the same budget
 (the same number of training frames per epoch, bf16 trunk, labels smoothed over --smooth-s):
 
@@ -74,7 +74,7 @@ def authors_models(work: Path) -> dict[str, Path]:
 
 
 def main(argv=None) -> None:
-    from recordings.public import found
+    from recordings.logs.public import found
 
     p = argparse.ArgumentParser(prog="python -m models.lodo", description=__doc__.splitlines()[0])
     p.add_argument("--work", type=Path, required=True)
@@ -86,10 +86,13 @@ def main(argv=None) -> None:
     p.add_argument("--smooth-s", type=float, default=1.5)
     p.add_argument("--eval-frames", type=int, default=1500)
     p.add_argument("--seeds", type=int, default=1, help="seeds of the stateful and frame models per fold")
+    p.add_argument("--stateful-carry", type=int, default=1, metavar="N",
+                   help="train the stateful model on N consecutive windows with the state carried between them "
+                        "(truncated BPTT; its name gets _cN); 1: each window from the zero state")
     a = p.parse_args(argv)
     drivers = found()
     if len(drivers) < a.folds + 1:
-        raise SystemExit(f"error: {len(drivers)} public recordings found (see recordings/public.py), need {a.folds + 1}")
+        raise SystemExit(f"error: {len(drivers)} public recordings found (see recordings/logs/public.py), need {a.folds + 1}")
     shared = [str(SHARED / "data" / "udacity" / n) for n in ("lake_curves", "lake_recover")
               if (SHARED / "data" / "udacity" / n).exists()]
     a.work.mkdir(parents=True, exist_ok=True)
@@ -103,7 +106,8 @@ def main(argv=None) -> None:
         results.setdefault(fold, {})
         train_logs = shared + [str(q) for d, q in drivers if d.repo != fold]
         rec, rec2 = held_out(path, a.eval_frames), held_out(path, a.eval_frames, every=2)
-        runs = [(f"stateful_s{s}", "sequence", "cnn_dncp_v2", s) for s in range(a.seeds)]
+        carry = f"_c{a.stateful_carry}" if a.stateful_carry > 1 else ""
+        runs = [(f"stateful{carry}_s{s}", "sequence", "cnn_dncp_v2", s) for s in range(a.seeds)]
         runs += [(f"frame_s{s}", "frame", "cnn_dncp_v2", s) for s in range(a.seeds)]
         runs += [("cnn", "frame", "cnn", 0)] if k < a.cnn_folds else []
         for name, mode, arch, seed in runs:
@@ -112,10 +116,11 @@ def main(argv=None) -> None:
             out = a.work / fold.replace("/", "+") / f"{name}.pt"
             t0 = time.perf_counter()
             seq = a.seq_len if mode == "sequence" else 1
-            train(TrainConfig(train_logs, arch, str(out), mode=mode, seq_len=seq, stride=seq // 2 or 1,
+            n_carry = a.stateful_carry if mode == "sequence" else 1
+            train(TrainConfig(train_logs, arch, str(out), mode=mode, seq_len=seq, stride=seq // 2 or 1, carry=n_carry,
                               epochs=a.epochs, batch=40 if mode == "frame" else 8, lr=1e-3,
-                              seed=seed, precision="bf16", max_items=a.frames_per_epoch // seq, smooth_s=a.smooth_s,
-                              force=True))
+                              seed=seed, precision="bf16", max_items=a.frames_per_epoch // (seq * n_carry),
+                              smooth_s=a.smooth_s, force=True))
             minutes = (time.perf_counter() - t0) / 60
             state = "keep" if mode == "sequence" else "reset"
             row = {"score": score(out, rec, state), "train_minutes": round(minutes, 1), "mode": mode, "arch": arch}

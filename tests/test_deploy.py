@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import requests
 
-from server.screenshot import find_chromium, headless
+from recordings.screenshot import find_chromium, headless
 from tests.conftest import ROOT, SAMPLE, run_cli, start_server
 from tests.test_server import FRAMES, drive
 

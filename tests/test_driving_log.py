@@ -118,11 +118,11 @@ def test_shared_lake_logs(name, rows):
 def test_public_recordings_read_whole():
     """The 8 public lake recordings (skipped where they are not under BIDIL_PUBLIC_DATA): every
     row read, with its three cameras, whatever the separator style or the recording OS."""
-    from recordings.public import PUBLIC_RECORDINGS, found
+    from recordings.logs.public import PUBLIC_RECORDINGS, found
 
     present = found()
     if not present:
-        pytest.skip("the public recordings are not present (see recordings/public.py)")
+        pytest.skip("the public recordings are not present (see recordings/logs/public.py)")
     for rec, path in present:
         log = read_driving_log(path)
         assert len(log) == rec.rows and not log.missing and log.decimal_mark == ".", rec.repo

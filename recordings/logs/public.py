@@ -7,7 +7,7 @@ repository (about 2 GB). Put each one's folder under one root, as
 and point ``BIDIL_PUBLIC_DATA`` at ROOT (default: ``../data/public`` beside the checkout).
 Other public recordings are kept for independent evaluation: train and select on these only.
 
-    python -m recordings.public [ROOT]      lists what is found and how many rows each has
+    python -m recordings.logs.public [ROOT]      lists what is found and how many rows each has
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ PUBLIC_RECORDINGS = (
 
 
 def public_root() -> Path:
-    default = Path(__file__).resolve().parents[1].parent / "data" / "public"
+    default = Path(__file__).resolve().parents[2].parent / "data" / "public"
     return Path(os.environ.get("BIDIL_PUBLIC_DATA", default))
 
 

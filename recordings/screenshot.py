@@ -1,6 +1,6 @@
 """A screenshot of the dashboard while a drive runs, taken by headless Chromium.
 
-    python -m server.screenshot docs/img/dashboard.png [--model MODEL.pt]
+    python -m recordings.screenshot docs/img/dashboard.png [--model MODEL.pt]
 
 Starts bidil-drive (the shipped default model unless --model), replays the project's sample
 recording through it at its recorded pace, and shoots the dashboard page at 1280x720 once the
@@ -65,7 +65,7 @@ def shoot(out: Path, model: Path | None = None) -> Path:
 
 
 def main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m server.screenshot", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m recordings.screenshot", description=__doc__.splitlines()[0])
     p.add_argument("out", type=Path, help="the PNG to write")
     p.add_argument("--model", type=Path)
     a = p.parse_args(argv)
