@@ -72,7 +72,7 @@ def export_onnx(net: DriveNet, record: dict, path: str | os.PathLike) -> Path:
     meta = {k: v for k, v in record.items() if k != "state_dict"}
     onnx.helper.set_model_props(model, {META_KEY: json.dumps(meta)})
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")  # two servers may export the same model at once
     onnx.save(model, tmp)
     os.replace(tmp, path)
     return path
