@@ -5,13 +5,12 @@ row is truly ambiguous; and bidil-drive --record writes "." decimals whatever th
 import csv
 import locale
 import os
-import subprocess
 import sys
 
 import pytest
 
 from recordings.logs.driving_log import DrivingLogError, DrivingLogWriter, parse_numbers, read_driving_log
-from tests.conftest import ROOT, SAMPLE, UDACITY, need, synthetic_jpeg
+from tests.conftest import SAMPLE, UDACITY, need, synthetic_jpeg
 from tests.test_server import FRAMES, drive
 
 COMMA_LOCALE = "de_DE.UTF-8"

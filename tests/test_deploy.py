@@ -2,7 +2,6 @@
 headless Chromium, and bidil-video."""
 
 import os
-import shutil
 import subprocess
 import time
 
