@@ -36,6 +36,7 @@ from models.checkpoint import ModelFileError, load_model
 from models.nets import DriveNet, State
 
 META_KEY = "bidil_record"
+BACKENDS = ("auto", "torch", "onnxruntime")
 OPSET = 18
 
 
@@ -138,14 +139,14 @@ class OnnxNet:
         return torch.from_numpy(out[0]), tuple(torch.from_numpy(h) for h in out[1:])
 
 
-def cached_export(model_pt: Path, cache_dir: Path | None = None) -> Path:
-    """The ONNX export of a model file, written once per distinct file (by content hash) under
-    ``$XDG_CACHE_HOME/bidil-drive/onnx`` (default ~/.cache): later starts load it at once."""
+def cached_export(model_pt: Path, net: DriveNet, record: dict, cache_dir: Path | None = None) -> Path:
+    """The ONNX export of a model file (loaded as net, record), written once per distinct file
+    (by content hash) under ``$XDG_CACHE_HOME/bidil-drive/onnx`` (default ~/.cache): later
+    starts load it at once."""
     cache_dir = cache_dir or Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "bidil-drive" / "onnx"
     digest = hashlib.sha256(Path(model_pt).read_bytes()).hexdigest()[:16]
     out = cache_dir / f"{Path(model_pt).stem}-{digest}.onnx"
     if not out.exists():
-        net, record = load_model(model_pt)
         export_onnx(net, record, out)
     return out
 
@@ -153,8 +154,8 @@ def cached_export(model_pt: Path, cache_dir: Path | None = None) -> Path:
 def load_backend(model: Path, backend: str, device: str, threads: int = 1):
     """(net, record, backend name) for a model file (.pt) or an export (.onnx).
 
-    backend "auto": onnxruntime on the CPU where it is installed (it steps a frame about 3x
-    faster than torch at batch 1; see the README's server benchmark), else torch. An .onnx file
+    backend "auto": onnxruntime on the CPU where it is installed (faster than torch at batch 1,
+    quiet and loaded: docs/benchmarks.md), else torch. An .onnx file
     needs onnxruntime; "torch" with an .onnx file is an error."""
     is_onnx = Path(model).suffix == ".onnx"
     if backend == "auto":
@@ -169,8 +170,8 @@ def load_backend(model: Path, backend: str, device: str, threads: int = 1):
     if device != "cpu":
         raise ValueError("the onnxruntime backend runs on the CPU; use --backend torch with --device cuda")
     if not is_onnx:
-        load_model(model)  # a bad model file fails here with its own message, before the export
-    net = OnnxNet(model if is_onnx else cached_export(Path(model)), threads)
+        model = cached_export(Path(model), *load_model(model))  # a bad model file fails here, with its message
+    net = OnnxNet(model, threads)
     return net, net.record, "onnxruntime"
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import json
 import re
 import subprocess
@@ -27,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from models.checkpoint import DEFAULT_MODEL
+from models.onnx_step import BACKENDS
 from models.threads import add_threads_argument
 from recordings.logs.driving_log import DrivingLogError, read_driving_log
 from recordings.sim_client import ProtocolError, SimulatorClient
@@ -94,7 +96,7 @@ def drive_server(args: list[str], timeout_s: float = 60.0, command: list[str] | 
 def add_server_arguments(p: argparse.ArgumentParser) -> None:
     """The options passed on to the bidil-drive that --model starts."""
     add_threads_argument(p)
-    p.add_argument("--backend", choices=("auto", "torch", "onnxruntime"),
+    p.add_argument("--backend", choices=BACKENDS,
                    help="passed to bidil-drive (--model); default: bidil-drive's")
 
 
@@ -177,14 +179,8 @@ def write_closed_loop_report(report_dir: Path, world, url: str) -> dict:
 
     from recordings.worlds.recorded import frame_strip, plot_offsets
 
-    report_dir.mkdir(parents=True, exist_ok=True)
     summary = {**world.summary(), "url": url, "protocol_errors": 0, "report": str(report_dir)}
-    rows = [asdict(r) for r in world.rows]
-    with open(report_dir / "report.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    (report_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_rows_and_summary(report_dir, [asdict(r) for r in world.rows], summary)
     plot_offsets(world, report_dir / "offset.png")
     frame_strip(world, report_dir / "frames.png")
     return summary
@@ -204,6 +200,14 @@ def summarize(rows: list[dict], wall_s: float, log_dir: Path, url: str, missing:
 
 def write_report(report_dir: Path, rows: list[dict], summary: dict) -> list[Path]:
     """report.csv (per frame), summary.json and steering.png in `report_dir`."""
+    csv_path = write_rows_and_summary(report_dir, rows, summary)
+    png = report_dir / "steering.png"
+    plot_steering(rows, summary, png)
+    return [csv_path, report_dir / "summary.json", png]
+
+
+def write_rows_and_summary(report_dir: Path, rows: list[dict], summary: dict) -> Path:
+    """report.csv (one row per frame) and summary.json in `report_dir`; returns the CSV's path."""
     report_dir.mkdir(parents=True, exist_ok=True)
     csv_path = report_dir / "report.csv"
     with open(csv_path, "w", newline="") as f:
@@ -211,9 +215,7 @@ def write_report(report_dir: Path, rows: list[dict], summary: dict) -> list[Path
         w.writeheader()
         w.writerows(rows)
     (report_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    png = report_dir / "steering.png"
-    plot_steering(rows, summary, png)
-    return [csv_path, report_dir / "summary.json", png]
+    return csv_path
 
 
 def plot_steering(rows: list[dict], summary: dict, path: Path) -> None:
@@ -265,7 +267,7 @@ def main(argv=None) -> None:
     if a.part == "val" and not a.closed_loop:
         p.error("--part val goes with --closed-loop")
     held_out = {"val_frac": a.val_frac} if a.part == "val" else {}
-    run = (lambda *args, **kw: closed_loop_replay(*args, **kw, **held_out)) if a.closed_loop else replay
+    run = functools.partial(closed_loop_replay, **held_out) if a.closed_loop else replay
     report_dir = a.report or default_report_dir(a.log_dir)
     try:
         if report_dir.exists() and any(report_dir.iterdir()):

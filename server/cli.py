@@ -9,7 +9,7 @@ from pathlib import Path
 
 from models.checkpoint import DEFAULT_MODEL, ModelFileError
 from models.cli import fail
-from models.onnx_step import load_backend
+from models.onnx_step import BACKENDS, load_backend
 from models.policy import STATE_MODES, default_state_mode
 from models.threads import add_threads_argument, use_step_threads
 from recordings.logs.driving_log import DrivingLogError
@@ -28,7 +28,7 @@ def parse_args(argv=None) -> argparse.Namespace:
                         "keep for models trained with state (sequence mode), reset for per-frame models")
     p.add_argument("--record", type=Path, metavar="DIR", help="write a Udacity-format recording of the drive")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
-    p.add_argument("--backend", choices=("auto", "torch", "onnxruntime"), default="auto",
+    p.add_argument("--backend", choices=BACKENDS, default="auto",
                    help="auto (default): onnxruntime on the CPU where it is installed (faster at batch 1), else "
                         "torch; a .pt model is exported to ONNX once and cached, an .onnx model needs onnxruntime")
     add_threads_argument(p)

@@ -97,7 +97,7 @@ def warp(image: np.ndarray, geometry: CameraGeometry, offset_m: float = 0.0, hea
     out = cv2.warpPerspective(image, ground, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     ones = np.full(image.shape[:2], 255, np.uint8)
     valid = cv2.warpPerspective(ones, ground, (W, H), flags=cv2.INTER_NEAREST) > 0
-    top = cv2.warpPerspective(image[:], sky, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    top = cv2.warpPerspective(image, sky, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     top_valid = cv2.warpPerspective(ones, sky, (W, H), flags=cv2.INTER_NEAREST) > 0
     out[:h], valid[:h] = top[:h], top_valid[:h]
     return out, valid
@@ -171,10 +171,8 @@ def calibration_data(logs, frames: int = 24, max_steer: float = 0.02):
     """(pairs, steps) for calibrate from recordings with three cameras: `frames` centre/left/right
     triples spread over the logs, and consecutive frames driven straight (|steering| <= max_steer
     on both) with the metres driven between them (recorded speed x time)."""
+    from models.preprocess import read_image as rgb
     from recordings.logs.driving_log import read_driving_log
-
-    def rgb(path):
-        return cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
 
     rows = [f for log in logs for f in read_driving_log(log).frames if f.left and f.right]
     if not rows:

@@ -28,6 +28,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from models.preprocess import read_image
 from recordings.car import MPH, STEER_LIMIT_DEG, WHEELBASE_M
 from recordings.driver import Observation, encode_jpeg
 from recordings.logs.driving_log import DrivingLog, read_driving_log
@@ -38,10 +39,6 @@ MAX_HEADING_DEG = 30.0
 INTERVENTION_S = 6.0      # NVIDIA's time charged per intervention
 PHYSICS_DT_S = 1.0 / 60.0
 DEFAULT_DT_S = 1.0 / 15.0  # a frame period where the log has no timestamps
-
-
-def _rgb(path: Path) -> np.ndarray:
-    return cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
 
 
 @dataclass
@@ -99,19 +96,24 @@ class RecordedWorld:
         return self._i >= len(self.todo)
 
     def view(self) -> tuple[np.ndarray | None, str]:
-        """The synthesised RGB view at the current deviation and the camera it came from
-        (None at zero deviation: the recorded centre frame is used as it is)."""
-        f = self.todo[self._i]
-        if self.offset_m == 0.0 and self.heading_rad == 0.0:
+        """The synthesised RGB view at the current frame and deviation (see view_at)."""
+        return self.view_at(self._i, self.offset_m, self.heading_rad)
+
+    def view_at(self, i: int, offset_m: float, heading_rad: float) -> tuple[np.ndarray | None, str]:
+        """The RGB view of frame i from a car offset_m to the left of the recorded path, turned
+        heading_rad to the left, and the camera it came from (None at zero deviation: the recorded
+        centre frame is used as it is)."""
+        f = self.todo[i]
+        if offset_m == 0.0 and heading_rad == 0.0:
             return None, "center"
         cams = {"center": (f.center, 0.0)}
         if f.left is not None:
             cams["left"] = (f.left, self.geometry.side_offset_m)
         if f.right is not None:
             cams["right"] = (f.right, -self.geometry.side_offset_m)
-        name = min(cams, key=lambda c: abs(self.offset_m - cams[c][1]))
+        name = min(cams, key=lambda c: abs(offset_m - cams[c][1]))
         path, at = cams[name]
-        image, _ = warp(_rgb(path), self.geometry, self.offset_m - at, self.heading_rad)
+        image, _ = warp(read_image(path), self.geometry, offset_m - at, heading_rad)
         return image, name
 
     def observe(self) -> Observation:
@@ -203,14 +205,12 @@ def frame_strip(world: RecordedWorld, path: Path, count: int = 6) -> None:
             break
     tiles = []
     for r in sorted(picked, key=lambda r: r.frame):
-        world.offset_m, world.heading_rad, world._i = r.view_offset_m, math.radians(r.view_heading_deg), r.frame
-        image, cam = world.view()
-        image = _rgb(world.todo[r.frame].center) if image is None else image
+        image, cam = world.view_at(r.frame, r.view_offset_m, math.radians(r.view_heading_deg))
+        image = read_image(world.todo[r.frame].center) if image is None else image
         tile = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
         cv2.putText(tile, f"#{r.frame} {r.view_offset_m:+.2f} m {r.view_heading_deg:+.1f} deg ({cam})", (4, 14),
                     cv2.FONT_HERSHEY_SIMPLEX, 0.38, (255, 255, 255), 1, cv2.LINE_AA)
         tiles.append(tile)
-    world._i = len(world.todo)
     rows_of = [np.hstack(tiles[i:i + 3] + [np.zeros_like(tiles[0])] * (3 - len(tiles[i:i + 3])))
                for i in range(0, len(tiles), 3)]
     cv2.imwrite(str(path), np.vstack(rows_of))
