@@ -40,15 +40,17 @@ def csharp(number: str) -> str:
     return f"{float(number):.7G}"
 
 
-def csharp_copy(src, dest, sep: str, decimal: str):
+def csharp_copy(src, dest, sep: str, decimal: str, as_written: bool = False):
     """dest: the recording src as the simulator writes it on a machine whose decimal mark is
-    `decimal`, fields joined by `sep`; IMG/ is a link to src's images."""
+    `decimal`, fields joined by `sep`; IMG/ is a link to src's images. as_written: keep each
+    number's text as the simulator wrote it in src (real logs: C# wrote them) instead of
+    formatting it as C#'s default does."""
     dest.mkdir()
     (dest / "IMG").symlink_to(src / "IMG")
     out = []
     for row in csv.reader(open(src / "driving_log.csv", newline="")):
         row = [c.strip() for c in row]
-        out.append(sep.join(row[:3] + [csharp(c).replace(".", decimal) for c in row[3:]]) + "\n")
+        out.append(sep.join(row[:3] + [(c if as_written else csharp(c)).replace(".", decimal) for c in row[3:]]) + "\n")
     (dest / "driving_log.csv").write_text("".join(out))
     return dest
 
@@ -116,6 +118,25 @@ def test_rows_that_do_not_resolve_are_errors(tmp_path, numbers, match):
     name = "center_2016_11_24_08_11_00_780.jpg"
     with pytest.raises(DrivingLogError, match=rf"driving_log.csv:1: (.*){match}"):
         read_driving_log(one_row_log(tmp_path, [f"IMG/{name},,,{numbers}"]))
+
+
+def test_comma_copies_of_the_public_recordings(tmp_path):
+    """Every row of the 8 public recordings (where present), as their simulators wrote it but
+    with decimal commas, in both styles, reads back to the same values: none is ambiguous."""
+    from recordings.logs.public import found
+
+    present = found()
+    if not present:
+        pytest.skip("the public recordings are not present (see recordings/logs/public.py)")
+    rows = 0
+    for k, (_, path) in enumerate(present):
+        dot = read_driving_log(path)
+        for style, sep in (("space", ", "), ("plain", ",")):
+            comma = read_driving_log(csharp_copy(path, tmp_path / f"{style}{k}", sep, ",", as_written=True))
+            assert [(f.steering, f.throttle, f.brake, f.speed_mph) for f in comma.frames] == \
+                   [(f.steering, f.throttle, f.brake, f.speed_mph) for f in dot.frames]
+        rows += len(dot)
+    assert rows == sum(r.rows for r, _ in present)
 
 
 def test_mixed_files_are_read_row_by_row(tmp_path, caplog):

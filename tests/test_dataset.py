@@ -168,3 +168,23 @@ def test_smoothed_labels_stay_within_segments():
     assert smoothed(r, 0.0) is r
     long = smoothed(r, 10.0)  # a window longer than the segments: each segment's mean
     assert long.steering[:20] == pytest.approx([2 / 20] * 20) and long.steering[20:] == pytest.approx([0.0] * 20)
+
+
+def test_smoothed_public_labels(capsys):
+    """The skill of 1.5 s-smoothed labels against the raw ones on the public recordings (the
+    figure docs/training.md gives): well above 0 and below 1, since keyboard labels are pulses."""
+    from models.dataset import smoothed
+    from recordings.logs.public import found
+
+    present = found()
+    if not present:
+        pytest.skip("the public recordings are not present (see recordings/logs/public.py)")
+    num = den = 0.0
+    for rec in load_recordings([p for _, p in present]):
+        y = rec.steering.astype(np.float64)
+        num += float(((smoothed(rec, 1.5).steering - y) ** 2).sum())
+        den += float((y ** 2).sum())
+    skill = 1 - num / den
+    with capsys.disabled():
+        print(f"\n1.5 s-smoothed labels against the raw ones, {len(present)} public recordings: skill {skill:.1%}")
+    assert 0.2 < skill < 0.7
