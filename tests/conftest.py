@@ -67,16 +67,25 @@ class RunningServer:
     def log_since(self, mark: int) -> list[str]:
         return self.lines[mark:]
 
-    def wait_for_line(self, text: str, timeout: float = 10.0) -> str:
+    def wait_for_lines(self, text: str, count: int = 1, timeout: float = 10.0, since: int = 0) -> list[str]:
+        """Wait until at least `count` log lines after line `since` contain `text`; return them.
+
+        The server answers a frame before its log line reaches the pipe we read, so a test that
+        counts log lines right after the last reply must wait for them."""
         import time
 
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            for line in list(self.lines):
-                if text in line:
-                    return line
+        while True:
+            found = [line for line in self.lines[since:] if text in line]
+            if len(found) >= count:
+                return found
+            if time.monotonic() > deadline:
+                raise AssertionError(f"{len(found)} log lines with {text!r}, wanted {count}; got:\n"
+                                     + "\n".join(self.lines[-20:]))
             time.sleep(0.05)
-        raise AssertionError(f"no log line with {text!r}; got:\n" + "\n".join(self.lines[-20:]))
+
+    def wait_for_line(self, text: str, timeout: float = 10.0) -> str:
+        return self.wait_for_lines(text, 1, timeout)[0]
 
 
 def start_server(*args: str):

@@ -110,8 +110,8 @@ def test_fuzz_10000_malformed_messages(server):
             t.join(60)
     assert server.proc.poll() is None
     assert len(healthy_runs) >= 3 and all(run == alone for run in healthy_runs)
-    warnings = [line for line in server.log_since(mark) if "bad telemetry" in line]
-    assert len(warnings) >= FUZZ_MESSAGES * 0.8  # one line for each safe control
+    # one line for each safe control (waited for: a reply goes out before its log line is read)
+    server.wait_for_lines("bad telemetry", int(FUZZ_MESSAGES * 0.8), since=mark)
     assert requests.get(server.http + "/healthz", timeout=5).json()["status"] == "ok"
 
 

@@ -195,7 +195,8 @@ def test_a_model_that_returns_nan(tmp_path, model_file):
             for jpeg in FRAMES[:3]:
                 c.send_telemetry(0.0, 0.0, 5.0, jpeg)
                 assert check_steer(*c.recv_reply()) == (0.0, 0.0)
-        assert len([l for l in s.lines if "NaN" in l and "WARNING" in l]) == 3
+        nan_lines = s.wait_for_lines("model returned NaN", 3)
+        assert len(nan_lines) == 3 and all("WARNING" in line for line in nan_lines)
 
 
 def test_two_simulators_never_share_state(server):
