@@ -11,6 +11,11 @@ driver) are always in training. For each fold, trained on the same data with the
   its state kept through the whole held-out recording (reset only at recording pauses), and
   again on every 2nd frame (dt doubled, as a slower simulator would send them);
 - ``frame``: its frame-mode twin (every frame from a zero state), scored reset every frame;
+- ``stateful_ncps``: the frame twin's trunk frozen and its NCPs retrained as recurrent networks
+  over runs of --ncps-seq-len x --ncps-carry frames with the state carried (models.train_ncps),
+  scored with the state kept (and at every 2nd frame, and reset every frame);
+- ``frame_ncps``, its control: the same NCP training, the same frames and steps, but every frame
+  from the zero state, scored reset every frame;
 - ``cnn`` (the first --cnn-folds folds), frame mode;
 - the authors' six checkpoints (../shared/paper, imported), scored reset every frame, as trained.
 
@@ -89,6 +94,16 @@ def main(argv=None) -> None:
     p.add_argument("--stateful-carry", type=int, default=1, metavar="N",
                    help="train the stateful model on N consecutive windows with the state carried between them "
                         "(truncated BPTT; its name gets _cN); 1: each window from the zero state")
+    p.add_argument("--end-to-end-seeds", type=int, default=1,
+                   help="seeds of the end-to-end stateful model (sequence mode) per fold, at most --seeds")
+    p.add_argument("--control-seeds", type=int, default=1, help="seeds of the frame_ncps control, at most --seeds")
+    p.add_argument("--ncps-epochs", type=int, default=20, help="epochs of the NCPs over the frozen trunk (0: skip)")
+    p.add_argument("--ncps-seq-len", type=int, default=32)
+    p.add_argument("--ncps-dropout", type=float, default=None,
+                   help="dropout on the frozen trunk's output in the NCP training (default: the trunk's own, 0.5; "
+                        "0: none, the first try, whose runs are named *_nodrop)")
+    p.add_argument("--ncps-carry", type=int, default=16)
+    p.add_argument("--table", action="store_true", help="only print the table of WORK/results.json")
     a = p.parse_args(argv)
     drivers = found()
     if len(drivers) < a.folds + 1:
@@ -98,29 +113,47 @@ def main(argv=None) -> None:
     a.work.mkdir(parents=True, exist_ok=True)
     results_path = a.work / "results.json"
     results = json.loads(results_path.read_text()) if results_path.exists() else {}
+    if a.table:
+        print(markdown(results, [d.repo for d, _ in drivers[: a.folds]]))
+        return
     authors = authors_models(a.work)
     budget = {"epochs": a.epochs, "frames_per_epoch": a.frames_per_epoch, "smooth_s": a.smooth_s,
-              "eval_frames": a.eval_frames, "seq_len": a.seq_len}
+              "eval_frames": a.eval_frames, "seq_len": a.seq_len, "ncps_epochs": a.ncps_epochs,
+              "ncps_seq_len": a.ncps_seq_len, "ncps_carry": a.ncps_carry}
     for k, (driver, path) in enumerate(drivers[: a.folds]):
         fold = driver.repo
         results.setdefault(fold, {})
         train_logs = shared + [str(q) for d, q in drivers if d.repo != fold]
         rec, rec2 = held_out(path, a.eval_frames), held_out(path, a.eval_frames, every=2)
         carry = f"_c{a.stateful_carry}" if a.stateful_carry > 1 else ""
-        runs = [(f"stateful{carry}_s{s}", "sequence", "cnn_dncp_v2", s) for s in range(a.seeds)]
-        runs += [(f"frame_s{s}", "frame", "cnn_dncp_v2", s) for s in range(a.seeds)]
-        runs += [("cnn", "frame", "cnn", 0)] if k < a.cnn_folds else []
-        for name, mode, arch, seed in runs:
+        runs = [(f"stateful{carry}_s{s}", "sequence", "cnn_dncp_v2", s, "") for s in range(min(a.seeds, a.end_to_end_seeds))]
+        runs += [(f"frame_s{s}", "frame", "cnn_dncp_v2", s, "") for s in range(a.seeds)]
+        if a.ncps_epochs:
+            tag = "_nodrop" if a.ncps_dropout == 0 else ""
+            runs += [(f"stateful_ncps{tag}_s{s}", "sequence", "cnn_dncp_v2", s, f"frame_s{s}") for s in range(a.seeds)]
+            runs += [(f"frame_ncps{tag}_s{s}", "frame", "cnn_dncp_v2", s, f"frame_s{s}")
+                     for s in range(min(a.seeds, a.control_seeds))]
+        runs += [("cnn", "frame", "cnn", 0, "")] if k < a.cnn_folds else []
+        features: dict = {}  # the frozen trunks' features, shared by a fold's two NCP trainings
+        for name, mode, arch, seed, init in runs:
             if name in results[fold]:
                 continue
             out = a.work / fold.replace("/", "+") / f"{name}.pt"
             t0 = time.perf_counter()
-            seq = a.seq_len if mode == "sequence" else 1
-            n_carry = a.stateful_carry if mode == "sequence" else 1
-            train(TrainConfig(train_logs, arch, str(out), mode=mode, seq_len=seq, stride=seq // 2 or 1, carry=n_carry,
-                              epochs=a.epochs, batch=40 if mode == "frame" else 8, lr=1e-3,
-                              seed=seed, precision="bf16", max_items=a.frames_per_epoch // (seq * n_carry),
-                              smooth_s=a.smooth_s, force=True))
+            if init:
+                from models.train_ncps import train_ncps
+
+                train_ncps(TrainConfig(train_logs, arch, str(out), mode=mode, seq_len=a.ncps_seq_len,
+                                       carry=a.ncps_carry, epochs=a.ncps_epochs, batch=32, lr=1e-3, seed=seed,
+                                       smooth_s=a.smooth_s, force=True, init=str(out.with_name(f"{init}.pt")),
+                                       freeze_trunk=True, feature_dropout=a.ncps_dropout), features)
+            else:
+                seq = a.seq_len if mode == "sequence" else 1
+                n_carry = a.stateful_carry if mode == "sequence" else 1
+                train(TrainConfig(train_logs, arch, str(out), mode=mode, seq_len=seq, stride=seq // 2 or 1,
+                                  carry=n_carry, epochs=a.epochs, batch=40 if mode == "frame" else 8, lr=1e-3,
+                                  seed=seed, precision="bf16", max_items=a.frames_per_epoch // (seq * n_carry),
+                                  smooth_s=a.smooth_s, force=True))
             minutes = (time.perf_counter() - t0) / 60
             state = "keep" if mode == "sequence" else "reset"
             row = {"score": score(out, rec, state), "train_minutes": round(minutes, 1), "mode": mode, "arch": arch}
@@ -137,15 +170,52 @@ def main(argv=None) -> None:
     print(markdown(results, [d.repo for d, _ in drivers[: a.folds]]))
 
 
+LABELS = {"frame": "cnn_dncp_v2 frame twin, reset every frame",
+          "stateful_ncps": "cnn_dncp_v2 two-stage stateful (NCPs over the frame twin's frozen trunk), state kept",
+          "frame_ncps": "cnn_dncp_v2 two-stage control (the same NCP training, every frame from zero), reset",
+          "stateful_ncps_nodrop": "cnn_dncp_v2 two-stage stateful, no dropout on the trunk output, state kept",
+          "frame_ncps_nodrop": "cnn_dncp_v2 two-stage control, no dropout on the trunk output, reset",
+          "stateful": "cnn_dncp_v2 end-to-end sequence mode (32-frame windows), state kept",
+          "stateful_c8": "cnn_dncp_v2 end-to-end sequence mode, 8 windows carried, state kept",
+          "cnn": "cnn, frame mode"}
+VARIANTS = {"every_2nd_frame": "  the same, every 2nd frame (dt doubled)", "reset": "  the same, reset every frame"}
+
+
 def markdown(results: dict, folds: list[str]) -> str:
-    names = sorted({n for f in folds for n in results.get(f, {})}, key=lambda n: (n.startswith("authors"), n))
+    """Skill per fold and the mean; a model with several seeds gets one row per seed and a row
+    with the mean and spread (min to max) of the seeds' fold means."""
+    def split_seed(n: str) -> tuple[str, str]:
+        base, _, seed = n.rpartition("_s")
+        return (base, seed) if seed.isdigit() else (n, "")
+
+    order = list(LABELS)
+    names = sorted({n for f in folds for n in results.get(f, {})},
+                   key=lambda n: (n.startswith("authors"), order.index(split_seed(n)[0]) if split_seed(n)[0] in order
+                                  else len(order), n))
     lines = ["| model | " + " | ".join(f.split("/")[0] for f in folds) + " | mean |",
              "|---|" + "---|" * (len(folds) + 1)]
-    for n in names:
-        cells = [results[f][n]["score"]["skill"] if n in results.get(f, {}) else None for f in folds]
+
+    def row(label: str, cells: list) -> str:
         got = [c for c in cells if c is not None]
-        lines.append(f"| {n} | " + " | ".join("" if c is None else f"{c:+.1%}" for c in cells)
-                     + f" | {np.mean(got):+.1%} |" if got else " |")
+        mean = f"{np.mean(got):+.1%} ({len(got)} folds)" if got else ""
+        return f"| {label} | " + " | ".join("" if c is None else f"{c:+.1%}" for c in cells) + f" | {mean} |"
+
+    seeds: dict[str, list[float]] = {}
+    for n in names:
+        base, seed = split_seed(n)
+        label = LABELS.get(base, n.replace("authors_", "the authors' ") + (", reset every frame" if n.startswith("authors") else ""))
+        label += f", seed {seed}" if seed else ""
+        rows = [results[f].get(n) for f in folds]
+        lines.append(row(label, [r["score"]["skill"] if r else None for r in rows]))
+        for key, text in VARIANTS.items():
+            if any(r and key in r for r in rows):
+                lines.append(row(text, [r[key]["skill"] if r and key in r else None for r in rows]))
+        if seed and all(rows):
+            seeds.setdefault(base, []).append(float(np.mean([r["score"]["skill"] for r in rows])))
+    for base, means in seeds.items():
+        if len(means) > 1:
+            lines.append(f"| {LABELS.get(base, base)}: {len(means)} seeds |" + " |" * len(folds)
+                         + f" {np.mean(means):+.1%} (seed means {min(means):+.1%} to {max(means):+.1%}) |")
     return "\n".join(lines)
 
 

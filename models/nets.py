@@ -107,10 +107,14 @@ class DriveNet(nn.Module):
         """Frames (B, T, H, W, 3) -> steering (B, T) and the state after the last frame."""
         batch, steps = frames.shape[:2]
         f = self.encode(frames.reshape(batch * steps, *frames.shape[2:])).reshape(batch, steps, -1)
+        return self.decide(f, state, dt)
+
+    def decide(self, features: torch.Tensor, state: State | None = None, dt=1.0):
+        """Features (B, T, 100) -> steering (B, T) and the state after the last step: the head or NCPs."""
         # under autocast (bidil-train --precision bf16) only the CNN trunk runs in low precision:
         # the head and the LTC ODE stay in float32
-        with torch.autocast(device_type=f.device.type, enabled=False):
-            f = f.float()
+        with torch.autocast(device_type=features.device.type, enabled=False):
+            f = features.float()
             if self.head is not None:
                 return self.head(f)[..., 0], ()
             ys, new_state = run_cells(list(self.ncps), f, list(state) if state else [None] * len(self.ncps), dt)

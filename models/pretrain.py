@@ -1,13 +1,21 @@
-"""Train the shipped default models: every architecture in both modes, keep the better by validation.
+"""Train the shipped models: the six architectures on the shared lake logs and the 8 public recordings.
 
-    python -m models.pretrain ../shared/data/udacity/lake_curves ../shared/data/udacity/lake_recover
+    python -m models.pretrain [--epochs 6] [--ncps-epochs 20] [--archs cnn_dncp_v2 ...] [--work pretrain-runs]
 
-Each architecture is trained in frame mode and in sequence mode with bidil-train's defaults
-(10 epochs, batch 40, Adam 1e-4, last 20% of each log held out). Both are then replayed
-through the held-out part of every log the way the server drives them (bidil-eval, state mode
-auto: frame models reset per frame, sequence models keep their state), and the mode with the
-lower mean MSE is copied to models/pretrained/<arch>.pt with its metrics and loss curve;
-models/pretrained/metrics.json records both modes' figures.
+Every architecture is trained in two stages, the recipe that won leave-one-driver-out
+(docs/training.md):
+
+1. frame mode (every frame from the zero state), bf16 trunk, Adam 1e-3, labels smoothed over
+   1.5 s, every training frame each epoch;
+2. for the NCP architectures, the trunk frozen and the NCPs retrained as recurrent networks over
+   runs of 32 x 16 frames with the state carried (models.train_ncps).
+
+Of the two, the one with the lower validation MSE (the last 20% of every recording, raw labels;
+the stateful one with its state kept through each whole segment, as it drives) is copied to
+models/pretrained/<arch>.pt with its metrics and loss curve; models/pretrained/metrics.json
+records both and the wall time. Model files name the public recordings (repository, commit,
+folder) in their provenance. Nothing else selects: the other public recordings are kept for
+independent evaluation.
 """
 
 from __future__ import annotations
@@ -20,49 +28,75 @@ import time
 from pathlib import Path
 
 from models.checkpoint import read_record
-from models.evaluate import evaluate
 from models.nets import ARCHITECTURES
-from models.train import MODES, TrainConfig, paths_for, train
+from models.train import TrainConfig, paths_for, train
+from models.train_ncps import train_ncps
+from recordings.logs.public import PUBLIC_RECORDINGS, found
 
 PRETRAINED = Path(__file__).resolve().parent / "pretrained"
+SHARED_LOGS = [Path(__file__).resolve().parents[2] / "shared" / "data" / "udacity" / n
+               for n in ("lake_curves", "lake_recover")]
+
+
+def training_logs() -> list[str]:
+    """The two shared lake logs and the 8 public recordings; all must be present."""
+    public = found()
+    missing = [r.repo for r in PUBLIC_RECORDINGS if r.repo not in {d.repo for d, _ in public}]
+    absent = [str(p) for p in SHARED_LOGS if not (p / "driving_log.csv").is_file()]
+    if missing or absent:
+        raise SystemExit(f"error: training data missing: {', '.join(missing + absent)} "
+                         "(see recordings/logs/public.py)")
+    return [str(p) for p in SHARED_LOGS] + [str(p) for _, p in public]
 
 
 def main(argv=None) -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("logs", nargs="+")
+    p = argparse.ArgumentParser(prog="python -m models.pretrain", description=__doc__.splitlines()[0])
     p.add_argument("--work", type=Path, default=Path("pretrain-runs"), help="folder for every run's files")
-    p.add_argument("--epochs", type=int, default=10)
-    p.add_argument("--archs", nargs="+", default=list(ARCHITECTURES))
+    p.add_argument("--epochs", type=int, default=6, help="frame-mode epochs (every training frame each)")
+    p.add_argument("--ncps-epochs", type=int, default=20)
+    p.add_argument("--archs", nargs="+", default=list(ARCHITECTURES), choices=list(ARCHITECTURES))
     a = p.parse_args(argv)
+    logs = training_logs()
+    origin = {"public_recordings": [{"repo": r.repo, "commit": r.commit, "folder": r.folder or "."}
+                                    for r in PUBLIC_RECORDINGS],
+              "shared_logs": [p.name for p in SHARED_LOGS], "trained_by": "python -m models.pretrain"}
     PRETRAINED.mkdir(exist_ok=True)
-    summary = json.loads((PRETRAINED / "metrics.json").read_text()) if (PRETRAINED / "metrics.json").exists() else {}
+    summary_path = PRETRAINED / "metrics.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+    features: dict = {}
     for arch in a.archs:
-        runs = {}
-        for mode in MODES:
-            out = a.work / f"{arch}_{mode}.pt"
-            t0 = time.perf_counter()
-            if not out.exists():
-                # sequence windows are 16x the frames of a frame-mode epoch: bf16 autocast for the CNN
-                # trunk halves that on CPUs with AMX (the LTC stays float32; provenance records it)
-                train(TrainConfig(logs=a.logs, arch=arch, out=str(out), mode=mode, epochs=a.epochs, progress=False,
-                                  precision="bf16" if mode == "sequence" else "fp32"))
-            rec = read_record(out)
-            replayed = evaluate([out], a.logs, state="auto", part="val")
-            runs[mode] = {"window_val_mse": rec["metrics"]["val_mse"], "best_epoch": rec["metrics"]["epoch"],
-                          "replay_val_mse": {r.log: r.mse for r in replayed if r.model == out.stem},
-                          "seconds": round(time.perf_counter() - t0, 1), "file": out}
-            runs[mode]["replay_val_mse_mean"] = sum(runs[mode]["replay_val_mse"].values()) / len(a.logs)
-            print(f"{arch} {mode}: replayed val MSE {runs[mode]['replay_val_mse_mean']:.5f}", file=sys.stderr,
-                  flush=True)
-        best = min(MODES, key=lambda m: runs[m]["replay_val_mse_mean"])
-        src = runs[best]["file"]
-        dst = PRETRAINED / f"{arch}.pt"
+        t0 = time.perf_counter()
+        frame = a.work / f"{arch}_frame.pt"
+        # an interrupted run continues from its last epoch (bidil-train --resume)
+        train(TrainConfig(logs, arch, str(frame), mode="frame", epochs=a.epochs, batch=40, lr=1e-3, precision="bf16",
+                          smooth_s=1.5, progress=False, extra=origin, resume=paths_for(frame)["resume"].exists()))
+        runs = {"frame": {"file": frame, "minutes": round((time.perf_counter() - t0) / 60, 1)}}
+        if ARCHITECTURES[arch]["ncps"] and a.ncps_epochs:
+            t1 = time.perf_counter()
+            stateful = a.work / f"{arch}_stateful.pt"
+            trained_now = not stateful.exists()
+            if trained_now:
+                train_ncps(TrainConfig(logs, arch, str(stateful), mode="sequence", seq_len=32, carry=16,
+                                       epochs=a.ncps_epochs, batch=32, lr=1e-3, smooth_s=1.5, init=str(frame),
+                                       freeze_trunk=True, progress=False, extra=origin), features)
+            runs["stateful"] = {"file": stateful,
+                                "minutes": round((time.perf_counter() - t1) / 60, 1) if trained_now else None}
+        for run in runs.values():
+            rec = read_record(run["file"])
+            run.update(val_mse=rec["metrics"]["val_mse"], best_epoch=rec["metrics"]["epoch"],
+                       time_unit=rec["time_unit"])
+        best = min(runs, key=lambda k: runs[k]["val_mse"])
+        src, dst = runs[best]["file"], PRETRAINED / f"{arch}.pt"
         shutil.copyfile(src, dst)
         for kind in ("metrics", "plot"):
-            shutil.copyfile(paths_for(src)[kind], paths_for(dst)[kind])
-        summary[arch] = {"chosen_mode": best, **{m: {k: v for k, v in r.items() if k != "file"} for m, r in runs.items()}}
-        (PRETRAINED / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
-        print(f"{arch}: shipped the {best}-mode model", file=sys.stderr, flush=True)
+            if paths_for(src)[kind].exists():
+                shutil.copyfile(paths_for(src)[kind], paths_for(dst)[kind])
+        summary[arch] = {"shipped": best,
+                         **{k: {n: v for n, v in r.items() if n != "file"} for k, r in runs.items()}}
+        summary_path.write_text(json.dumps(summary, indent=2) + "\n")
+        print(f"{arch}: shipped the {best} model (val MSE " + ", ".join(
+            f"{k} {r['val_mse']:.5f}" for k, r in runs.items()) + ")", file=sys.stderr, flush=True)
+        features.clear()  # the next architecture has its own trunk
 
 
 if __name__ == "__main__":

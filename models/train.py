@@ -24,7 +24,7 @@ import torch
 import torch.distributed as dist
 from tqdm import tqdm
 
-from models.checkpoint import model_record, read_record, save_model
+from models.checkpoint import load_model, model_record, read_record, save_model
 from models.dataset import DEFAULT_COMMA_SCALE_DEG, WindowDataset, load_recordings, nominal_dt_s, smoothed, split
 from models.nets import ARCHITECTURES, DriveNet
 from models.policy import resolve_device
@@ -55,8 +55,11 @@ class TrainConfig:
     precision: str = "fp32"
     max_items: int = 0        # training items per epoch, a fresh random subset each epoch (0: all)
     smooth_s: float = 0.0     # centred moving average of the training labels over this many seconds
+    init: str = ""            # a model file to start from (same architecture), e.g. a frame-mode twin
+    freeze_trunk: bool = False  # with --init and sequence mode: train only the NCPs (models.train_ncps)
+    feature_dropout: float | None = None  # --freeze-trunk: dropout on the trunk output (None: the trunk's own)
     progress: bool = True
-    extra: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)  # more provenance for the model file (e.g. the data's origin)
 
 
 def paths_for(out: Path) -> dict[str, Path]:
@@ -124,6 +127,10 @@ def train(cfg: TrainConfig) -> Path:
         raise ValueError(f"unknown architecture {cfg.arch!r}; choose from {', '.join(ARCHITECTURES)}")
     if cfg.mode not in MODES:
         raise ValueError(f"--mode must be one of {MODES}")
+    if cfg.freeze_trunk:
+        from models.train_ncps import train_ncps
+
+        return train_ncps(cfg)
     out = Path(cfg.out)
     files = paths_for(out)
     if out.exists() and not (cfg.resume or cfg.force):
@@ -150,7 +157,8 @@ def train(cfg: TrainConfig) -> Path:
     if len(ds_train) == 0 or len(ds_val) == 0:
         raise ValueError(f"not enough frames for {run_len}-frame windows: {len(ds_train)} train, {len(ds_val)} val")
 
-    net = DriveNet(cfg.arch, spec["size_hw"]).to(ddp.device)
+    net = (initial_net(cfg.init, cfg.arch, spec, time_unit, dt0) if cfg.init
+           else DriveNet(cfg.arch, spec["size_hw"])).to(ddp.device)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     start_epoch, best, rows = 0, math.inf, []
     if cfg.resume:
@@ -165,7 +173,8 @@ def train(cfg: TrainConfig) -> Path:
                             "batch": cfg.batch, "lr": cfg.lr,
                             "seed": cfg.seed, "augment_p": cfg.augment_p, "val_frac": cfg.val_frac,
                             "precision": cfg.precision, "max_items": cfg.max_items, "smooth_s": cfg.smooth_s,
-                            "torch": str(torch.__version__), "world_size": ddp.world})
+                            **({"init": init_provenance(cfg.init)} if cfg.init else {}),
+                            "torch": str(torch.__version__), "world_size": ddp.world, **cfg.extra})
 
     if ddp.main:
         carried = f", state carried over {cfg.carry} windows" if cfg.carry > 1 else ""
@@ -224,6 +233,33 @@ def train(cfg: TrainConfig) -> Path:
         plot_losses(rows, files["plot"], f"{cfg.arch}, {cfg.mode} mode")
     ddp.close()
     return out
+
+
+def initial_net(path: str, arch: str, spec: dict, time_unit: str, dt_s: float) -> DriveNet:
+    """The network of model file `path`, to train on from there.
+
+    A frame-mode model (time unit "frame": dt 1.0 per frame) that starts sequence training (time
+    unit "second") has every LTC's membrane capacitance scaled by the frame period `dt_s`
+    (seconds): the ODE sees cm / dt, so at the nominal frame rate each step is unchanged, and at
+    other rates the elapsed time counts as it should.
+    """
+    net, rec = load_model(path)
+    if rec["arch"] != arch:
+        raise ValueError(f"--init {path} is a {rec['arch']} model, not {arch}")
+    if rec["preprocess"]["name"] != spec["name"]:
+        raise ValueError(f"--init {path} preprocesses frames differently from this data: {rec['preprocess']} vs {spec}")
+    if rec["time_unit"] == "frame" and time_unit == "second":
+        with torch.no_grad():
+            for cell in net.ncps:
+                cell.cm.mul_(dt_s)
+    elif rec["time_unit"] != time_unit:
+        raise ValueError(f"--init {path} counts time in {rec['time_unit']}s; this run counts {time_unit}s")
+    return net.train()
+
+
+def init_provenance(path: str) -> dict:
+    rec = read_record(path)
+    return {"file": str(path), "time_unit": rec["time_unit"], "provenance": rec.get("provenance", {})}
 
 
 def check_in_sync(net, ddp: Ddp) -> None:
@@ -296,6 +332,15 @@ def main(argv=None) -> None:
     p.add_argument("--smooth-s", type=float, default=0.0, metavar="SECONDS",
                    help="train on labels averaged over a centred window of this many seconds (keyboard steering "
                         "is pulses); validation and bidil-eval score the raw labels (default 0: raw)")
+    p.add_argument("--init", default="", metavar="MODEL.pt",
+                   help="start from this model file's weights (same architecture); a frame-mode model that starts "
+                        "--mode sequence keeps its per-frame behaviour at the nominal frame rate")
+    p.add_argument("--freeze-trunk", action="store_true",
+                   help="with --mode sequence and --init: keep the CNN trunk of --init and train only the NCPs, "
+                        "as recurrent networks over long runs of its features (see models/train_ncps.py)")
+    p.add_argument("--feature-dropout", type=float, default=None, metavar="P",
+                   help="--freeze-trunk: dropout on the frozen trunk's output while the NCPs train "
+                        "(default: the trunk's own rate, 0.5, as stage one trained)")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--force", action="store_true", help="replace an existing --out")
     a = vars(p.parse_args(argv))

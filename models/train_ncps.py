@@ -1,0 +1,234 @@
+"""Stage two of a stateful model: the NCPs of a frame-trained net retrained over whole drives.
+
+    bidil-train LOG_DIR... --arch cnn_dncp_v2 --mode sequence --init frame_twin.pt --freeze-trunk \\
+                --seq-len 32 --carry 16 --out stateful.pt
+
+Stage one (``--mode frame``) learns the CNN trunk one frame at a time, which generalises to other
+drivers. Trained end to end on windows instead, the trunk saw a few hundred correlated samples per
+epoch and the LTCs learned to ignore it (docs/training.md). Here the trunk is frozen: its
+features are computed once for every frame of every camera, mirrored and not (the augmentations
+that change the label; left camera +0.2, right -0.2, a mirror negates), and only the NCPs train,
+as recurrent networks, on runs of ``seq_len * carry`` frames with the state carried between
+windows (truncated back-propagation through time) and the real dt in seconds. A share of runs
+(``RATE_P``) takes every 2nd frame, so the LTCs also learn at half the frame rate, as a slow
+simulator sends frames. The best epoch is chosen the way the model drives: the state kept
+through each whole validation segment, scored against the raw labels.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from models.augment import CAMERA_OFFSET
+from models.checkpoint import read_record, save_model
+from models.dataset import Recording, Segment, load_recordings, nominal_dt_s, smoothed, split
+from models.nets import DriveNet
+from models.policy import DT_RANGE_S
+from models.preprocess import preprocess
+
+CAMERA_P = {"center": 0.6, "left": 0.2, "right": 0.2}  # as frame-mode augmentation draws them
+MIRROR_P = 0.3
+RATE_P = 0.25  # share of runs at every 2nd frame (dt doubled)
+
+
+@torch.no_grad()
+def feature_bank(net: DriveNet, rec: Recording, batch: int = 256) -> dict[tuple[str, bool], np.ndarray]:
+    """The frozen trunk's output (N, flat) float16 for every row, per (camera, mirrored): the
+    convolutions' output before the trunk's closing dropout and the dense features layer, so that
+    training can drop out as stage one did (`features`)."""
+    net.eval()
+    out = {}
+    for camera, frames in rec.cameras.items():
+        parts = {False: [], True: []}
+        for lo in range(0, len(rec), batch):
+            x = np.stack([preprocess(frames[int(i)], rec.spec, np.uint8) for i in rec.frame_index[lo:lo + batch]])
+            x = torch.from_numpy(x)
+            for mirrored, view in ((False, x), (True, x.flip(2))):  # mirrored: the crop and resize are symmetric
+                h = net.trunk(view.permute(0, 3, 1, 2).to(torch.float32).div_(127.5).sub_(1.0)).flatten(1)
+                parts[mirrored].append(h.to(torch.float16).numpy())
+        for mirrored, chunks in parts.items():
+            out[(camera, mirrored)] = np.concatenate(chunks)
+    return out
+
+
+def trunk_dropout(net: DriveNet) -> float:
+    """The rate of the dropout that closes the trunk (0 if there is none)."""
+    last = net.trunk[-1]
+    return float(last.p) if isinstance(last, torch.nn.Dropout) else 0.0
+
+
+def features(net: DriveNet, h: torch.Tensor, dropout: float = 0.0) -> torch.Tensor:
+    """Trunk output (..., flat) -> the 100 features the NCPs read, with `dropout` on the trunk
+    output first (training), as DriveNet.encode computes them (in eval mode, without)."""
+    h = h.to(torch.float32)
+    if dropout:
+        h = torch.nn.functional.dropout(h, dropout)
+    return torch.relu(net.features(h))
+
+
+def label(steering: np.ndarray, camera: str, mirrored: bool) -> np.ndarray:
+    s = steering + CAMERA_OFFSET[camera]
+    return np.clip(-s if mirrored else s, -1.0, 1.0).astype(np.float32)
+
+
+def run_dt(t: np.ndarray, nominal_dt: float) -> np.ndarray:
+    """Elapsed seconds per step as the server feeds them: clamped, the first the nominal period."""
+    dt = np.clip(np.diff(t, prepend=np.nan), *DT_RANGE_S).astype(np.float32)
+    dt[0] = nominal_dt
+    return dt
+
+
+class FeatureRuns:
+    """Random runs of `length` steps through the training segments' features, a fresh draw each time."""
+
+    def __init__(self, segs: list[tuple[Segment, dict]], length: int, nominal_dt: float, seed: int) -> None:
+        self.segs = [(s, bank) for s, bank in segs if len(s) >= length]
+        if not self.segs:
+            raise ValueError(f"no training segment holds {length} frames; lower --seq-len or --carry")
+        self.length, self.nominal_dt = length, nominal_dt
+        weights = np.array([len(s) - length + 1 for s, _ in self.segs], np.float64)
+        self.weights = weights / weights.sum()
+        self.rng = np.random.default_rng(seed)
+
+    def draw(self, count: int):
+        """(features (count, length, 100), labels (count, length), dt (count, length) seconds)."""
+        xs, ys, dts = [], [], []
+        for _ in range(count):
+            seg, bank = self.segs[self.rng.choice(len(self.segs), p=self.weights)]
+            every = 2 if self.rng.random() < RATE_P and len(seg) >= 2 * self.length else 1
+            start = int(self.rng.integers(seg.lo, seg.hi - self.length * every + 1))
+            rows = np.arange(start, start + self.length * every, every)
+            camera = str(self.rng.choice(list(CAMERA_P), p=list(CAMERA_P.values())))
+            mirrored = bool(self.rng.random() < MIRROR_P)
+            xs.append(bank[(camera, mirrored)][rows])
+            ys.append(label(seg.recording.steering[rows], camera, mirrored))
+            dts.append(run_dt(seg.recording.t[rows], self.nominal_dt))
+        return tuple(torch.from_numpy(np.stack(v)) for v in (xs, ys, dts))
+
+
+@torch.no_grad()
+def whole_segment_mse(net: DriveNet, segs: list[tuple[Segment, dict]], nominal_dt: float, stateful: bool) -> float:
+    """MSE with the state kept through each whole segment, or every frame from the zero state
+    (`stateful` False, dt 1 frame); centre camera, raw labels."""
+    sq, n = 0.0, 0
+    for seg, bank in segs:
+        rows = np.arange(seg.lo, seg.hi)
+        x = features(net, torch.from_numpy(bank[("center", False)][rows])[None])
+        dt = torch.from_numpy(run_dt(seg.recording.t[rows], nominal_dt))[None]
+        if not stateful:
+            x, dt = x.reshape(-1, 1, x.shape[-1]), 1.0
+        pred, _ = net.decide(x, None, dt)
+        sq += float(((pred.reshape(-1).numpy() - seg.recording.steering[rows]) ** 2).sum())
+        n += len(rows)
+    return sq / n if n else float("nan")
+
+
+def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
+    """Train the NCPs of `cfg.init` (trunk frozen) as a stateful RNN; write the best epoch to cfg.out.
+
+    With ``cfg.mode == "frame"`` it is the control: the same runs, frames and optimiser steps, but
+    every frame from the zero state with dt 1 frame, as frame mode trains. `feature_cache` (a dict
+    the caller keeps) holds the features between calls with the same --init and logs.
+    """
+    from models.train import initial_net, paths_for, plot_losses, write_metrics
+
+    if not cfg.init:
+        raise ValueError("--freeze-trunk needs --init MODEL.pt (a frame-mode model)")
+    stateful = cfg.mode == "sequence"
+    time_unit = "second" if stateful else "frame"
+    out = Path(cfg.out)
+    if out.exists() and not cfg.force:
+        raise FileExistsError(f"{out} exists; pass --force to replace it")
+    torch.manual_seed(cfg.seed)
+    recordings = load_recordings(cfg.logs, ("center", "left", "right"), cfg.comma_scale_deg)
+    spec, dt0 = recordings[0].spec, nominal_dt_s(recordings)
+    net = initial_net(cfg.init, cfg.arch, spec, time_unit, dt0)
+    if not net.ncps:
+        raise ValueError("--freeze-trunk trains NCPs; the cnn architecture has none")
+    t0 = time.perf_counter()
+    cache = {} if feature_cache is None else feature_cache
+    banks = []
+    for path, r in zip(tqdm(cfg.logs, desc="trunk features", unit="recording", file=sys.stderr), recordings):
+        key = (str(Path(cfg.init).resolve()), str(path))
+        if key not in cache:
+            cache[key] = feature_bank(net, r)
+        banks.append(cache[key])
+    feature_s = time.perf_counter() - t0
+    train_segs = [(s, bank) for r, bank in zip(recordings, banks) for s in split([smoothed(r, cfg.smooth_s)], cfg.val_frac)[0]]
+    val_segs = [(s, bank) for r, bank in zip(recordings, banks) for s in split([r], cfg.val_frac)[1]]  # raw labels
+    run_len = cfg.seq_len * cfg.carry
+    runs = FeatureRuns(train_segs, run_len, dt0, cfg.seed)
+    train_frames = sum(len(s) for s, _ in train_segs)
+    per_epoch = cfg.max_items or max(1, train_frames // run_len)
+    params = [p for cell in net.ncps for p in cell.parameters()]
+    for p in net.parameters():
+        p.requires_grad_(False)
+    for p in params:
+        p.requires_grad_(True)
+    opt = torch.optim.Adam(params, lr=cfg.lr)
+    dropout = trunk_dropout(net) if cfg.feature_dropout is None else cfg.feature_dropout
+    init_rec = read_record(cfg.init)
+    meta = dict(preprocess=spec, time_unit=time_unit, steering=recordings[0].steering_note, nominal_dt_s=dt0,
+                provenance={"source": "bidil-train --freeze-trunk", "logs": [str(p) for p in cfg.logs],
+                            "init": {"file": str(cfg.init), "provenance": init_rec.get("provenance", {})},
+                            "mode": cfg.mode, "seq_len": cfg.seq_len, "carry": cfg.carry, "epochs": cfg.epochs,
+                            "batch": cfg.batch, "lr": cfg.lr, "seed": cfg.seed, "runs_per_epoch": per_epoch,
+                            "camera_p": CAMERA_P, "mirror_p": MIRROR_P, "rate_p": RATE_P,
+                            "feature_dropout": dropout,
+                            "val_frac": cfg.val_frac, "smooth_s": cfg.smooth_s, "torch": str(torch.__version__),
+                            **cfg.extra})
+    best = whole_segment_mse(net, val_segs, dt0, stateful)
+    print(f"{cfg.arch} NCPs over a frozen trunk ({'state carried' if stateful else 'every frame from zero'}): features of {len(recordings)} recordings in {feature_s:.0f} s; "
+          f"{per_epoch} runs of {run_len} frames per epoch; validation MSE before: {best:.5f}",
+          file=sys.stderr)
+    save_model(out, net, overwrite=True, metrics={"val_mse": best, "epoch": 0}, **meta)
+    rows = []
+    for epoch in range(cfg.epochs):
+        net.train()
+        t1, seen, loss_sum = time.perf_counter(), 0, 0.0
+        bar = tqdm(total=per_epoch * run_len, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="frame",
+                   disable=not cfg.progress, file=sys.stderr, leave=False)
+        for b in range(0, per_epoch, cfg.batch):
+            x_run, y_run, dt_run = runs.draw(min(cfg.batch, per_epoch - b))
+            state = None
+            for c in range(0, run_len, cfg.seq_len):
+                x, y, dt = (v[:, c:c + cfg.seq_len] for v in (x_run, y_run, dt_run))
+                with torch.no_grad():
+                    x = features(net, x, dropout)
+                if stateful:
+                    pred, state = net.decide(x, state, dt)
+                    state = tuple(s.detach() for s in state)
+                else:  # the control: the same frames, each from the zero state
+                    pred, _ = net.decide(x.reshape(-1, 1, x.shape[-1]), None, 1.0)
+                    pred = pred.reshape(y.shape)
+                loss = torch.nn.functional.mse_loss(pred, y)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                net.apply_weight_constraints()
+                n = pred.numel()
+                seen, loss_sum = seen + n, loss_sum + loss.item() * n
+                bar.update(n)
+                bar.set_postfix(loss=f"{loss_sum / seen:.4f}")
+        bar.close()
+        val = whole_segment_mse(net.eval(), val_segs, dt0, stateful)
+        row = {"epoch": epoch + 1, "train_mse": loss_sum / seen, "val_mse": val,
+               "train_frames_per_s": seen / (time.perf_counter() - t1), "seconds": time.perf_counter() - t1}
+        rows.append(row)
+        improved = val < best
+        if improved:
+            best = val
+            save_model(out, net, overwrite=True, metrics={"val_mse": best, "epoch": epoch + 1}, **meta)
+        write_metrics(paths_for(out)["metrics"], rows)
+        print(f"epoch {epoch + 1}/{cfg.epochs}: train MSE {row['train_mse']:.5f}, val MSE {val:.5f}"
+              f"{' (best, saved)' if improved else ''}", file=sys.stderr)
+    if rows and math.isfinite(rows[0]["val_mse"]):
+        plot_losses(rows, paths_for(out)["plot"], f"{cfg.arch}, NCPs over a frozen trunk")
+    return out

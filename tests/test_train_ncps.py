@@ -1,0 +1,130 @@
+"""The stateful stage: a frame model's trunk frozen, its NCPs retrained over runs with the state carried."""
+
+import numpy as np
+import pytest
+import torch
+
+from models.checkpoint import load_model, save_model
+from models.dataset import load_recordings, segments
+from models.nets import DriveNet
+from models.train import TrainConfig, initial_net
+from models.train_ncps import FeatureRuns, feature_bank, features, train_ncps, trunk_dropout
+from tests.conftest import SAMPLE, run_cli
+
+
+@pytest.fixture(scope="module")
+def frame_model(tmp_path_factory):
+    torch.manual_seed(3)
+    return save_model(tmp_path_factory.mktemp("init") / "frame.pt", DriveNet("cnn_dncp_v2").eval(), time_unit="frame",
+                      nominal_dt_s=1 / 15, provenance={"source": "test"})
+
+
+def test_a_frame_model_in_seconds_steps_as_it_did_at_the_nominal_rate(frame_model):
+    """cm is scaled by the frame period: at dt = that period (seconds) every step, from the zero
+    state and from a carried one, is the frame model's step at dt 1 frame."""
+    frame_net, rec = load_model(frame_model)
+    seconds = initial_net(str(frame_model), "cnn_dncp_v2", rec["preprocess"], "second", 0.07).eval()
+    x = torch.rand(2, 5, 66, 200, 3) * 255
+    with torch.no_grad():
+        y_frame, s_frame = frame_net(x, None, 1.0)
+        y_sec, s_sec = seconds(x, None, 0.07)
+        y2_frame, _ = frame_net(x, s_frame, 1.0)
+        y2_sec, _ = seconds(x, s_sec, 0.07)
+        y_slow, _ = seconds(x, None, 0.14)
+    torch.testing.assert_close(y_sec, y_frame, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(y2_sec, y2_frame, rtol=1e-5, atol=1e-6)
+    assert not torch.allclose(y_slow, y_sec, atol=1e-4)  # and elapsed time matters
+    with pytest.raises(ValueError, match="not cnn"):
+        initial_net(str(frame_model), "cnn", rec["preprocess"], "second", 0.07)
+
+
+def test_runs_label_cameras_and_mirrors_and_take_every_2nd_frame():
+    (rec,) = load_recordings([SAMPLE], ("center", "left", "right"))
+    n, codes = len(rec), {"center": 0, "left": 1, "right": 2}
+    # features that say which row, camera and mirroring they came from
+    bank = {(c, m): np.stack([np.arange(n), np.full(n, codes[c]), np.full(n, float(m))], 1).astype(np.float32)
+            for c in codes for m in (False, True)}
+    runs = FeatureRuns([(s, bank) for s in segments(rec, 0, n)], 20, 1 / 15, seed=1)
+    x, y, dt = runs.draw(400)
+    assert x.shape == (400, 20, 3) and y.shape == dt.shape == (400, 20)
+    rows, camera, mirrored = x[..., 0].long(), x[:, 0, 1].long(), x[:, 0, 2].bool()
+    assert (x[:, :, 1:] == x[:, :1, 1:]).all()  # one camera and one mirroring per run
+    gaps = rows[:, 1:] - rows[:, :-1]
+    assert (gaps == gaps[:, :1]).all() and set(gaps[:, 0].tolist()) == {1, 2}
+    every2 = gaps[:, 0] == 2
+    assert 0.1 < every2.float().mean() < 0.45  # RATE_P of the runs
+    assert 0.45 < (camera == 0).float().mean() < 0.75 and 0.15 < mirrored.float().mean() < 0.45
+    offset = torch.tensor([0.0, 0.2, -0.2])[camera][:, None]
+    expected = (torch.from_numpy(rec.steering)[rows] + offset) * torch.where(mirrored, -1.0, 1.0)[:, None]
+    torch.testing.assert_close(y, expected.clamp(-1, 1))
+    t = torch.from_numpy(rec.t)
+    torch.testing.assert_close(dt[:, 1:], (t[rows[:, 1:]] - t[rows[:, :-1]]).float().clamp(0.01, 0.5))
+    assert float(dt[every2, 1:].mean()) == pytest.approx(2 * float(dt[~every2, 1:].mean()), rel=0.05)
+    assert torch.all(dt[:, 0] == torch.tensor(1 / 15, dtype=torch.float32))
+
+
+def test_train_ncps_keeps_the_trunk_and_learns_a_stateful_model(tmp_path, frame_model):
+    out = tmp_path / "stateful.pt"
+    features: dict = {}
+    train_ncps(TrainConfig([str(SAMPLE)], "cnn_dncp_v2", str(out), mode="sequence", seq_len=8, carry=3, epochs=3,
+                           batch=4, lr=3e-3, init=str(frame_model), freeze_trunk=True, progress=False), features)
+    before, _ = load_model(frame_model)
+    after, rec = load_model(out)
+    assert rec["time_unit"] == "second" and rec["provenance"]["init"]["file"] == str(frame_model)
+    assert rec["provenance"]["carry"] == 3 and rec["provenance"]["source"] == "bidil-train --freeze-trunk"
+    for (name, p0), p1 in zip(before.trunk.state_dict().items(), after.trunk.state_dict().values()):
+        assert torch.equal(p0, p1), name  # the trunk is frozen
+    assert torch.equal(before.features.weight, after.features.weight)
+    if rec["metrics"]["epoch"] > 0:  # an epoch beat the converted frame model: its NCPs moved
+        assert not torch.equal(before.ncps[0].w, after.ncps[0].w)
+    rows = (tmp_path / "stateful.metrics.csv").read_text().splitlines()
+    assert len(rows) == 4 and rows[0].startswith("epoch,train_mse,val_mse")
+    assert len(features) == 1  # the features were computed once and handed back for the control
+    (key, bank), = features.items()
+    assert set(bank) == {(c, m) for c in ("center", "left", "right") for m in (False, True)}
+    # the control: the same training, every frame from the zero state, in frames
+    control = tmp_path / "control.pt"
+    train_ncps(TrainConfig([str(SAMPLE)], "cnn_dncp_v2", str(control), mode="frame", seq_len=8, carry=3, epochs=1,
+                           batch=4, lr=3e-3, init=str(frame_model), freeze_trunk=True, progress=False), features)
+    assert load_model(control)[1]["time_unit"] == "frame"
+
+
+def test_the_bank_holds_what_the_trunk_computes_for_each_view(frame_model):
+    net, _ = load_model(frame_model)
+    (rec,) = load_recordings([SAMPLE], ("center",))
+    bank = feature_bank(net, rec, batch=64)
+    from models.preprocess import preprocess
+
+    frame = rec.cameras["center"][int(rec.frame_index[7])]
+    with torch.no_grad():
+        for mirrored, image in ((False, frame), (True, frame[:, ::-1].copy())):
+            expected = net.encode(torch.from_numpy(preprocess(image, rec.spec, np.uint8))[None])[0].numpy()
+            got = features(net, torch.from_numpy(bank[("center", mirrored)][7:8]))[0].numpy()
+            if not mirrored:  # the same up to float16 storage
+                np.testing.assert_allclose(got, expected, rtol=0.02, atol=0.02)
+            else:  # mirroring the preprocessed image instead of the camera frame: the same up to resampling
+                assert np.corrcoef(got, expected)[0, 1] > 0.98
+        h = torch.from_numpy(bank[("center", False)][:32])
+        assert trunk_dropout(net) == 0.5
+        torch.manual_seed(0)
+        dropped = features(net, h, 0.5)
+        assert not torch.allclose(dropped, features(net, h)) and dropped.shape == (32, 100)
+
+
+def test_freeze_trunk_needs_init(tmp_path):
+    r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(tmp_path / "x.pt"),
+                "--mode", "sequence", "--freeze-trunk")
+    assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith("error: --freeze-trunk needs --init")
+
+
+def test_in_seconds_the_ltc_is_a_continuous_time_model(frame_model):
+    """The same 0.14 s of the same view, sent as 2, 4 or 8 frames: the output converges as the
+    frames come faster (first order, as the semi-implicit Euler solver should), so what counts is
+    the elapsed time, not the number of frames."""
+    _, rec = load_model(frame_model)
+    net = initial_net(str(frame_model), "cnn_dncp_v2", rec["preprocess"], "second", 0.07).eval()
+    f = torch.rand(1, 1, 100, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        y = [float(net.decide(f.expand(1, n, 100), None, 0.14 / n)[0][0, -1]) for n in (2, 4, 8, 16)]
+    steps = [abs(b - a) for a, b in zip(y, y[1:])]
+    assert steps[0] > 1.5 * steps[1] > 2.25 * steps[2] and steps[2] < 0.01, y
