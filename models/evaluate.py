@@ -31,6 +31,7 @@ from models.policy import STATE_MODES, DrivePolicy
 from models.threads import add_threads_argument, use_step_threads
 
 ZERO = "always 0"
+POOLED = "all (pooled)"  # the log name of the rows that pool every log's frames
 
 
 @dataclass
@@ -71,10 +72,18 @@ def predict_segments(policy: DrivePolicy, segs: list[Segment], desc: str, pertur
     return np.array(out, dtype=np.float64)
 
 
+def cut_every(segs: list[Segment], frames: int) -> list[Segment]:
+    """The segments cut every `frames` rows (0: as they are): the state restarts at each cut, a
+    test of whether a carried state drifts over a long drive."""
+    if frames <= 0:
+        return segs
+    return [Segment(s.recording, lo, min(s.hi, lo + frames)) for s in segs for lo in range(s.lo, s.hi, frames)]
+
+
 def evaluate(models: list[Path], logs: list[Path], state: str = "auto", part: str = "all",
              val_frac: float = 0.2, comma_scale_deg: float = DEFAULT_COMMA_SCALE_DEG,
              names: list[str] | None = None, perturbations: list[Perturbation] = (),
-             seed: int = 0) -> list[Result]:
+             seed: int = 0, reset_every: int = 0) -> list[Result]:
     """Every model on every log, clean and under each perturbation; the first row per log is
     the always-zero predictor. Perturbation noise is seeded by (seed, log, perturbation), so
     every model sees the same perturbed frames."""
@@ -87,7 +96,7 @@ def evaluate(models: list[Path], logs: list[Path], state: str = "auto", part: st
     results = []
     for r in recordings:
         lo = val_start(r, val_frac) if part == "val" else 0
-        segs = segments(r, lo, len(r))
+        segs = cut_every(segments(r, lo, len(r)), reset_every)
         truth = np.concatenate([r.steering[s.lo:s.hi] for s in segs]).astype(np.float64)
         results.append(Result(ZERO, r.name, np.zeros_like(truth), truth))
         for k, pert in enumerate([None, *perturbations]):
@@ -104,10 +113,25 @@ def evaluate(models: list[Path], logs: list[Path], state: str = "auto", part: st
     return results
 
 
+def pooled(results: list[Result]) -> list[Result]:
+    """With several logs, each (model, perturbation) over all their frames together (log POOLED)."""
+    logs = list(dict.fromkeys(r.log for r in results))
+    if len(logs) < 2:
+        return []
+    out = []
+    for model, perturb in dict.fromkeys((r.model, r.perturb) for r in results):
+        group = [r for r in results if (r.model, r.perturb) == (model, perturb)]
+        if len(group) == len(logs):
+            out.append(Result(model, POOLED, np.concatenate([g.predictions for g in group]),
+                              np.concatenate([g.truth for g in group]), perturb))
+    return out
+
+
 def table_rows(results: list[Result]) -> list[dict]:
     """Rows with the metrics of models.metrics and % of the first model's MSE on the same log
-    under the same perturbation."""
+    under the same perturbation; with several logs, then the same over all of them pooled."""
     rows = []
+    results = results + pooled(results)
     for log in dict.fromkeys(r.log for r in results):
         group = [r for r in results if r.log == log]
         zero = next(r for r in group if r.model == ZERO)
@@ -173,6 +197,9 @@ def main(argv=None) -> None:
                    help="also evaluate under these camera perturbations: gaussian:VAR (on [0, 1] images), "
                         "brightness:DELTA, blur:SIGMA (pixels)")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbation noise (default 0)")
+    p.add_argument("--reset-every", type=int, default=0, metavar="N",
+                   help="also reset the state every N frames (default 0: only at recording pauses); a stateful "
+                        "model that scores the same for every N does not drift")
     add_threads_argument(p)
     a = p.parse_args(argv)
     try:
@@ -181,7 +208,7 @@ def main(argv=None) -> None:
         if a.report and a.report.exists() and any(a.report.iterdir()):
             raise ValueError(f"{a.report} is not empty; choose another --report folder")
         results = evaluate(a.models, a.log, a.state, a.part, a.val_frac, a.comma_scale_deg,
-                           perturbations=perturbations, seed=a.seed)
+                           perturbations=perturbations, seed=a.seed, reset_every=a.reset_every)
     except (ModelFileError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         raise SystemExit(2)

@@ -39,10 +39,10 @@ import torch
 
 from models import metrics
 from models.checkpoint import load_model
-from models.dataset import load_recordings, segments
+from models.dataset import load_recordings, segments, split
 from models.evaluate import predict_segments
 from models.policy import DrivePolicy
-from models.train import TrainConfig, train
+from models.train import TrainConfig, collapsed, train
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 
@@ -94,6 +94,7 @@ def main(argv=None) -> None:
     p.add_argument("--stateful-carry", type=int, default=1, metavar="N",
                    help="train the stateful model on N consecutive windows with the state carried between them "
                         "(truncated BPTT; its name gets _cN); 1: each window from the zero state")
+    p.add_argument("--seed-from", type=int, default=0, help="train seeds --seed-from to --seeds - 1 (another run has the rest)")
     p.add_argument("--end-to-end-seeds", type=int, default=1,
                    help="seeds of the end-to-end stateful model (sequence mode) per fold, at most --seeds")
     p.add_argument("--control-seeds", type=int, default=1, help="seeds of the frame_ncps control, at most --seeds")
@@ -103,6 +104,11 @@ def main(argv=None) -> None:
                    help="dropout on the frozen trunk's output in the NCP training (default: the trunk's own, 0.5; "
                         "0: none, the first try, whose runs are named *_nodrop)")
     p.add_argument("--ncps-carry", type=int, default=16)
+    p.add_argument("--lr", type=float, default=1e-3,
+                   help="learning rate of the frame twins (the other models keep 1e-3); runs get _lrX in their name")
+    p.add_argument("--guard", action="store_true",
+                   help="frame twins as python -m models.pretrain trains them: a collapsed run (validation MSE within "
+                        "5%% of always 0) is run again with seed + 100, up to 3 times (runs named frame_guarded)")
     p.add_argument("--table", action="store_true", help="only print the table of WORK/results.json")
     a = p.parse_args(argv)
     drivers = found()
@@ -117,6 +123,7 @@ def main(argv=None) -> None:
         print(markdown(results, [d.repo for d, _ in drivers[: a.folds]]))
         return
     authors = authors_models(a.work)
+    own: dict = {}  # the rows this run makes
     budget = {"epochs": a.epochs, "frames_per_epoch": a.frames_per_epoch, "smooth_s": a.smooth_s,
               "eval_frames": a.eval_frames, "seq_len": a.seq_len, "ncps_epochs": a.ncps_epochs,
               "ncps_seq_len": a.ncps_seq_len, "ncps_carry": a.ncps_carry}
@@ -126,13 +133,17 @@ def main(argv=None) -> None:
         train_logs = shared + [str(q) for d, q in drivers if d.repo != fold]
         rec, rec2 = held_out(path, a.eval_frames), held_out(path, a.eval_frames, every=2)
         carry = f"_c{a.stateful_carry}" if a.stateful_carry > 1 else ""
-        runs = [(f"stateful{carry}_s{s}", "sequence", "cnn_dncp_v2", s, "") for s in range(min(a.seeds, a.end_to_end_seeds))]
-        runs += [(f"frame_s{s}", "frame", "cnn_dncp_v2", s, "") for s in range(a.seeds)]
+        runs = [(f"stateful{carry}_s{s}", "sequence", "cnn_dncp_v2", s, "")
+                for s in range(a.seed_from, min(a.seeds, a.end_to_end_seeds))]
+        frame_name = ("frame_guarded" if a.guard else "frame") + ("" if a.lr == 1e-3 else f"_lr{a.lr:g}")
+        runs += [(f"{frame_name}_s{s}", "frame", "cnn_dncp_v2", s, "") for s in range(a.seed_from, a.seeds)]
         if a.ncps_epochs:
-            tag = "_nodrop" if a.ncps_dropout == 0 else ""
-            runs += [(f"stateful_ncps{tag}_s{s}", "sequence", "cnn_dncp_v2", s, f"frame_s{s}") for s in range(a.seeds)]
-            runs += [(f"frame_ncps{tag}_s{s}", "frame", "cnn_dncp_v2", s, f"frame_s{s}")
-                     for s in range(min(a.seeds, a.control_seeds))]
+            tag = ("_nodrop" if a.ncps_dropout == 0 else "") + ("" if a.lr == 1e-3 else f"_lr{a.lr:g}")
+            twin = "frame" + ("" if a.lr == 1e-3 else f"_lr{a.lr:g}")
+            runs += [(f"stateful_ncps{tag}_s{s}", "sequence", "cnn_dncp_v2", s, f"{twin}_s{s}")
+                     for s in range(a.seed_from, a.seeds)]
+            runs += [(f"frame_ncps{tag}_s{s}", "frame", "cnn_dncp_v2", s, f"{twin}_s{s}")
+                     for s in range(a.seed_from, min(a.seeds, a.control_seeds))]
         runs += [("cnn", "frame", "cnn", 0, "")] if k < a.cnn_folds else []
         features: dict = {}  # the frozen trunks' features, shared by a fold's two NCP trainings
         for name, mode, arch, seed, init in runs:
@@ -140,7 +151,9 @@ def main(argv=None) -> None:
                 continue
             out = a.work / fold.replace("/", "+") / f"{name}.pt"
             t0 = time.perf_counter()
-            if init:
+            if finished(out, a.ncps_epochs if init else a.epochs):
+                pass  # trained to the end by an earlier run whose result was not recorded: score it
+            elif init:
                 from models.train_ncps import train_ncps
 
                 train_ncps(TrainConfig(train_logs, arch, str(out), mode=mode, seq_len=a.ncps_seq_len,
@@ -150,27 +163,38 @@ def main(argv=None) -> None:
             else:
                 seq = a.seq_len if mode == "sequence" else 1
                 n_carry = a.stateful_carry if mode == "sequence" else 1
-                train(TrainConfig(train_logs, arch, str(out), mode=mode, seq_len=seq, stride=seq // 2 or 1,
-                                  carry=n_carry, epochs=a.epochs, batch=40 if mode == "frame" else 8, lr=1e-3,
-                                  seed=seed, precision="bf16", max_items=a.frames_per_epoch // (seq * n_carry),
-                                  smooth_s=a.smooth_s, force=True))
+                guarded = name.startswith("frame_guarded")
+                for attempt in range(GUARD_TRIES if guarded else 1):  # pretrain's guard: retry a collapsed run
+                    plain = out.with_name(f"{name.replace('_guarded', '').rpartition('_s')[0]}_s{seed}.pt")
+                    if guarded and attempt == 0 and finished(plain, a.epochs):
+                        out = plain  # the unguarded run of this seed, unless it collapsed
+                    else:
+                        train(TrainConfig(train_logs, arch, str(out), mode=mode, seq_len=seq, stride=seq // 2 or 1,
+                                          carry=n_carry, epochs=a.epochs, batch=40 if mode == "frame" else 8,
+                                          lr=a.lr if mode == "frame" else 1e-3, seed=seed + 100 * attempt,
+                                          precision="bf16",
+                                          max_items=a.frames_per_epoch // (seq * n_carry), smooth_s=a.smooth_s,
+                                          force=True))
+                    if not guarded or not collapsed(out, zero_mse(train_logs)):
+                        break
+                    out = a.work / fold.replace("/", "+") / f"{name}.pt"
             minutes = (time.perf_counter() - t0) / 60
             state = "keep" if mode == "sequence" else "reset"
-            row = {"score": score(out, rec, state), "train_minutes": round(minutes, 1), "mode": mode, "arch": arch}
+            row = {"score": score(out, rec, state), "train_minutes": round(minutes, 1), "mode": mode, "arch": arch,
+                   "model": str(out)}
             if mode == "sequence":
                 row["every_2nd_frame"] = score(out, rec2, state)
                 row["reset"] = score(out, rec, "reset")
-            results[fold][name] = row
-            results_path.write_text(json.dumps({**results, "_budget": budget}, indent=1))
+            results = record(results_path, fold, name, row, budget, own)
             print(f"{fold} {name}: skill {row['score']['skill']:.3f} ({minutes:.1f} min)", file=sys.stderr, flush=True)
         for name, pt in authors.items():
             if name not in results[fold]:
-                results[fold][name] = {"score": score(pt, rec, "reset")}
-                results_path.write_text(json.dumps({**results, "_budget": budget}, indent=1))
+                results = record(results_path, fold, name, {"score": score(pt, rec, "reset")}, budget, own)
     print(markdown(results, [d.repo for d, _ in drivers[: a.folds]]))
 
 
 LABELS = {"frame": "cnn_dncp_v2 frame twin, reset every frame",
+          "frame_guarded": "cnn_dncp_v2 frame twin with pretrain's guard (a collapsed run retried), reset",
           "stateful_ncps": "cnn_dncp_v2 two-stage stateful (NCPs over the frame twin's frozen trunk), state kept",
           "frame_ncps": "cnn_dncp_v2 two-stage control (the same NCP training, every frame from zero), reset",
           "stateful_ncps_nodrop": "cnn_dncp_v2 two-stage stateful, no dropout on the trunk output, state kept",
@@ -181,6 +205,40 @@ LABELS = {"frame": "cnn_dncp_v2 frame twin, reset every frame",
 VARIANTS = {"every_2nd_frame": "  the same, every 2nd frame (dt doubled)", "reset": "  the same, reset every frame"}
 
 
+GUARD_TRIES = 3
+
+
+def zero_mse(logs: list[str]) -> float:
+    """Always predicting 0 on the validation frames of `logs` (the last 20% of each)."""
+    val = np.concatenate([s.recording.steering[s.lo:s.hi] for s in split(load_recordings(logs), 0.2)[1]])
+    return float(np.mean(val.astype(np.float64) ** 2))
+
+
+def finished(model: Path, epochs: int) -> bool:
+    """Whether `model`'s training ran all `epochs` (its metrics.csv has a row for each)."""
+    metrics_csv = model.with_suffix(".metrics.csv")
+    return model.exists() and metrics_csv.exists() and len(metrics_csv.read_text().splitlines()) - 1 >= epochs
+
+
+def record(path: Path, fold: str, name: str, row: dict, budget: dict, own: dict) -> dict:
+    """Add one result to WORK/results.json under a lock, keeping what other runs wrote meanwhile
+    (two runs may share a work folder: other seeds, other models). `own` holds every row this
+    run made, written again each time, so no other writer can drop one."""
+    import fcntl
+
+    own.setdefault(fold, {})[name] = {**row, "budget": budget}
+    with open(path.with_suffix(".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        results = json.loads(path.read_text()) if path.exists() else {}
+        for f, rows in own.items():
+            results.setdefault(f, {}).update(rows)
+        results["_budget"] = budget
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(results, indent=1))
+        tmp.replace(path)
+    return results
+
+
 def markdown(results: dict, folds: list[str]) -> str:
     """Skill per fold and the mean; a model with several seeds gets one row per seed and a row
     with the mean and spread (min to max) of the seeds' fold means."""
@@ -188,10 +246,14 @@ def markdown(results: dict, folds: list[str]) -> str:
         base, _, seed = n.rpartition("_s")
         return (base, seed) if seed.isdigit() else (n, "")
 
+    def label_of(base: str) -> str:
+        core, _, lr = base.partition("_lr")
+        return LABELS.get(core, core) + (f", lr {lr}" if lr else "")
+
     order = list(LABELS)
+    core = lambda n: split_seed(n)[0].partition("_lr")[0]  # noqa: E731
     names = sorted({n for f in folds for n in results.get(f, {})},
-                   key=lambda n: (n.startswith("authors"), order.index(split_seed(n)[0]) if split_seed(n)[0] in order
-                                  else len(order), n))
+                   key=lambda n: (n.startswith("authors"), order.index(core(n)) if core(n) in order else len(order), n))
     lines = ["| model | " + " | ".join(f.split("/")[0] for f in folds) + " | mean |",
              "|---|" + "---|" * (len(folds) + 1)]
 
@@ -200,22 +262,26 @@ def markdown(results: dict, folds: list[str]) -> str:
         mean = f"{np.mean(got):+.1%} ({len(got)} folds)" if got else ""
         return f"| {label} | " + " | ".join("" if c is None else f"{c:+.1%}" for c in cells) + f" | {mean} |"
 
-    seeds: dict[str, list[float]] = {}
+    seeds: dict[str, list[str]] = {}
     for n in names:
         base, seed = split_seed(n)
-        label = LABELS.get(base, n.replace("authors_", "the authors' ") + (", reset every frame" if n.startswith("authors") else ""))
+        label = (n.replace("authors_", "the authors' ") + ", reset every frame" if n.startswith("authors")
+                 else label_of(base))
         label += f", seed {seed}" if seed else ""
         rows = [results[f].get(n) for f in folds]
         lines.append(row(label, [r["score"]["skill"] if r else None for r in rows]))
         for key, text in VARIANTS.items():
             if any(r and key in r for r in rows):
                 lines.append(row(text, [r[key]["skill"] if r and key in r else None for r in rows]))
-        if seed and all(rows):
-            seeds.setdefault(base, []).append(float(np.mean([r["score"]["skill"] for r in rows])))
-    for base, means in seeds.items():
-        if len(means) > 1:
-            lines.append(f"| {LABELS.get(base, base)}: {len(means)} seeds |" + " |" * len(folds)
-                         + f" {np.mean(means):+.1%} (seed means {min(means):+.1%} to {max(means):+.1%}) |")
+        if seed:
+            seeds.setdefault(base, []).append(seed)
+    for base, got in seeds.items():
+        both = [f for f in folds if all(f"{base}_s{s}" in results.get(f, {}) for s in got)]
+        if len(got) > 1 and both:
+            means = [float(np.mean([results[f][f"{base}_s{s}"]["score"]["skill"] for f in both])) for s in got]
+            lines.append(f"| {label_of(base)}: {len(got)} seeds, mean over the folds that have all "
+                         f"({', '.join(f.split('/')[0] for f in both)}) |" + " |" * len(folds)
+                         + f" {np.mean(means):+.1%} (seeds {', '.join(f'{m:+.1%}' for m in means)}) |")
     return "\n".join(lines)
 
 

@@ -97,11 +97,16 @@ class DriveNet(nn.Module):
     def initial_state(self, batch: int = 1) -> State:
         return tuple(cell.initial_state(batch) for cell in self.ncps)
 
-    def encode(self, frames: torch.Tensor) -> torch.Tensor:
-        """Frames (N, H, W, 3), 0..255 (float, or uint8 as the data loader gives them) -> features (N, 100)."""
+    def trunk_output(self, frames: torch.Tensor) -> torch.Tensor:
+        """Frames (N, H, W, 3), 0..255 (float, or uint8 as the data loader gives them) -> the
+        convolutions' output (N, flat), before the dense features layer."""
         # a float32 copy (a uint8 batch is converted here), normalised in place: one pass fewer
         x = frames.permute(0, 3, 1, 2).to(torch.float32, copy=True).div_(127.5).sub_(1.0)
-        return torch.relu(self.features(self.trunk(x).flatten(1)))
+        return self.trunk(x).flatten(1)
+
+    def encode(self, frames: torch.Tensor) -> torch.Tensor:
+        """Frames (N, H, W, 3), 0..255 -> features (N, 100)."""
+        return torch.relu(self.features(self.trunk_output(frames)))
 
     def forward(self, frames: torch.Tensor, state: State | None = None, dt=1.0):
         """Frames (B, T, H, W, 3) -> steering (B, T) and the state after the last frame."""

@@ -10,6 +10,8 @@ Every architecture is trained in two stages, the recipe that won leave-one-drive
 2. for the NCP architectures, the trunk frozen and the NCPs retrained as recurrent networks over
    runs of 32 x 16 frames with the state carried (models.train_ncps).
 
+A run whose validation MSE stays within 5% of always predicting 0 learned nothing (at lr 1e-3
+the network can die in the first epoch); it is run again with the next seed, up to 3 times.
 Of the two, the one with the lower validation MSE (the last 20% of every recording, raw labels;
 the stateful one with its state kept through each whole segment, as it drives) is copied to
 models/pretrained/<arch>.pt with its metrics and loss curve; models/pretrained/metrics.json
@@ -27,13 +29,17 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from models.checkpoint import read_record
+from models.dataset import load_recordings, split
 from models.nets import ARCHITECTURES
-from models.train import TrainConfig, paths_for, train
+from models.train import TrainConfig, collapsed, paths_for, train
 from models.train_ncps import train_ncps
 from recordings.logs.public import PUBLIC_RECORDINGS, found
 
 PRETRAINED = Path(__file__).resolve().parent / "pretrained"
+TRIES = 3
 SHARED_LOGS = [Path(__file__).resolve().parents[2] / "shared" / "data" / "udacity" / n
                for n in ("lake_curves", "lake_recover")]
 
@@ -54,22 +60,32 @@ def main(argv=None) -> None:
     p.add_argument("--work", type=Path, default=Path("pretrain-runs"), help="folder for every run's files")
     p.add_argument("--epochs", type=int, default=6, help="frame-mode epochs (every training frame each)")
     p.add_argument("--ncps-epochs", type=int, default=20)
+    p.add_argument("--lr", type=float, default=1e-3, help="Adam's learning rate of the frame-mode stage")
     p.add_argument("--archs", nargs="+", default=list(ARCHITECTURES), choices=list(ARCHITECTURES))
     a = p.parse_args(argv)
     logs = training_logs()
     origin = {"public_recordings": [{"repo": r.repo, "commit": r.commit, "folder": r.folder or "."}
                                     for r in PUBLIC_RECORDINGS],
               "shared_logs": [p.name for p in SHARED_LOGS], "trained_by": "python -m models.pretrain"}
+    recordings = load_recordings(logs)
+    val = np.concatenate([s.recording.steering[s.lo:s.hi] for s in split(recordings, 0.2)[1]]).astype(np.float64)
+    zero_mse = float(np.mean(val ** 2))  # always predicting 0 on the validation frames
     PRETRAINED.mkdir(exist_ok=True)
     summary_path = PRETRAINED / "metrics.json"
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
     features: dict = {}
     for arch in a.archs:
         t0 = time.perf_counter()
-        frame = a.work / f"{arch}_frame.pt"
-        # an interrupted run continues from its last epoch (bidil-train --resume)
-        train(TrainConfig(logs, arch, str(frame), mode="frame", epochs=a.epochs, batch=40, lr=1e-3, precision="bf16",
-                          smooth_s=1.5, progress=False, extra=origin, resume=paths_for(frame)["resume"].exists()))
+        for seed in range(TRIES):  # a collapsed run (it learned nothing) is retried with the next seed
+            frame = a.work / f"{arch}_frame{f'_s{seed}' if seed else ''}.pt"
+            # an interrupted run continues from its last epoch (bidil-train --resume)
+            train(TrainConfig(logs, arch, str(frame), mode="frame", epochs=a.epochs, batch=40, lr=a.lr,
+                              precision="bf16", smooth_s=1.5, seed=seed, progress=False, extra=origin,
+                              resume=paths_for(frame)["resume"].exists()))
+            if not collapsed(frame, zero_mse):
+                break
+        else:
+            raise SystemExit(f"error: {arch}: {TRIES} runs in a row learned nothing")
         runs = {"frame": {"file": frame, "minutes": round((time.perf_counter() - t0) / 60, 1)}}
         if ARCHITECTURES[arch]["ncps"] and a.ncps_epochs:
             t1 = time.perf_counter()

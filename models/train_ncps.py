@@ -6,8 +6,9 @@
 Stage one (``--mode frame``) learns the CNN trunk one frame at a time, which generalises to other
 drivers. Trained end to end on windows instead, the trunk saw a few hundred correlated samples per
 epoch and the LTCs learned to ignore it (docs/training.md). Here the trunk is frozen: its
-features are computed once for every frame of every camera, mirrored and not (the augmentations
-that change the label; left camera +0.2, right -0.2, a mirror negates), and only the NCPs train,
+output is computed once for every frame of every camera, mirrored and not (the augmentations
+that change the label; left camera +0.2, right -0.2, a mirror negates), with the trunk's own
+dropout applied to it in training as stage one did, and only the NCPs train,
 as recurrent networks, on runs of ``seq_len * carry`` frames with the state carried between
 windows (truncated back-propagation through time) and the real dt in seconds. A share of runs
 (``RATE_P``) takes every 2nd frame, so the LTCs also learn at half the frame rate, as a slow
@@ -40,9 +41,9 @@ RATE_P = 0.25  # share of runs at every 2nd frame (dt doubled)
 
 @torch.no_grad()
 def feature_bank(net: DriveNet, rec: Recording, batch: int = 256) -> dict[tuple[str, bool], np.ndarray]:
-    """The frozen trunk's output (N, flat) float16 for every row, per (camera, mirrored): the
-    convolutions' output before the trunk's closing dropout and the dense features layer, so that
-    training can drop out as stage one did (`features`)."""
+    """The frozen trunk's output (N, flat) float16 for every row, per (camera, mirrored), in eval
+    mode (before the trunk's closing dropout and the dense features layer), so that training can
+    drop out as stage one did (`features`)."""
     net.eval()
     out = {}
     for camera, frames in rec.cameras.items():
@@ -51,8 +52,7 @@ def feature_bank(net: DriveNet, rec: Recording, batch: int = 256) -> dict[tuple[
             x = np.stack([preprocess(frames[int(i)], rec.spec, np.uint8) for i in rec.frame_index[lo:lo + batch]])
             x = torch.from_numpy(x)
             for mirrored, view in ((False, x), (True, x.flip(2))):  # mirrored: the crop and resize are symmetric
-                h = net.trunk(view.permute(0, 3, 1, 2).to(torch.float32).div_(127.5).sub_(1.0)).flatten(1)
-                parts[mirrored].append(h.to(torch.float16).numpy())
+                parts[mirrored].append(net.trunk_output(view).to(torch.float16).numpy())
         for mirrored, chunks in parts.items():
             out[(camera, mirrored)] = np.concatenate(chunks)
     return out
@@ -98,7 +98,7 @@ class FeatureRuns:
         self.rng = np.random.default_rng(seed)
 
     def draw(self, count: int):
-        """(features (count, length, 100), labels (count, length), dt (count, length) seconds)."""
+        """(trunk outputs (count, length, flat), labels (count, length), dt (count, length) seconds)."""
         xs, ys, dts = [], [], []
         for _ in range(count):
             seg, bank = self.segs[self.rng.choice(len(self.segs), p=self.weights)]
@@ -161,7 +161,8 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
             cache[key] = feature_bank(net, r)
         banks.append(cache[key])
     feature_s = time.perf_counter() - t0
-    train_segs = [(s, bank) for r, bank in zip(recordings, banks) for s in split([smoothed(r, cfg.smooth_s)], cfg.val_frac)[0]]
+    train_segs = [(s, bank) for r, bank in zip(recordings, banks)
+                  for s in split([smoothed(r, cfg.smooth_s)], cfg.val_frac)[0]]
     val_segs = [(s, bank) for r, bank in zip(recordings, banks) for s in split([r], cfg.val_frac)[1]]  # raw labels
     run_len = cfg.seq_len * cfg.carry
     runs = FeatureRuns(train_segs, run_len, dt0, cfg.seed)
@@ -185,8 +186,9 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
                             "val_frac": cfg.val_frac, "smooth_s": cfg.smooth_s, "torch": str(torch.__version__),
                             **cfg.extra})
     best = whole_segment_mse(net, val_segs, dt0, stateful)
-    print(f"{cfg.arch} NCPs over a frozen trunk ({'state carried' if stateful else 'every frame from zero'}): features of {len(recordings)} recordings in {feature_s:.0f} s; "
-          f"{per_epoch} runs of {run_len} frames per epoch; validation MSE before: {best:.5f}",
+    how = "state carried" if stateful else "every frame from zero"
+    print(f"{cfg.arch} NCPs over a frozen trunk ({how}): trunk output of {len(recordings)} recordings in "
+          f"{feature_s:.0f} s; {per_epoch} runs of {run_len} frames per epoch; validation MSE before: {best:.5f}",
           file=sys.stderr)
     save_model(out, net, overwrite=True, metrics={"val_mse": best, "epoch": 0}, **meta)
     rows = []

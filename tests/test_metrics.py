@@ -61,6 +61,19 @@ def test_bad_perturbations_are_refused(bad):
         parse_perturbation(bad)
 
 
+def test_pooled_rows_weigh_every_frame_alike():
+    from models.evaluate import POOLED, ZERO, Result, table_rows
+
+    a = Result("m", "a", np.array([0.1, 0.2]), np.array([0.0, 0.0]))
+    b = Result("m", "b", np.array([0.3, 0.0, 0.0, 0.0]), np.array([0.0, 0.1, 0.1, 0.1]))
+    za, zb = (Result(ZERO, r.log, np.zeros_like(r.truth), r.truth) for r in (a, b))
+    rows = table_rows([za, a, zb, b])
+    pooled = {r["model"]: r for r in rows if r["log"] == POOLED}
+    assert pooled["m"]["frames"] == 6
+    assert pooled["m"]["mse"] == pytest.approx((0.01 + 0.04 + 0.09 + 0.03) / 6)
+    assert pooled["m"]["skill"] == pytest.approx(1 - pooled["m"]["mse"] / (0.03 / 6))
+
+
 def test_bidil_eval_prints_the_metrics_and_perturbations(tiny_model, tmp_path):
     r = run_cli("bidil-eval", str(tiny_model), "--log", str(SAMPLE), "--perturb", "gaussian:0.1", "blur:2",
                 "--report", str(tmp_path / "rep"), timeout=300)
@@ -78,4 +91,31 @@ def test_bidil_eval_prints_the_metrics_and_perturbations(tiny_model, tmp_path):
     again = run_cli("bidil-eval", str(tiny_model), "--log", str(SAMPLE), "--perturb", "gaussian:0.1", timeout=300)
     assert [l for l in again.stdout.splitlines() if "gaussian" in l] == [lines[3]]  # seeded: the same figures
     bad = run_cli("bidil-eval", str(tiny_model), "--log", str(SAMPLE), "--perturb", "fog:1")
+    assert not any("pooled" in l for l in lines)  # one log: nothing to pool
     assert bad.returncode == 2 and "--perturb takes" in bad.stderr
+
+
+def test_reset_every_cuts_the_drive_and_reset_every_frame_is_state_reset(tmp_path):
+    import torch
+
+    from models.checkpoint import save_model
+    from models.dataset import load_recordings, segments
+    from models.evaluate import cut_every, evaluate
+    from models.nets import DriveNet
+
+    (rec,) = load_recordings([SAMPLE])
+    segs = segments(rec, 0, len(rec))
+    cut = cut_every(segs, 16)
+    assert sum(map(len, cut)) == sum(map(len, segs)) and max(map(len, cut)) == 16
+    assert cut_every(segs, 0) == segs
+    torch.manual_seed(0)
+    # in frames, so that a one-frame segment and a reset step both see dt 1 (in seconds the first
+    # frame of a segment gets the nominal period, a reset step the real elapsed time)
+    model = save_model(tmp_path / "stateful.pt", DriveNet("cnn_ncp").eval(), time_unit="frame")
+
+    def predictions(**kw):
+        return next(r for r in evaluate([model], [SAMPLE], part="val", **kw) if r.model == "stateful").predictions
+
+    kept, every_frame = predictions(state="keep"), predictions(state="keep", reset_every=1)
+    np.testing.assert_allclose(every_frame, predictions(state="reset"), atol=1e-6)
+    assert not np.allclose(kept, every_frame, atol=1e-4)  # the state mattered, and the cut removed it

@@ -157,3 +157,21 @@ def test_train_and_eval_on_the_shared_lake_logs(tmp_path):
     model_mean = np.mean([mse[("lake", log)] for log in ("lake_curves", "lake_recover")])
     zero_mean = np.mean([mse[(ZERO, log)] for log in ("lake_curves", "lake_recover")])
     assert model_mean < 0.9 * zero_mean, (model_mean, zero_mean)
+
+
+def test_a_run_that_learned_nothing_is_called_collapsed(tmp_path):
+    from models.checkpoint import save_model
+    from models.dataset import load_recordings, split
+    from models.nets import DriveNet
+    from models.train import TrainConfig, collapsed, train
+
+    out = train(TrainConfig(logs=[str(SAMPLE)], arch="cnn", out=str(tmp_path / "c.pt"), epochs=1, progress=False))
+    m = load_model(out)[1]["metrics"]
+    (rec,) = load_recordings([SAMPLE])
+    val = np.concatenate([rec.steering[s.lo:s.hi] for s in split([rec], 0.2)[1]]).astype(np.float64)
+    assert m["val_mse_zero"] == pytest.approx(float(np.mean(val ** 2)))
+    assert collapsed(out) == (m["val_mse"] >= 0.95 * m["val_mse_zero"])
+    net = DriveNet("cnn")
+    dead = save_model(tmp_path / "dead.pt", net, metrics={"val_mse": 0.0290, "val_mse_zero": 0.0295, "epoch": 1})
+    alive = save_model(tmp_path / "alive.pt", net, metrics={"val_mse": 0.0200, "val_mse_zero": 0.0295, "epoch": 1})
+    assert collapsed(dead) and not collapsed(alive)
