@@ -1,23 +1,23 @@
 """Train the shipped models: the six architectures on the shared lake logs and the 8 public recordings.
 
-    python -m models.pretrain [--epochs 6] [--ncps-epochs 20] [--archs cnn_dncp_v2 ...] [--work pretrain-runs]
+    python -m models.pretrain [--archs cnn_dncp_v2 ...] [--epochs 6] [--lr 3e-4] [--ncps-epochs 0] [--work pretrain-runs]
 
-Every architecture is trained in two stages, the recipe that won leave-one-driver-out
-(docs/training.md):
+Each architecture trains in frame mode (every frame from the zero state), bf16 trunk, Adam at
+--lr, labels smoothed over 1.5 s, every training frame each epoch; the best epoch by validation
+MSE (the last 20% of every recording, raw labels) is kept. A run whose validation MSE stays
+within 5% of always predicting 0 learned nothing (at lr 1e-3 the network can die in its first
+epoch); it is run again with the next seed, up to 3 times.
 
-1. frame mode (every frame from the zero state), bf16 trunk, Adam 1e-3, labels smoothed over
-   1.5 s, every training frame each epoch;
-2. for the NCP architectures, the trunk frozen and the NCPs retrained as recurrent networks over
-   runs of 32 x 16 frames with the state carried (models.train_ncps).
+With --ncps-epochs N > 0, the NCP architectures also get the two-stage stateful model: the trunk
+frozen and the NCPs trained as recurrent networks over runs of 32 x 16 frames with the state
+carried (models.train_ncps); of the two, the one with the lower validation MSE ships (the
+stateful one with its state kept through each whole segment, as it drives). Leave-one-driver-out
+found the stateful one behind its frame twin (docs/training.md), so it is off by default.
 
-A run whose validation MSE stays within 5% of always predicting 0 learned nothing (at lr 1e-3
-the network can die in the first epoch); it is run again with the next seed, up to 3 times.
-Of the two, the one with the lower validation MSE (the last 20% of every recording, raw labels;
-the stateful one with its state kept through each whole segment, as it drives) is copied to
-models/pretrained/<arch>.pt with its metrics and loss curve; models/pretrained/metrics.json
-records both and the wall time. Model files name the public recordings (repository, commit,
-folder) in their provenance. Nothing else selects: the other public recordings are kept for
-independent evaluation.
+The winner is copied to models/pretrained/<arch>.pt with its metrics and loss curve;
+models/pretrained/metrics.json records every run and its wall time. Model files name the public
+recordings (repository, commit, folder) in their provenance. Nothing else selects: the other
+public recordings are kept for independent evaluation.
 """
 
 from __future__ import annotations
@@ -59,8 +59,8 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="python -m models.pretrain", description=__doc__.splitlines()[0])
     p.add_argument("--work", type=Path, default=Path("pretrain-runs"), help="folder for every run's files")
     p.add_argument("--epochs", type=int, default=6, help="frame-mode epochs (every training frame each)")
-    p.add_argument("--ncps-epochs", type=int, default=20)
-    p.add_argument("--lr", type=float, default=1e-3, help="Adam's learning rate of the frame-mode stage")
+    p.add_argument("--ncps-epochs", type=int, default=0, help="epochs of the two-stage stateful model (0: none)")
+    p.add_argument("--lr", type=float, default=3e-4, help="Adam's learning rate of the frame-mode stage")
     p.add_argument("--archs", nargs="+", default=list(ARCHITECTURES), choices=list(ARCHITECTURES))
     a = p.parse_args(argv)
     logs = training_logs()
