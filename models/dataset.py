@@ -219,6 +219,14 @@ def nominal_dt_s(recordings: list[Recording]) -> float:
     return float(np.clip(np.median(d), *DT_RANGE_S)) if len(d) else 0.1
 
 
+def elapsed_dt(t: np.ndarray, nominal_dt: float) -> np.ndarray:
+    """Elapsed seconds per step of consecutive rows with times `t`, as the server feeds them:
+    clamped to DT_RANGE_S, the first step the nominal frame period."""
+    dt = np.clip(np.diff(t, prepend=np.nan), *DT_RANGE_S).astype(np.float32)
+    dt[0] = nominal_dt
+    return dt
+
+
 class WindowDataset(torch.utils.data.Dataset):
     """Samples of `seq_len` consecutive frames (1 in frame mode) with labels and dt.
 
@@ -258,6 +266,5 @@ class WindowDataset(torch.utils.data.Dataset):
         if self.time_unit == "frame":
             dt = np.ones(self.seq_len, np.float32)
         else:
-            dt = np.clip(np.diff(rec.t[rows], prepend=np.nan), *DT_RANGE_S).astype(np.float32)
-            dt[0] = self.nominal_dt
+            dt = elapsed_dt(rec.t[rows], self.nominal_dt)
         return torch.from_numpy(x), torch.from_numpy(y), torch.from_numpy(dt)

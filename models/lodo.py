@@ -42,9 +42,10 @@ from models.checkpoint import load_model
 from models.dataset import load_recordings, segments, split
 from models.evaluate import predict_segments
 from models.policy import DrivePolicy
-from models.train import TrainConfig, collapsed, train
+from models.train import TrainConfig, collapsed, train, zero_mse
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
+GUARD_TRIES = 3  # --guard: runs of a frame twin before a collapsed one is kept, as models.pretrain does
 
 
 def held_out(path: Path, frames: int, every: int = 1):
@@ -79,7 +80,7 @@ def authors_models(work: Path) -> dict[str, Path]:
 
 
 def main(argv=None) -> None:
-    from recordings.logs.public import found
+    from recordings.logs.public import found, shared_lake_logs
 
     p = argparse.ArgumentParser(prog="python -m models.lodo", description=__doc__.splitlines()[0])
     p.add_argument("--work", type=Path, required=True)
@@ -114,8 +115,7 @@ def main(argv=None) -> None:
     drivers = found()
     if len(drivers) < a.folds + 1:
         raise SystemExit(f"error: {len(drivers)} public recordings found (see recordings/logs/public.py), need {a.folds + 1}")
-    shared = [str(SHARED / "data" / "udacity" / n) for n in ("lake_curves", "lake_recover")
-              if (SHARED / "data" / "udacity" / n).exists()]
+    shared = [str(p) for p in shared_lake_logs() if p.exists()]
     a.work.mkdir(parents=True, exist_ok=True)
     results_path = a.work / "results.json"
     results = json.loads(results_path.read_text()) if results_path.exists() else {}
@@ -135,11 +135,12 @@ def main(argv=None) -> None:
         carry = f"_c{a.stateful_carry}" if a.stateful_carry > 1 else ""
         runs = [(f"stateful{carry}_s{s}", "sequence", "cnn_dncp_v2", s, "")
                 for s in range(a.seed_from, min(a.seeds, a.end_to_end_seeds))]
-        frame_name = ("frame_guarded" if a.guard else "frame") + ("" if a.lr == 1e-3 else f"_lr{a.lr:g}")
+        lr_tag = "" if a.lr == 1e-3 else f"_lr{a.lr:g}"
+        frame_name = ("frame_guarded" if a.guard else "frame") + lr_tag
         runs += [(f"{frame_name}_s{s}", "frame", "cnn_dncp_v2", s, "") for s in range(a.seed_from, a.seeds)]
         if a.ncps_epochs:
-            tag = ("_nodrop" if a.ncps_dropout == 0 else "") + ("" if a.lr == 1e-3 else f"_lr{a.lr:g}")
-            twin = "frame" + ("" if a.lr == 1e-3 else f"_lr{a.lr:g}")
+            tag = ("_nodrop" if a.ncps_dropout == 0 else "") + lr_tag
+            twin = "frame" + lr_tag
             runs += [(f"stateful_ncps{tag}_s{s}", "sequence", "cnn_dncp_v2", s, f"{twin}_s{s}")
                      for s in range(a.seed_from, a.seeds)]
             runs += [(f"frame_ncps{tag}_s{s}", "frame", "cnn_dncp_v2", s, f"{twin}_s{s}")
@@ -164,20 +165,21 @@ def main(argv=None) -> None:
                 seq = a.seq_len if mode == "sequence" else 1
                 n_carry = a.stateful_carry if mode == "sequence" else 1
                 guarded = name.startswith("frame_guarded")
+                plain, own_file = out.with_name(f"{name.replace('_guarded', '')}.pt"), out
+                val_zero_mse = zero_mse(split(load_recordings(train_logs), 0.2)[1]) if guarded else None
                 for attempt in range(GUARD_TRIES if guarded else 1):  # pretrain's guard: retry a collapsed run
-                    plain = out.with_name(f"{name.replace('_guarded', '').rpartition('_s')[0]}_s{seed}.pt")
                     if guarded and attempt == 0 and finished(plain, a.epochs):
                         out = plain  # the unguarded run of this seed, unless it collapsed
                     else:
+                        out = own_file
                         train(TrainConfig(train_logs, arch, str(out), mode=mode, seq_len=seq, stride=seq // 2 or 1,
                                           carry=n_carry, epochs=a.epochs, batch=40 if mode == "frame" else 8,
                                           lr=a.lr if mode == "frame" else 1e-3, seed=seed + 100 * attempt,
                                           precision="bf16",
                                           max_items=a.frames_per_epoch // (seq * n_carry), smooth_s=a.smooth_s,
                                           force=True))
-                    if not guarded or not collapsed(out, zero_mse(train_logs)):
+                    if not guarded or not collapsed(out, val_zero_mse):
                         break
-                    out = a.work / fold.replace("/", "+") / f"{name}.pt"
             minutes = (time.perf_counter() - t0) / 60
             state = "keep" if mode == "sequence" else "reset"
             row = {"score": score(out, rec, state), "train_minutes": round(minutes, 1), "mode": mode, "arch": arch,
@@ -203,15 +205,6 @@ LABELS = {"frame": "cnn_dncp_v2 frame twin, reset every frame",
           "stateful_c8": "cnn_dncp_v2 end-to-end sequence mode, 8 windows carried, state kept",
           "cnn": "cnn, frame mode"}
 VARIANTS = {"every_2nd_frame": "  the same, every 2nd frame (dt doubled)", "reset": "  the same, reset every frame"}
-
-
-GUARD_TRIES = 3
-
-
-def zero_mse(logs: list[str]) -> float:
-    """Always predicting 0 on the validation frames of `logs` (the last 20% of each)."""
-    val = np.concatenate([s.recording.steering[s.lo:s.hi] for s in split(load_recordings(logs), 0.2)[1]])
-    return float(np.mean(val.astype(np.float64) ** 2))
 
 
 def finished(model: Path, epochs: int) -> bool:

@@ -29,19 +29,16 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from models.checkpoint import read_record
 from models.dataset import load_recordings, split
 from models.nets import ARCHITECTURES
-from models.train import TrainConfig, collapsed, paths_for, train
+from models.train import TrainConfig, collapsed, paths_for, train, zero_mse
 from models.train_ncps import train_ncps
-from recordings.logs.public import PUBLIC_RECORDINGS, found
+from recordings.logs.public import PUBLIC_RECORDINGS, found, shared_lake_logs
 
 PRETRAINED = Path(__file__).resolve().parent / "pretrained"
 TRIES = 3
-SHARED_LOGS = [Path(__file__).resolve().parents[2] / "shared" / "data" / "udacity" / n
-               for n in ("lake_curves", "lake_recover")]
+SHARED_LOGS = shared_lake_logs()
 
 
 def training_logs() -> list[str]:
@@ -67,9 +64,7 @@ def main(argv=None) -> None:
     origin = {"public_recordings": [{"repo": r.repo, "commit": r.commit, "folder": r.folder or "."}
                                     for r in PUBLIC_RECORDINGS],
               "shared_logs": [p.name for p in SHARED_LOGS], "trained_by": "python -m models.pretrain"}
-    recordings = load_recordings(logs)
-    val = np.concatenate([s.recording.steering[s.lo:s.hi] for s in split(recordings, 0.2)[1]]).astype(np.float64)
-    zero_mse = float(np.mean(val ** 2))  # always predicting 0 on the validation frames
+    val_zero_mse = zero_mse(split(load_recordings(logs), 0.2)[1])  # for run files that predate val_mse_zero
     PRETRAINED.mkdir(exist_ok=True)
     summary_path = PRETRAINED / "metrics.json"
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
@@ -82,7 +77,7 @@ def main(argv=None) -> None:
             train(TrainConfig(logs, arch, str(frame), mode="frame", epochs=a.epochs, batch=40, lr=a.lr,
                               precision="bf16", smooth_s=1.5, seed=seed, progress=False, extra=origin,
                               resume=paths_for(frame)["resume"].exists()))
-            if not collapsed(frame, zero_mse):
+            if not collapsed(frame, val_zero_mse):
                 break
         else:
             raise SystemExit(f"error: {arch}: {TRIES} runs in a row learned nothing")

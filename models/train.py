@@ -158,8 +158,7 @@ def train(cfg: TrainConfig) -> Path:
     if len(ds_train) == 0 or len(ds_val) == 0:
         raise ValueError(f"not enough frames for {run_len}-frame windows: {len(ds_train)} train, {len(ds_val)} val")
 
-    zero_mse = (sum(float(np.sum(s.recording.steering[s.lo:s.hi].astype(np.float64) ** 2)) for s in val_segs)
-                / max(1, sum(len(s) for s in val_segs)))  # the validation MSE of always predicting 0
+    val_zero_mse = zero_mse(val_segs)
     net = (initial_net(cfg.init, cfg.arch, spec, time_unit, dt0) if cfg.init
            else DriveNet(cfg.arch, spec["size_hw"])).to(ddp.device)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
@@ -224,16 +223,16 @@ def train(cfg: TrainConfig) -> Path:
             if improved:
                 best = val_mse
                 save_model(out, net, overwrite=True,
-                           metrics={"val_mse": best, "epoch": epoch + 1, "val_mse_zero": zero_mse}, **meta)
+                           metrics={"val_mse": best, "epoch": epoch + 1, "val_mse_zero": val_zero_mse}, **meta)
             torch.save({"epoch": epoch, "best_val": best, "metrics": rows, "optimizer": opt.state_dict(),
                         "model": model_record(net, **meta)}, files["resume"])
             write_metrics(files["metrics"], rows)
             print(f"epoch {epoch + 1}/{cfg.epochs}: train MSE {row['train_mse']:.5f}, val MSE {val_mse:.5f}"
                   f"{' (best, saved)' if improved else ''}, {row['train_frames_per_s']:.0f} frames/s",
                   file=sys.stderr)
-    if ddp.main and best >= COLLAPSED * zero_mse:
+    if ddp.main and best >= COLLAPSED * val_zero_mse:
         print(f"warning: the best validation MSE {best:.5f} is within {1 - COLLAPSED:.0%} of always predicting 0 "
-              f"({zero_mse:.5f}): the network learned nothing (collapsed). Try another --seed or a lower --lr.",
+              f"({val_zero_mse:.5f}): the network learned nothing (collapsed). Try another --seed or a lower --lr.",
               file=sys.stderr)
     if ddp.world > 1:
         check_in_sync(net, ddp)
@@ -270,11 +269,17 @@ def init_provenance(path: str) -> dict:
     return {"file": str(path), "time_unit": rec["time_unit"], "provenance": rec.get("provenance", {})}
 
 
-def collapsed(path: str | Path, zero_mse: float | None = None) -> bool:
+def zero_mse(segs: list) -> float:
+    """The MSE of always predicting 0 over the segments' frames (their raw labels)."""
+    n = sum(len(s) for s in segs)
+    return sum(float(np.sum(s.recording.steering[s.lo:s.hi].astype(np.float64) ** 2)) for s in segs) / max(1, n)
+
+
+def collapsed(path: str | Path, val_zero_mse: float | None = None) -> bool:
     """Whether the model file's run learned nothing: best validation MSE near always predicting 0
-    (`zero_mse`, for files written before bidil-train recorded it)."""
+    (`val_zero_mse`, for files written before bidil-train recorded it)."""
     m = read_record(path)["metrics"]
-    zero = m.get("val_mse_zero", zero_mse)
+    zero = m.get("val_mse_zero", val_zero_mse)
     return zero is not None and m["val_mse"] >= COLLAPSED * zero
 
 

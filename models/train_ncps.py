@@ -27,11 +27,10 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from models.augment import CAMERA_OFFSET
+from models.augment import Augmentation
 from models.checkpoint import read_record, save_model
-from models.dataset import Recording, Segment, load_recordings, nominal_dt_s, smoothed, split
+from models.dataset import Recording, Segment, elapsed_dt, load_recordings, nominal_dt_s, smoothed, split
 from models.nets import DriveNet
-from models.policy import DT_RANGE_S
 from models.preprocess import preprocess
 
 CAMERA_P = {"center": 0.6, "left": 0.2, "right": 0.2}  # as frame-mode augmentation draws them
@@ -73,18 +72,6 @@ def features(net: DriveNet, h: torch.Tensor, dropout: float = 0.0) -> torch.Tens
     return torch.relu(net.features(h))
 
 
-def label(steering: np.ndarray, camera: str, mirrored: bool) -> np.ndarray:
-    s = steering + CAMERA_OFFSET[camera]
-    return np.clip(-s if mirrored else s, -1.0, 1.0).astype(np.float32)
-
-
-def run_dt(t: np.ndarray, nominal_dt: float) -> np.ndarray:
-    """Elapsed seconds per step as the server feeds them: clamped, the first the nominal period."""
-    dt = np.clip(np.diff(t, prepend=np.nan), *DT_RANGE_S).astype(np.float32)
-    dt[0] = nominal_dt
-    return dt
-
-
 class FeatureRuns:
     """Random runs of `length` steps through the training segments' features, a fresh draw each time."""
 
@@ -108,8 +95,9 @@ class FeatureRuns:
             camera = str(self.rng.choice(list(CAMERA_P), p=list(CAMERA_P.values())))
             mirrored = bool(self.rng.random() < MIRROR_P)
             xs.append(bank[(camera, mirrored)][rows])
-            ys.append(label(seg.recording.steering[rows], camera, mirrored))
-            dts.append(run_dt(seg.recording.t[rows], self.nominal_dt))
+            steering = Augmentation(camera=camera, flip=mirrored).steering(seg.recording.steering[rows])
+            ys.append(np.clip(steering, -1.0, 1.0).astype(np.float32))  # as WindowDataset labels
+            dts.append(elapsed_dt(seg.recording.t[rows], self.nominal_dt))
         return tuple(torch.from_numpy(np.stack(v)) for v in (xs, ys, dts))
 
 
@@ -121,7 +109,7 @@ def whole_segment_mse(net: DriveNet, segs: list[tuple[Segment, dict]], nominal_d
     for seg, bank in segs:
         rows = np.arange(seg.lo, seg.hi)
         x = features(net, torch.from_numpy(bank[("center", False)][rows])[None])
-        dt = torch.from_numpy(run_dt(seg.recording.t[rows], nominal_dt))[None]
+        dt = torch.from_numpy(elapsed_dt(seg.recording.t[rows], nominal_dt))[None]
         if not stateful:
             x, dt = x.reshape(-1, 1, x.shape[-1]), 1.0
         pred, _ = net.decide(x, None, dt)

@@ -52,6 +52,13 @@ def public_root() -> Path:
     return Path(os.environ.get("BIDIL_PUBLIC_DATA", default))
 
 
+def shared_lake_logs() -> list[Path]:
+    """The two shared lake recordings beside the checkout (../shared/data/udacity), present or not:
+    with the public recordings, the training data of the shipped models."""
+    shared = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "udacity"
+    return [shared / "lake_curves", shared / "lake_recover"]
+
+
 def found(root: Path | None = None) -> list[tuple[PublicRecording, Path]]:
     """The public recordings present under root (each as its folder holding driving_log.csv)."""
     root = root or public_root()
