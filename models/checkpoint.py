@@ -25,7 +25,7 @@ from models.preprocess import UDACITY_YUV
 from models.wiring import Wiring
 
 FORMAT = "bidil-drive/model"
-DEFAULT_MODEL = Path(__file__).resolve().parent / "pretrained" / "cnn_dncp_v2.pt"  # what bidil-drive serves by default
+from models.defaults import DEFAULT_MODEL  # noqa: F401  (re-exported)
 FORMAT_VERSION = 1
 TIME_UNITS = ("frame", "second")
 # Udacity labels are normalised steering in [-1, 1]; the simulator multiplies by 25 degrees.

@@ -29,6 +29,7 @@ from models.policy import DT_RANGE_S
 from models.preprocess import COMMA_RGB, UDACITY_YUV, preprocess, read_image
 from recordings.logs.comma import read_comma
 from recordings.logs.driving_log import CSV_NAME, read_driving_log
+from recordings.logs.segments import gap_threshold_s, val_start
 
 DEFAULT_COMMA_SCALE_DEG = 100.0  # comma.ai steering-wheel degrees per unit of normalised steering
 
@@ -163,11 +164,6 @@ class Segment:
         return self.hi - self.lo
 
 
-def gap_threshold_s(t: np.ndarray) -> float:
-    d = np.diff(t)
-    return max(0.5, 5.0 * float(np.median(d))) if len(d) else 0.5
-
-
 def segments(rec: Recording, lo: int, hi: int) -> list[Segment]:
     """Rows [lo, hi) of `rec` cut at every gap (a pause of the recording)."""
     if hi <= lo:
@@ -175,12 +171,6 @@ def segments(rec: Recording, lo: int, hi: int) -> list[Segment]:
     limit = gap_threshold_s(rec.t)
     cuts = [lo] + [i + 1 for i in range(lo, hi - 1) if rec.t[i + 1] - rec.t[i] > limit] + [hi]
     return [Segment(rec, a, b) for a, b in zip(cuts, cuts[1:]) if b > a]
-
-
-def val_start(rec, val_frac: float) -> int:
-    """The first row of the held-out part of a recording (or of any sequence of its rows): its
-    last `val_frac` (training, bidil-eval --part val and bidil-replay --closed-loop --part val)."""
-    return int(round(len(rec) * (1.0 - val_frac)))
 
 
 def split(recordings: list[Recording], val_frac: float) -> tuple[list[Segment], list[Segment]]:

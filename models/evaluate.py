@@ -25,7 +25,8 @@ from tqdm import tqdm
 
 from models import metrics
 from models.checkpoint import ModelFileError, load_model
-from models.dataset import DEFAULT_COMMA_SCALE_DEG, Segment, load_recordings, segments, val_start
+from models.dataset import DEFAULT_COMMA_SCALE_DEG, Segment, load_recordings, segments
+from recordings.logs.segments import val_start
 from models.perturb import Perturbation, parse_perturbation
 from models.policy import STATE_MODES, DrivePolicy
 from models.threads import add_threads_argument, use_step_threads

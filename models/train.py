@@ -11,12 +11,10 @@ each rank trains on its share of the windows and only rank 0 writes files.
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import os
 import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -24,50 +22,13 @@ import torch
 import torch.distributed as dist
 from tqdm import tqdm
 
-from models.checkpoint import load_model, model_record, read_record, save_model
+from models.checkpoint import model_record, read_record, save_model
 from models.dataset import DEFAULT_COMMA_SCALE_DEG, WindowDataset, load_recordings, nominal_dt_s, smoothed, split
 from models.nets import ARCHITECTURES, DriveNet
 from models.policy import resolve_device
-
-MODES = ("frame", "sequence")
-COLLAPSED = 0.95  # a run whose best validation MSE is above this share of always-0's learned nothing
-
-
-@dataclass
-class TrainConfig:
-    logs: list[str]
-    arch: str
-    out: str
-    mode: str = "frame"
-    seq_len: int = 16
-    stride: int = 1
-    carry: int = 1
-    epochs: int = 10
-    batch: int = 40
-    lr: float = 1e-4
-    val_frac: float = 0.2
-    seed: int = 0
-    device: str = "auto"
-    augment_p: float = 0.6
-    workers: int = 0
-    resume: bool = False
-    force: bool = False
-    comma_scale_deg: float = DEFAULT_COMMA_SCALE_DEG
-    precision: str = "fp32"
-    max_items: int = 0        # training items per epoch, a fresh random subset each epoch (0: all)
-    smooth_s: float = 0.0     # centred moving average of the training labels over this many seconds
-    init: str = ""            # a model file to start from (same architecture), e.g. a frame-mode twin
-    freeze_trunk: bool = False  # with --init and sequence mode: train only the NCPs (models.train_ncps)
-    feature_dropout: float | None = None  # --freeze-trunk: dropout on the trunk output (None: the trunk's own)
-    progress: bool = True
-    extra: dict = field(default_factory=dict)  # more provenance for the model file (e.g. the data's origin)
-
-
-def paths_for(out: Path) -> dict[str, Path]:
-    stem = out.with_suffix("")
-    return {"metrics": Path(f"{stem}.metrics.csv"), "plot": Path(f"{stem}.loss.png"),
-            "resume": Path(f"{stem}.resume.pt")}
-
+from models.train_ncps import train_ncps
+from models.training_run import (COLLAPSED, MODES, TrainConfig, init_provenance, initial_net, paths_for, plot_losses,
+                                 write_metrics, zero_mse)
 
 class Ddp:
     """torchrun's environment, or a single process."""
@@ -129,8 +90,6 @@ def train(cfg: TrainConfig) -> Path:
     if cfg.mode not in MODES:
         raise ValueError(f"--mode must be one of {MODES}")
     if cfg.freeze_trunk:
-        from models.train_ncps import train_ncps
-
         return train_ncps(cfg)
     out = Path(cfg.out)
     files = paths_for(out)
@@ -242,47 +201,6 @@ def train(cfg: TrainConfig) -> Path:
     return out
 
 
-def initial_net(path: str, arch: str, spec: dict, time_unit: str, dt_s: float) -> DriveNet:
-    """The network of model file `path`, to train on from there.
-
-    A frame-mode model (time unit "frame": dt 1.0 per frame) that starts sequence training (time
-    unit "second") has every LTC's membrane capacitance scaled by the frame period `dt_s`
-    (seconds): the ODE sees cm / dt, so at the nominal frame rate each step is unchanged, and at
-    other rates the elapsed time counts as it should.
-    """
-    net, rec = load_model(path)
-    if rec["arch"] != arch:
-        raise ValueError(f"--init {path} is a {rec['arch']} model, not {arch}")
-    if rec["preprocess"]["name"] != spec["name"]:
-        raise ValueError(f"--init {path} preprocesses frames differently from this data: {rec['preprocess']} vs {spec}")
-    if rec["time_unit"] == "frame" and time_unit == "second":
-        with torch.no_grad():
-            for cell in net.ncps:
-                cell.cm.mul_(dt_s)
-    elif rec["time_unit"] != time_unit:
-        raise ValueError(f"--init {path} counts time in {rec['time_unit']}s; this run counts {time_unit}s")
-    return net.train()
-
-
-def init_provenance(path: str) -> dict:
-    rec = read_record(path)
-    return {"file": str(path), "time_unit": rec["time_unit"], "provenance": rec.get("provenance", {})}
-
-
-def zero_mse(segs: list) -> float:
-    """The MSE of always predicting 0 over the segments' frames (their raw labels)."""
-    n = sum(len(s) for s in segs)
-    return sum(float(np.sum(s.recording.steering[s.lo:s.hi].astype(np.float64) ** 2)) for s in segs) / max(1, n)
-
-
-def collapsed(path: str | Path, val_zero_mse: float | None = None) -> bool:
-    """Whether the model file's run learned nothing: best validation MSE near always predicting 0
-    (`val_zero_mse`, for files written before bidil-train recorded it)."""
-    m = read_record(path)["metrics"]
-    zero = m.get("val_mse_zero", val_zero_mse)
-    return zero is not None and m["val_mse"] >= COLLAPSED * zero
-
-
 def check_in_sync(net, ddp: Ddp) -> None:
     """Every rank must end with the same weights; rank 0 says so (DDP's gradient all-reduce)."""
     flat = torch.cat([p.detach().double().flatten() for p in net.parameters()])
@@ -291,34 +209,6 @@ def check_in_sync(net, ddp: Ddp) -> None:
     same = all(torch.allclose(s, sums[0], rtol=1e-9, atol=1e-9) for s in sums)
     if ddp.main:
         print(f"ddp: {ddp.world} ranks, parameters {'in sync' if same else 'DIFFER'}", file=sys.stderr)
-
-
-def write_metrics(path: Path, rows: list[dict]) -> None:
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-
-
-def plot_losses(rows: list[dict], path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 3.6), dpi=100)
-    epochs = [r["epoch"] for r in rows]
-    ax.plot(epochs, [r["train_mse"] for r in rows], "o-", label="train (augmented)")
-    ax.plot(epochs, [r["val_mse"] for r in rows], "s-", label="validation")
-    ax.set_xlabel("epoch")
-    ax.set_ylabel("MSE (normalised steering)")
-    ax.set_yscale("log")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
 
 
 def main(argv=None) -> None:

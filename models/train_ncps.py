@@ -32,6 +32,7 @@ from models.checkpoint import read_record, save_model
 from models.dataset import Recording, Segment, elapsed_dt, load_recordings, nominal_dt_s, smoothed, split
 from models.nets import DriveNet
 from models.preprocess import preprocess
+from models.training_run import initial_net, paths_for, plot_losses, write_metrics
 
 CAMERA_P = {"center": 0.6, "left": 0.2, "right": 0.2}  # as frame-mode augmentation draws them
 MIRROR_P = 0.3
@@ -125,8 +126,6 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     every frame from the zero state with dt 1 frame, as frame mode trains. `feature_cache` (a dict
     the caller keeps) holds the features between calls with the same --init and logs.
     """
-    from models.train import initial_net, paths_for, plot_losses, write_metrics
-
     if not cfg.init:
         raise ValueError("--freeze-trunk needs --init MODEL.pt (a frame-mode model)")
     stateful = cfg.mode == "sequence"

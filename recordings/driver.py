@@ -1,7 +1,7 @@
 """The closed-loop driver: one loop that drives any world through a controller.
 
-A world (``recordings.worlds.synthetic.TrackWorld``: bidil-sim's tracks;
-``recordings.worlds.recorded.RecordedWorld``: a recording warped to where the car would be)
+A world (``recordings.worlds.synthetic.world.TrackWorld``: bidil-sim's tracks;
+``recordings.worlds.recorded.world.RecordedWorld``: a recording warped to where the car would be)
 offers ``observe() -> Observation``, ``advance(steering, throttle)``, ``done()`` and
 ``sim_time_s``. A controller maps an Observation to (normalised steering, throttle):
 ``server_control`` asks a drive server with the simulator's exact bytes, so bidil-sim and

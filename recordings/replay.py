@@ -4,16 +4,22 @@ It speaks the simulator's exact bytes (recordings.sim_client), sends the recorde
 order with the recorded speed and steering (in degrees, as the simulator reports it), waits
 for each reply in lock-step, and compares the predicted steering with the recorded one.
 
-With --closed-loop the recording becomes a world the model drives (recordings.worlds.recorded):
-each frame is warped to where the model's steering has put the car, and the report is NVIDIA's
-autonomy with the interventions, the offsets along the drive and a strip of synthesised frames.
+With --closed-loop the recording becomes a world the model drives (recordings.worlds.recorded.world):
+the car drives along the recorded path at the speed the server's throttle gives it (or the
+recorded speed), each frame is warped to where it is, and the report is the autonomy with the
+road-relative and path-relative interventions, the offsets along the drive and a strip of
+synthesised frames.
+
+Time: a server that --model starts is told the simulated frame period (bidil-drive --fixed-dt
+1/fps; fps: --fps, default the recording's median rate), in plain replay too, so a stateful model
+sees the dt it would see in the simulator. A server you start yourself for --url should get the
+same --fixed-dt, or use --realtime.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
-import functools
 import json
 import re
 import subprocess
@@ -27,11 +33,11 @@ from pathlib import Path
 
 import numpy as np
 
-from models.checkpoint import DEFAULT_MODEL
-from models.onnx_step import BACKENDS
+from models.defaults import BACKENDS, DEFAULT_MODEL
 from models.threads import add_threads_argument
 from recordings.logs.driving_log import DrivingLogError, read_driving_log
 from recordings.sim_client import ProtocolError, SimulatorClient
+from recordings.worlds.recorded.road import ROADS, Road
 from server import protocol
 
 
@@ -151,35 +157,42 @@ def replay(log_dir: Path, url: str, frames: int | None = None, timeout_s: float 
     return rows, summarize(rows, wall, log_dir, url, len(log.missing))
 
 
-def closed_loop_replay(log_dir: Path, url: str, frames: int | None = None, timeout_s: float = 10.0,
-                       progress: bool = True, realtime: bool = False, val_frac: float | None = None):
-    """Drive the recording at `log_dir` closed loop through the server at `url`; returns the
-    RecordedWorld with its rows and summary. Raises ProtocolError on any protocol breach."""
+def recorded_world(log_dir: Path, frames: int | None = None, val_frac: float | None = None, **kw):
+    """The RecordedWorld of `log_dir` (kw: RecordedWorld's speed_mode, fps, road, geometry);
+    unusable input is a ReplayInputError."""
+    from recordings.worlds.recorded.world import RecordedWorld
+
+    try:
+        return RecordedWorld.from_dir(log_dir, frames=frames, val_frac=val_frac, **kw)
+    except ValueError as e:
+        raise ReplayInputError(str(e)) from None
+
+
+def closed_loop_replay(world, url: str, timeout_s: float = 10.0, progress: bool = True, realtime: bool = False):
+    """Drive `world` (a RecordedWorld) closed loop through the server at `url`; returns it, with
+    its rows, and the frames per second driven. Raises ProtocolError on any protocol breach."""
     from tqdm import tqdm
 
     from recordings.driver import drive, server_control
-    from recordings.worlds.recorded import RecordedWorld
 
-    try:
-        world = RecordedWorld.from_dir(log_dir, frames=frames, val_frac=val_frac)
-    except ValueError as e:
-        raise ReplayInputError(str(e)) from None
+    start = time.perf_counter()
     with SimulatorClient(url, timeout_s=timeout_s) as client:
         client.recv_reply()  # the steer a drive server sends on connect
         control = server_control(client, strict=True)
-        with tqdm(total=len(world.todo), desc=f"closed loop {log_dir.name}", unit="frame", disable=not progress,
+        with tqdm(desc=f"closed loop {Path(world.log.root).name}", unit="frame", disable=not progress,
                   file=sys.stderr) as bar:
             drive(world, control, realtime, bar)
-    return world
+    return world, len(world.rows) / max(time.perf_counter() - start, 1e-9)
 
 
-def write_closed_loop_report(report_dir: Path, world, url: str) -> dict:
+def write_closed_loop_report(report_dir: Path, world, url: str, frames_per_s: float) -> dict:
     """report.csv (per frame), summary.json, offset.png and frames.png in `report_dir`."""
     from dataclasses import asdict
 
-    from recordings.worlds.recorded import frame_strip, plot_offsets
+    from recordings.worlds.recorded.world import frame_strip, plot_offsets
 
-    summary = {**world.summary(), "url": url, "protocol_errors": 0, "report": str(report_dir)}
+    summary = {**world.summary(), "url": url, "protocol_errors": 0, "frames_per_s": round(frames_per_s, 1),
+               "report": str(report_dir)}
     write_rows_and_summary(report_dir, [asdict(r) for r in world.rows], summary)
     plot_offsets(world, report_dir / "offset.png")
     frame_strip(world, report_dir / "frames.png")
@@ -240,6 +253,27 @@ def plot_steering(rows: list[dict], summary: dict, path: Path) -> None:
     plt.close(fig)
 
 
+def speed_option(p: argparse.ArgumentParser, value: str) -> float | None:
+    """--speed server|recorded|MPH -> the set speed to give bidil-drive (None: its default)."""
+    if value in ("server", "recorded"):
+        return None
+    try:
+        mph = float(value)
+    except ValueError:
+        p.error(f"--speed must be server, recorded or a set speed in mph, got {value!r}")
+    if not 0 < mph <= 30:
+        p.error("--speed in mph must be in (0, 30]")
+    return mph
+
+
+def recording_fps(log) -> float:
+    """The recording's median frame rate (frames per s), 15 where it has no timestamps."""
+    t = [f.timestamp_s for f in log.frames if f.timestamp_s is not None]
+    d = np.diff(t) if len(t) == len(log.frames) and len(t) > 1 else np.array([])
+    d = d[d > 0]
+    return float(np.clip(1.0 / np.median(d), 10.0, 60.0)) if len(d) else 15.0
+
+
 def default_report_dir(log_dir: Path) -> Path:
     return Path.cwd() / f"replay_{log_dir.resolve().name}_{datetime.now():%Y%m%d-%H%M%S}"
 
@@ -256,9 +290,18 @@ def main(argv=None) -> None:
     p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for each reply (default 10)")
     p.add_argument("--realtime", action="store_true", help="pace frames at their recorded times")
     p.add_argument("--closed-loop", action="store_true",
-                   help="drive the recording closed loop: frames warped to where the model's steering puts the car, "
-                        "at the recorded speed; reports autonomy and interventions (report.csv, summary.json, "
+                   help="drive the recording closed loop: frames warped to where the model's steering and the "
+                        "server's throttle put the car; reports autonomy and interventions (report.csv, summary.json, "
                         "offset.png, frames.png)")
+    p.add_argument("--speed", default="server", metavar="server|recorded|MPH",
+                   help="with --closed-loop: the car's speed follows the server's throttle (server, the default: "
+                        "bidil-drive's set speed; MPH: that set speed for the bidil-drive --model starts) or is "
+                        "the recorded speed (recorded, NVIDIA's convention)")
+    p.add_argument("--fps", type=float, help="simulated frames per second, 10 to 60 (default: the recording's rate)")
+    p.add_argument("--track", choices=sorted(ROADS), default="lake",
+                   help="with --closed-loop: the Udacity track recorded, for its road's half-width (default lake)")
+    p.add_argument("--half-width", type=float, metavar="M",
+                   help="with --closed-loop: the road's half-width in m (default: the --track's measured one)")
     p.add_argument("--part", choices=("all", "val"), default="all",
                    help="with --closed-loop, val: only the held-out last --val-frac of the log, as bidil-train splits it")
     p.add_argument("--val-frac", type=float, default=0.2)
@@ -266,22 +309,34 @@ def main(argv=None) -> None:
     a = p.parse_args(argv)
     if a.part == "val" and not a.closed_loop:
         p.error("--part val goes with --closed-loop")
-    held_out = {"val_frac": a.val_frac} if a.part == "val" else {}
-    run = functools.partial(closed_loop_replay, **held_out) if a.closed_loop else replay
+    set_speed = speed_option(p, a.speed)
+    if a.fps is not None and not 10 <= a.fps <= 60:
+        p.error("--fps must be between 10 and 60")
     report_dir = a.report or default_report_dir(a.log_dir)
     try:
         if report_dir.exists() and any(report_dir.iterdir()):
             raise ReplayInputError(f"{report_dir} is not empty; choose another --report folder")
         if a.frames is not None and a.frames < 1:
             raise ReplayInputError("--frames must be >= 1")
-        read_driving_log(a.log_dir)  # unusable input is exit 2 before any connection
+        log = read_driving_log(a.log_dir)  # unusable input is exit 2 before any connection
+        if a.closed_loop:
+            road = ROADS[a.track] if a.half_width is None else Road(a.half_width, note="--half-width")
+            world = recorded_world(a.log_dir, a.frames, a.val_frac if a.part == "val" else None, road=road,
+                                   speed_mode="recorded" if a.speed == "recorded" else "server", fps=a.fps)
+            fps = world.fps
+            run = lambda url: closed_loop_replay(world, url, a.timeout, realtime=a.realtime)  # noqa: E731
+        else:
+            fps = a.fps or recording_fps(log)
+            run = lambda url: replay(a.log_dir, url, a.frames, a.timeout, realtime=a.realtime)  # noqa: E731
         if a.model is not None:
             if not a.model.exists():
                 raise ReplayInputError(f"{a.model}: no such model file")
-            with drive_server([str(a.model), *server_options(a)]) as server:
-                result = run(a.log_dir, server.url, a.frames, a.timeout, realtime=a.realtime)
+            clock = [] if a.realtime else ["--fixed-dt", f"{1 / fps:.6f}"]  # simulated, not wall, time
+            speed = [] if set_speed is None else ["--speed", f"{set_speed:g}"]
+            with drive_server([str(a.model), *clock, *speed, *server_options(a)]) as server:
+                result = run(server.url)
         else:
-            result = run(a.log_dir, a.url, a.frames, a.timeout, realtime=a.realtime)
+            result = run(a.url)
     except (ReplayInputError, DrivingLogError) as e:
         print(f"error: {e}", file=sys.stderr)
         raise SystemExit(2)
@@ -290,10 +345,13 @@ def main(argv=None) -> None:
         print(json.dumps({"log": str(a.log_dir), "protocol_errors": 1, "error": str(e)}))
         raise SystemExit(1)
     if a.closed_loop:
-        summary = write_closed_loop_report(report_dir, result, a.url if a.model is None else "bidil-drive --model")
-        print(f"closed loop: frames {summary['frames']} | autonomy {summary['autonomy_pct']:.1f}% | "
-              f"{summary['interventions']} interventions | mean |offset| {summary['mean_abs_offset_m']:.2f} m, max "
-              f"{summary['max_abs_offset_m']:.2f} m | report {report_dir}", file=sys.stderr)
+        summary = write_closed_loop_report(report_dir, *result[:1], a.url if a.model is None else "bidil-drive --model",
+                                           result[1])
+        print(f"closed loop: frames {summary['frames']} ({summary['frames_per_s']:.0f}/s) | {summary['speed_mode']} "
+              f"speed, mean {summary['mean_speed_mph']:.1f} mph, {summary['fps']:g} fps | autonomy "
+              f"{summary['autonomy_pct']:.1f}% | {summary['interventions']} interventions (road), "
+              f"{summary['interventions_path']} at 1 m from the path | mean |offset from the centre line| "
+              f"{summary['mean_abs_centre_offset_m']:.2f} m | report {report_dir}", file=sys.stderr)
         print(json.dumps(summary))
         return
     rows, summary = result

@@ -18,9 +18,9 @@ import shutil
 from datetime import datetime, timezone
 from pathlib import Path
 
-from recordings.worlds.synthetic import FRAME_HZ, drive_track, expert_control
+from recordings.worlds.synthetic.world import FRAME_HZ, drive_track, expert_control
 from recordings.logs.driving_log import DrivingLogWriter
-from recordings.track import TRACKS
+from recordings.worlds.synthetic.track import TRACKS
 
 START = datetime(2026, 1, 1, 12, 0, 0, tzinfo=timezone.utc)
 

@@ -10,8 +10,8 @@ import time
 import numpy as np
 import torch
 
-from recordings.render import WEATHERS, render
-from recordings.track import TRACKS
+from recordings.worlds.synthetic.render import WEATHERS, render
+from recordings.worlds.synthetic.track import TRACKS
 
 if __name__ == "__main__":
     torch.set_num_threads(1)

@@ -11,12 +11,12 @@ import torch
 
 from models.checkpoint import load_model, save_model
 from recordings.driver import drive
-from recordings.worlds.geometry import (UDACITY_CAMERA, CameraGeometry, calibrate, calibration_data, side_error,
+from recordings.worlds.recorded.geometry import (UDACITY_CAMERA, CameraGeometry, calibrate, calibration_data, side_error,
                                         warp)
-from recordings.worlds.recorded import RecordedWorld
+from recordings.worlds.recorded.world import RecordedWorld
 from tests.conftest import ROOT, SAMPLE, UDACITY, need, run_cli
 
-# bidil-sim's renderer (recordings/render.py), which made the sample: its geometry is known
+# bidil-sim's renderer (recordings/worlds/synthetic/render.py), which made the sample: its geometry is known
 RENDERER = CameraGeometry(focal_px=260.0, horizon_row=62.0, height_m=1.3, side_offset_m=1.2, principal_row=62.0)
 SIDE_ERROR_LIMIT = 6.0  # blurred grey levels, the README's figure (5.5) plus a margin
 

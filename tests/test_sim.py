@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from recordings.car import MPH, TOP_SPEED_MPH, Car
-from recordings.worlds.synthetic import drive_track, expert_control, pure_pursuit
-from recordings.render import WEATHERS, render
-from recordings.track import TRACKS
+from recordings.worlds.car import MPH, TOP_SPEED_MPH, Car
+from recordings.worlds.synthetic.world import drive_track, expert_control, pure_pursuit
+from recordings.worlds.synthetic.render import WEATHERS, render
+from recordings.worlds.synthetic.track import TRACKS
 from tests.conftest import run_cli, start_server
 
 

@@ -12,8 +12,8 @@ import pytest
 from models.checkpoint import load_model
 from models.evaluate import ZERO, evaluate, table_rows
 from recordings.logs.comma import write_comma
-from recordings.render import render
-from recordings.track import TRACKS
+from recordings.worlds.synthetic.render import render
+from recordings.worlds.synthetic.track import TRACKS
 from tests.conftest import ROOT, SAMPLE, UDACITY, need, run_cli
 
 
@@ -42,7 +42,8 @@ def test_train_frame_mode_then_resume(tmp_path):
 
 
 def test_train_sequence_mode_learns(tmp_path):
-    from models.train import TrainConfig, train
+    from models.train import train
+    from models.training_run import TrainConfig
 
     out = train(TrainConfig(logs=[str(SAMPLE)], arch="cnn_dncp_v2", out=str(tmp_path / "s.pt"), mode="sequence",
                             seq_len=8, epochs=6, batch=8, lr=1e-3, augment_p=0.0, progress=False))
@@ -163,7 +164,8 @@ def test_a_run_that_learned_nothing_is_called_collapsed(tmp_path):
     from models.checkpoint import save_model
     from models.dataset import load_recordings, split
     from models.nets import DriveNet
-    from models.train import TrainConfig, collapsed, train
+    from models.train import train
+    from models.training_run import TrainConfig, collapsed
 
     out = train(TrainConfig(logs=[str(SAMPLE)], arch="cnn", out=str(tmp_path / "c.pt"), epochs=1, progress=False))
     m = load_model(out)[1]["metrics"]

@@ -7,7 +7,7 @@ import torch
 from models.checkpoint import load_model, save_model
 from models.dataset import load_recordings, segments
 from models.nets import DriveNet
-from models.train import TrainConfig, initial_net
+from models.training_run import TrainConfig, initial_net
 from models.train_ncps import FeatureRuns, feature_bank, features, train_ncps, trunk_dropout
 from tests.conftest import SAMPLE, run_cli
 

@@ -1,1 +1,2 @@
-"""The closed-loop worlds of bidil-sim (synthetic.py) and bidil-replay --closed-loop (recorded.py), and the camera geometry (geometry.py)."""
+"""The closed-loop worlds: bidil-sim's synthetic tracks (synthetic/), bidil-replay --closed-loop's
+recorded world (recorded/), and the car model both drive (car.py)."""

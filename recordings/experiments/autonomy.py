@@ -1,7 +1,7 @@
 """The autonomy table: models driven closed loop in the recorded world (real camera logs) and in
 bidil-sim's synthetic world, side by side.
 
-    python -m recordings.autonomy MODEL.pt... --log DIR... [--part val] [--sim-track lake]
+    python -m recordings.experiments.autonomy MODEL.pt... --log DIR... [--part val] [--sim-track lake]
 
 For each model: bidil-replay --closed-loop on every log (pooled autonomy over all of them:
 NVIDIA's formula on the summed interventions and elapsed time), and one bidil-sim run of a lap
@@ -18,7 +18,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from recordings.worlds.recorded import INTERVENTION_S
+from recordings.worlds.recorded.world import INTERVENTION_S
 
 
 def run_json(cmd: list[str]) -> dict:
@@ -29,7 +29,7 @@ def run_json(cmd: list[str]) -> dict:
 
 
 def main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m recordings.autonomy", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m recordings.experiments.autonomy", description=__doc__.splitlines()[0])
     p.add_argument("models", nargs="+", type=Path)
     p.add_argument("--log", nargs="+", type=Path, required=True)
     p.add_argument("--part", choices=("all", "val"), default="val")

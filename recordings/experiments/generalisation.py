@@ -1,6 +1,6 @@
 """The paper's generalisation experiment, closed loop, in the headless simulator.
 
-    python -m recordings.generalisation --work sim-experiment [--epochs 10] [--laps 2]
+    python -m recordings.experiments.generalisation --work sim-experiment [--epochs 10] [--laps 2]
 
 1. The pure-pursuit expert records `--laps` laps of the "lake" track by day (three cameras,
    recovery manoeuvres included).
@@ -24,15 +24,16 @@ import time
 from pathlib import Path
 
 from models.nets import ARCHITECTURES
-from models.train import TrainConfig, train
+from models.train import train
+from models.training_run import TrainConfig
 
 CONDITIONS = [("lake", "day", "seen: training track, day"), ("jungle", "day", "unseen track"),
               ("lake", "night", "unseen light: night")]
-SHIP = Path(__file__).resolve().parents[1] / "models" / "pretrained" / "sim_cnn_dncp_v2.pt"
+SHIP = Path(__file__).resolve().parents[2] / "models" / "pretrained" / "sim_cnn_dncp_v2.pt"
 
 
 def closed_loop(model: Path, track: str, weather: str, state: str, report: Path) -> dict:
-    from recordings.closed_loop import main as sim_main
+    from recordings.sim_cli import main as sim_main
 
     import contextlib
     import io
@@ -54,9 +55,9 @@ def main(argv=None) -> None:
     p.add_argument("--archs", nargs="+", default=list(ARCHITECTURES))
     p.add_argument("--ship", type=Path, default=SHIP)
     a = p.parse_args(argv)
-    from recordings.worlds.synthetic import drive_track, expert_control
+    from recordings.worlds.synthetic.world import drive_track, expert_control
     from recordings.logs.driving_log import DrivingLogWriter
-    from recordings.track import TRACKS
+    from recordings.worlds.synthetic.track import TRACKS
 
     a.work.mkdir(parents=True, exist_ok=True)
     data = a.work / "expert_lake_day"

@@ -1,6 +1,6 @@
 """Train the shipped models: the six architectures on the shared lake logs and the 8 public recordings.
 
-    python -m models.pretrain [--archs cnn_dncp_v2 ...] [--epochs 6] [--lr 3e-4] [--ncps-epochs 0] [--work pretrain-runs]
+    python -m models.experiments.pretrain [--archs cnn_dncp_v2 ...] [--epochs 6] [--lr 3e-4] [--ncps-epochs 0] [--work pretrain-runs]
 
 Each architecture trains in frame mode (every frame from the zero state), bf16 trunk, Adam at
 --lr, labels smoothed over 1.5 s, every training frame each epoch; the best epoch by validation
@@ -32,11 +32,12 @@ from pathlib import Path
 from models.checkpoint import read_record
 from models.dataset import load_recordings, split
 from models.nets import ARCHITECTURES
-from models.train import TrainConfig, collapsed, paths_for, train, zero_mse
+from models.train import train
+from models.training_run import TrainConfig, collapsed, paths_for, zero_mse
 from models.train_ncps import train_ncps
 from recordings.logs.public import PUBLIC_RECORDINGS, found, shared_lake_logs
 
-PRETRAINED = Path(__file__).resolve().parent / "pretrained"
+PRETRAINED = Path(__file__).resolve().parents[1] / "pretrained"
 TRIES = 3
 SHARED_LOGS = shared_lake_logs()
 
@@ -53,7 +54,7 @@ def training_logs() -> list[str]:
 
 
 def main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m models.pretrain", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m models.experiments.pretrain", description=__doc__.splitlines()[0])
     p.add_argument("--work", type=Path, default=Path("pretrain-runs"), help="folder for every run's files")
     p.add_argument("--epochs", type=int, default=6, help="frame-mode epochs (every training frame each)")
     p.add_argument("--ncps-epochs", type=int, default=0, help="epochs of the two-stage stateful model (0: none)")
@@ -63,7 +64,7 @@ def main(argv=None) -> None:
     logs = training_logs()
     origin = {"public_recordings": [{"repo": r.repo, "commit": r.commit, "folder": r.folder or "."}
                                     for r in PUBLIC_RECORDINGS],
-              "shared_logs": [p.name for p in SHARED_LOGS], "trained_by": "python -m models.pretrain"}
+              "shared_logs": [p.name for p in SHARED_LOGS], "trained_by": "python -m models.experiments.pretrain"}
     val_zero_mse = zero_mse(split(load_recordings(logs), 0.2)[1])  # for run files that predate val_mse_zero
     PRETRAINED.mkdir(exist_ok=True)
     summary_path = PRETRAINED / "metrics.json"

@@ -1,5 +1,5 @@
-"""bidil-sim's world: a synthetic track (recordings.track) seen through the headless renderer
-(recordings.render), with a kinematic bicycle car (recordings.car), and the pure-pursuit expert
+"""bidil-sim's world: a synthetic track (recordings.worlds.synthetic.track) seen through the headless renderer
+(recordings.worlds.synthetic.render), with a kinematic bicycle car (recordings.worlds.car), and the pure-pursuit expert
 that drives it for recordings.
 
 The world advances one frame period (1/15 s of simulated time) per step, in fixed physics steps,
@@ -16,10 +16,10 @@ from datetime import datetime, timedelta
 
 import numpy as np
 
-from recordings.car import MPH, STEER_LIMIT_DEG, WHEELBASE_M, Car
+from recordings.worlds.car import MPH, STEER_LIMIT_DEG, WHEELBASE_M, Car
 from recordings.driver import Observation, drive, encode_jpeg
-from recordings.render import render
-from recordings.track import Track
+from recordings.worlds.synthetic.render import render
+from recordings.worlds.synthetic.track import Track
 
 FRAME_HZ = 15.0
 

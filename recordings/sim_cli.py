@@ -26,9 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from recordings.render import WEATHERS
-from recordings.track import TRACKS, Track
-from recordings.worlds.synthetic import FRAME_HZ, DriveReport, drive_track, expert_control
+from recordings.worlds.synthetic.render import WEATHERS
+from recordings.worlds.synthetic.track import TRACKS, Track
+from recordings.worlds.synthetic.world import FRAME_HZ, DriveReport, drive_track, expert_control
 
 
 def plot_path(track: Track, rep: DriveReport, path: Path) -> None:
@@ -61,7 +61,7 @@ def plot_path(track: Track, rep: DriveReport, path: Path) -> None:
 
 
 def main(argv=None) -> None:
-    from models.checkpoint import DEFAULT_MODEL
+    from models.defaults import DEFAULT_MODEL
     from models.policy import STATE_MODES
     from recordings.replay import ReplayInputError, add_server_arguments, drive_server, server_options
     from recordings.driver import server_control

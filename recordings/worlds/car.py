@@ -1,4 +1,6 @@
-"""The headless simulator's car: a kinematic bicycle model at a fixed physics step."""
+"""The car both worlds drive: a kinematic bicycle model at a fixed physics step, with the
+simulator's steering limit, throttle, brake and top speed. bidil-sim moves it over its tracks;
+the recorded world uses its speed law (`accelerate`) and its steering geometry along a recorded path."""
 
 from __future__ import annotations
 
@@ -13,6 +15,21 @@ PHYSICS_DT_S = 1.0 / 60.0
 MAX_ACCEL = 4.0             # m/s^2 at full throttle
 MAX_BRAKE = 8.0             # m/s^2 at full brake (negative throttle or brake)
 DRAG = 0.05                 # 1/s: speed lost per second without throttle
+
+
+def accelerate(v: float, throttle: float, h: float, brake: float = 0.0) -> float:
+    """The speed (m/s) after `h` seconds at `throttle` in [-1, 1] (negative brakes) and `brake`
+    0..1, from speed `v` (m/s): full throttle 4 m/s^2, full brake 8 m/s^2, drag 0.05 per s,
+    between 0 and the 30 mph top speed."""
+    throttle = max(-1.0, min(1.0, throttle))
+    a = MAX_ACCEL * throttle if throttle > 0 else MAX_BRAKE * throttle
+    a -= MAX_BRAKE * brake + DRAG * v
+    return min(max(0.0, v + a * h), TOP_SPEED_MPH * MPH)
+
+
+def curvature(steering: float) -> float:
+    """Path curvature (1/m, + left) of the bicycle at normalised `steering` (+ right, clipped)."""
+    return math.tan(-max(-1.0, min(1.0, steering)) * math.radians(STEER_LIMIT_DEG)) / WHEELBASE_M
 
 
 @dataclass
@@ -37,14 +54,11 @@ class Car:
         """Advance `dt` seconds in fixed physics steps. steering normalised [-1, 1] (positive
         right, as the simulator), throttle [-1, 1] (negative brakes), brake 0..1."""
         target = -max(-1.0, min(1.0, steering)) * math.radians(STEER_LIMIT_DEG)  # right is -yaw
-        throttle = max(-1.0, min(1.0, throttle))
         steps = max(1, round(dt / PHYSICS_DT_S))
         h = dt / steps
         for _ in range(steps):
             self.delta = target
-            accel = MAX_ACCEL * throttle if throttle > 0 else MAX_BRAKE * throttle
-            accel -= MAX_BRAKE * brake + DRAG * self.v
-            self.v = min(max(0.0, self.v + accel * h), TOP_SPEED_MPH * MPH)
+            self.v = accelerate(self.v, throttle, h, brake)
             self.x += self.v * math.cos(self.yaw) * h
             self.y += self.v * math.sin(self.yaw) * h
             self.yaw += self.v / WHEELBASE_M * math.tan(self.delta) * h

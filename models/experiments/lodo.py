@@ -1,6 +1,6 @@
 """Leave-one-driver-out: train on every driver but one, score on the one left out.
 
-    python -m models.lodo --work lodo [--folds 4] [--cnn-folds 2] [--epochs 3] [--frames-per-epoch 6000]
+    python -m models.experiments.lodo --work lodo [--folds 4] [--cnn-folds 2] [--epochs 3] [--frames-per-epoch 6000]
                           [--eval-frames 1500] [--seeds 1]
 
 Drivers: the 8 public lake recordings (recordings.logs.public); the two shared lake logs (one more
@@ -42,10 +42,11 @@ from models.checkpoint import load_model
 from models.dataset import load_recordings, segments, split
 from models.evaluate import predict_segments
 from models.policy import DrivePolicy
-from models.train import TrainConfig, collapsed, train, zero_mse
+from models.train import train
+from models.training_run import TrainConfig, collapsed, zero_mse
 
-SHARED = Path(__file__).resolve().parents[2] / "shared"
-GUARD_TRIES = 3  # --guard: runs of a frame twin before a collapsed one is kept, as models.pretrain does
+SHARED = Path(__file__).resolve().parents[3] / "shared"
+GUARD_TRIES = 3  # --guard: runs of a frame twin before a collapsed one is kept, as models.experiments.pretrain does
 
 
 def held_out(path: Path, frames: int, every: int = 1):
@@ -82,7 +83,7 @@ def authors_models(work: Path) -> dict[str, Path]:
 def main(argv=None) -> None:
     from recordings.logs.public import found, shared_lake_logs
 
-    p = argparse.ArgumentParser(prog="python -m models.lodo", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m models.experiments.lodo", description=__doc__.splitlines()[0])
     p.add_argument("--work", type=Path, required=True)
     p.add_argument("--folds", type=int, default=4)
     p.add_argument("--cnn-folds", type=int, default=2)
@@ -108,7 +109,7 @@ def main(argv=None) -> None:
     p.add_argument("--lr", type=float, default=1e-3,
                    help="learning rate of the frame twins (the other models keep 1e-3); runs get _lrX in their name")
     p.add_argument("--guard", action="store_true",
-                   help="frame twins as python -m models.pretrain trains them: a collapsed run (validation MSE within "
+                   help="frame twins as python -m models.experiments.pretrain trains them: a collapsed run (validation MSE within "
                         "5%% of always 0) is run again with seed + 100, up to 3 times (runs named frame_guarded)")
     p.add_argument("--table", action="store_true", help="only print the table of WORK/results.json")
     a = p.parse_args(argv)

@@ -82,25 +82,52 @@ class CameraGeometry:
         return {k: round(v, 4) for k, v in asdict(self).items()}
 
 
-# Fitted on the two shared lake logs by `python -m recordings.worlds.geometry ../shared/data/udacity/lake_*`
+# Fitted on the two shared lake logs by `python -m recordings.worlds.recorded.geometry ../shared/data/udacity/lake_*`
 UDACITY_CAMERA = CameraGeometry(focal_px=UNITY_FOCAL_PX, horizon_row=59.5, height_m=1.4375, side_offset_m=0.92)
+# bidil-sim's renderer (recordings/worlds/synthetic/render.py): its recordings' known calibration
+RENDERER_CAMERA = CameraGeometry(focal_px=260.0, horizon_row=62.0, height_m=1.3, side_offset_m=1.2, principal_row=62.0)
+
+
+def rgba(image: np.ndarray) -> np.ndarray:
+    """An RGB frame with an alpha channel of 255 (a pixel the camera saw), for warp_rgba."""
+    return np.dstack([image, np.full(image.shape[:2], 255, np.uint8)])
+
+
+def warp_ground_box(image_rgba: np.ndarray, geometry: CameraGeometry, box: tuple[int, int, int, int],
+                    offset_m: float = 0.0, heading_rad: float = 0.0, forward_m: float = 0.0) -> np.ndarray:
+    """The ground warp of warp_rgba for the pixels of box (row0, row1, col0, col1) only."""
+    r0, r1, c0, c1 = box
+    ground, _ = geometry.homographies(offset_m, heading_rad, forward_m)
+    shift = np.array([[1.0, 0, -c0], [0, 1.0, -r0], [0, 0, 1.0]])
+    return cv2.warpPerspective(image_rgba, shift @ ground, (c1 - c0, r1 - r0), flags=cv2.INTER_LINEAR,
+                               borderMode=cv2.BORDER_CONSTANT)
+
+
+def warp_rgba(image_rgba: np.ndarray, geometry: CameraGeometry, offset_m: float = 0.0, heading_rad: float = 0.0,
+              forward_m: float = 0.0, sky: bool = True) -> np.ndarray:
+    """The RGBA view from the moved camera: alpha 255 where the source saw the pixel, 0 (black)
+    outside its view (and above the horizon with sky=False: only the ground)."""
+    ground, sky_h = geometry.homographies(offset_m, heading_rad, forward_m)
+    h = int(math.ceil(geometry.horizon_row))
+    out = cv2.warpPerspective(image_rgba, ground, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    if sky:
+        out[:h] = cv2.warpPerspective(image_rgba, sky_h, (W, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    else:
+        out[:h] = 0
+    return out
 
 
 def warp(image: np.ndarray, geometry: CameraGeometry, offset_m: float = 0.0, heading_rad: float = 0.0,
-         forward_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """The view from the moved camera and a mask of the pixels it could fill (bool (H, W)).
-    At zero motion the image comes back unchanged."""
+         forward_m: float = 0.0, sky: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """The RGB view from the moved camera and a mask of the pixels it could fill (bool (H, W));
+    pixels outside the mask are black. At zero motion the image comes back unchanged."""
     if offset_m == 0.0 and heading_rad == 0.0 and forward_m == 0.0:
         return image.copy(), np.ones(image.shape[:2], bool)
-    ground, sky = geometry.homographies(offset_m, heading_rad, forward_m)
-    h = int(math.ceil(geometry.horizon_row))
-    out = cv2.warpPerspective(image, ground, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    ones = np.full(image.shape[:2], 255, np.uint8)
-    valid = cv2.warpPerspective(ones, ground, (W, H), flags=cv2.INTER_NEAREST) > 0
-    top = cv2.warpPerspective(image, sky, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    top_valid = cv2.warpPerspective(ones, sky, (W, H), flags=cv2.INTER_NEAREST) > 0
-    out[:h], valid[:h] = top[:h], top_valid[:h]
-    return out, valid
+    out = warp_rgba(rgba(image), geometry, offset_m, heading_rad, forward_m, sky)
+    valid = out[..., 3] == 255
+    view = out[..., :3].copy()
+    view[~valid] = 0
+    return view, valid
 
 
 def road_mask(geometry: CameraGeometry) -> np.ndarray:
@@ -192,13 +219,13 @@ def calibration_data(logs, frames: int = 24, max_steer: float = 0.02):
 
 
 def main(argv=None) -> None:
-    """python -m recordings.worlds.geometry LOG_DIR... : fit the camera geometry, print it and the errors."""
+    """python -m recordings.worlds.recorded.geometry LOG_DIR... : fit the camera geometry, print it and the errors."""
     import json
     import sys
 
     logs = (sys.argv[1:] if argv is None else argv) or []
     if not logs:
-        raise SystemExit("usage: python -m recordings.worlds.geometry LOG_DIR... (recordings with three cameras)")
+        raise SystemExit("usage: python -m recordings.worlds.recorded.geometry LOG_DIR... (recordings with three cameras)")
     pairs, steps = calibration_data(logs)
     fitted = calibrate(pairs, steps)
     orb = orb_homography_error(pairs, fitted)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from recordings.track import Track
+from recordings.worlds.synthetic.track import Track
 
 W, H = 320, 160
 HORIZON = 62

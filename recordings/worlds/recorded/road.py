@@ -1,0 +1,223 @@
+"""The road as a recording alone tells it: the recorded path, a centre line estimated from it, and
+the road's width measured from the camera images.
+
+- **The recorded path.** Each row's recorded speed and steering, through the bicycle model of
+  recordings.worlds.car, give the distance driven to the next row (m) and the path's curvature
+  over it (1/m, + left). Integrated, they give the path in the plane (x, y in m, heading in rad),
+  one piece per gap-free segment (recordings.logs.segments).
+- **The centre line.** Human drivers wander from the road's centre; over a few seconds they come
+  back. The centre line is the recorded path low-passed over distance: at each row, a quadratic
+  fitted (least squares) to the path's points within ``window_m`` of it along the path, in x and
+  in y. A quadratic follows a bend of constant curvature exactly, so the estimate does not cut
+  corners as a plain moving average would. The human's offset from the centre line (m, + left)
+  is the path's signed distance from the fit at that row.
+- **The road's width.** From the images, with the calibrated camera geometry: each centre frame
+  is resampled onto the ground plane (a bird's-eye grid, 0.1 m cells from 4 to 16 m ahead), the
+  road is the cells whose colour is within a threshold of the asphalt straight ahead (the car
+  is on the road), markings up to ``BRIDGE_M`` wide count as road, and the road's lateral extent
+  per grid row is measured where both edges are in view. The half-width is half the median extent over rows and frames
+  driven straight (|steering| <= 0.05). ``python -m recordings.worlds.recorded.road LOG...``
+  prints it; `ROADS` keeps the figures measured on the simulator's tracks.
+
+An intervention is charged where the car's centre would leave the road (VISTA's rule, Amini et
+al. 2020, less half the car: ``free_half_width_m``): where the track has a centre line that
+separates lanes, the lane instead (the Udacity jungle track).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from recordings.logs.segments import gap_threshold_s
+from recordings.worlds.car import MPH, curvature
+from recordings.worlds.recorded.geometry import CameraGeometry
+
+CAR_HALF_WIDTH_M = 0.0   # the rule is the car's centre, as bidil-sim counts off the road
+CENTRE_WINDOW_M = 30.0   # the half-window of the centre line's low-pass, m along the path
+BRIDGE_M = 0.6           # gaps narrower than this between road cells count as road
+MARKING_LUMA = 45.0      # paint: this much brighter (grey levels) than the asphalt ahead
+STRAIGHT_STEER = 0.05
+DEFAULT_DT_S = 1.0 / 15.0  # a row period where the log has no timestamps
+
+
+@dataclass(frozen=True)
+class Road:
+    """A track's road for the intervention rule: its (or its lane's) half-width (m) and how the
+    centre line is estimated."""
+
+    half_width_m: float
+    car_half_width_m: float = CAR_HALF_WIDTH_M
+    centre_window_m: float = CENTRE_WINDOW_M
+    note: str = ""
+
+    @property
+    def free_half_width_m(self) -> float:
+        """How far (m) the car's centre may be from the centre line before it leaves the road."""
+        return self.half_width_m - self.car_half_width_m
+
+
+# Measured with `python -m recordings.worlds.recorded.road` on the named recordings (the calibrated
+# Udacity geometry); see docs/closed-loop.md.
+ROADS = {
+    "lake": Road(3.85, note="Udacity lake track: measured on ../shared/data/udacity/lake_curves and lake_recover"),
+}
+
+
+@dataclass
+class RecordedPath:
+    """The recorded drive as a path, one entry per row: distance along its segment s (m), the
+    plane pose x, y (m), heading (rad), the curvature until the next row (1/m, + left), the
+    recorded speed (m/s), and the segments as [lo, hi) row ranges."""
+
+    s: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    curvature: np.ndarray
+    speed: np.ndarray
+    segments: list[tuple[int, int]]
+    t: np.ndarray
+
+    def segment_of(self, i: int) -> tuple[int, int]:
+        return next(seg for seg in self.segments if seg[0] <= i < seg[1])
+
+    def row_at(self, lo: int, hi: int, s: float) -> int:
+        """The last row of segment [lo, hi) at or behind distance s."""
+        return lo + max(0, int(np.searchsorted(self.s[lo:hi], s, side="right")) - 1)
+
+
+def row_times(frames) -> np.ndarray:
+    t = np.array([f.timestamp_s if f.timestamp_s is not None else np.nan for f in frames], float)
+    return np.arange(len(frames)) * DEFAULT_DT_S if np.isnan(t).any() else t
+
+
+def recorded_path(frames) -> RecordedPath:
+    """The path of `frames` (rows of a DrivingLog), from their times, speeds and steering."""
+    n = len(frames)
+    t = row_times(frames)
+    v = np.array([f.speed_mph for f in frames], float) * MPH
+    k = np.array([curvature(f.steering) for f in frames], float)
+    gap = gap_threshold_s(t) if n > 2 else 1.0
+    dt = np.diff(t)
+    cuts = [0] + [i + 1 for i in range(n - 1) if not 0 <= dt[i] <= gap] + [n]
+    s, x, y, h = (np.zeros(n) for _ in range(4))
+    for lo, hi in zip(cuts, cuts[1:]):
+        for i in range(lo, hi - 1):
+            ds = 0.5 * (v[i] + v[i + 1]) * dt[i]
+            s[i + 1] = s[i] + ds
+            h[i + 1] = h[i] + k[i] * ds
+            mid = h[i] + 0.5 * k[i] * ds
+            x[i + 1], y[i + 1] = x[i] + ds * math.cos(mid), y[i] + ds * math.sin(mid)
+    return RecordedPath(s, x, y, h, k, v, [(a, b) for a, b in zip(cuts, cuts[1:]) if b > a], t)
+
+
+def centre_offsets(path: RecordedPath, window_m: float = CENTRE_WINDOW_M) -> np.ndarray:
+    """The human's offset from the estimated centre line at each row (m, + left; see the module's
+    docstring). Rows of segments shorter than 10 m get 0."""
+    out = np.zeros(len(path.s))
+    for lo, hi in path.segments:
+        s = path.s[lo:hi]
+        if hi - lo < 5 or s[-1] < 10.0:
+            continue
+        a = b = 0
+        for i in range(hi - lo):
+            while s[a] < s[i] - window_m:
+                a += 1
+            while b < len(s) and s[b] <= s[i] + window_m:
+                b += 1
+            u = s[a:b] - s[i]
+            if len(u) < 3 or np.ptp(u) < 1.0:
+                continue
+            A = np.stack([np.ones_like(u), u, u * u], axis=1)
+            cx, cy = np.linalg.lstsq(A, np.stack([path.x[lo + a:lo + b], path.y[lo + a:lo + b]], axis=1),
+                                     rcond=None)[0][:2].T
+            tangent = math.atan2(cy[1], cx[1])
+            dx, dy = path.x[lo + i] - cx[0], path.y[lo + i] - cy[0]
+            out[lo + i] = -dx * math.sin(tangent) + dy * math.cos(tangent)
+    return out
+
+
+def ground_grid(geometry: CameraGeometry, ahead_m: tuple[float, float] = (4.0, 16.0),
+                side_m: float = 10.0, cell_m: float = 0.1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(map_x, map_y, lateral_m): cv2.remap maps of a bird's-eye grid on the ground plane (rows
+    ahead, columns lateral, + right) to the camera's pixels, and each column's lateral position."""
+    z = np.arange(ahead_m[0], ahead_m[1] + 1e-9, cell_m)
+    x = np.arange(-side_m, side_m + 1e-9, cell_m)
+    X, Z = np.meshgrid(x, z)
+    world = np.stack([X, np.full_like(X, geometry.height_m), Z], axis=-1) @ geometry._pitch().T
+    pix = world @ geometry.K().T
+    return (pix[..., 0] / pix[..., 2]).astype(np.float32), (pix[..., 1] / pix[..., 2]).astype(np.float32), x
+
+
+def road_extent(image: np.ndarray, grid, threshold: float = 28.0, bridge_m: float = BRIDGE_M,
+                cell_m: float = 0.1) -> np.ndarray:
+    """Per bird's-eye row, the road's width (m) measured across the road, from one RGB frame: the
+    lateral extent of the road cells connected to the car's column, times the cosine of the
+    road's direction (the slope of the extents' midpoints over the rows). NaN where the car's
+    column is not road or an edge is out of view."""
+    map_x, map_y, lateral = grid
+    bev = cv2.remap(image.astype(np.float32), map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                    borderValue=(-1e3,) * 3)
+    seen = bev[..., 0] > -1.0   # inside the image
+    mid = len(lateral) // 2
+    ref = np.median(bev[:, mid - 5:mid + 6].reshape(-1, 3), axis=0)
+    luma = bev @ np.float32([0.299, 0.587, 0.114])
+    marking = seen & (luma > float(ref @ np.float32([0.299, 0.587, 0.114])) + MARKING_LUMA)  # white, yellow paint
+    road = (np.linalg.norm(bev - ref, axis=-1) < threshold) | marking
+    run = max(1, int(round(bridge_m / cell_m)))
+    left, right = np.full(len(bev), np.nan), np.full(len(bev), np.nan)
+    for r in np.flatnonzero(road[:, mid] & seen[:, mid]):
+        ends = []
+        for step in (1, -1):
+            j, miss = mid, 0
+            while 0 <= j + step < len(lateral) and miss < run and seen[r, j + step]:
+                j += step
+                miss = 0 if road[r, j] else miss + 1
+            ends.append(lateral[j - step * miss] if miss >= run else np.nan)  # NaN: the edge is out of view
+        right[r], left[r] = ends
+    ok = np.isfinite(left) & np.isfinite(right)
+    if ok.sum() < 3:
+        return np.full(len(bev), np.nan)
+    z = np.arange(len(bev)) * cell_m
+    slope = np.polyfit(z[ok], 0.5 * (left[ok] + right[ok]), 1)[0]
+    return (right - left) * math.cos(math.atan(slope))
+
+
+def measure_half_width(logs, geometry: CameraGeometry, frames: int = 120) -> float:
+    """The road's half-width (m) from the centre images of recordings, frames driven straight."""
+    from models.preprocess import read_image
+    from recordings.logs.driving_log import read_driving_log
+
+    rows = [f for log in logs for f in read_driving_log(log).frames if abs(f.steering) <= STRAIGHT_STEER]
+    if not rows:
+        raise ValueError("no frames driven straight to measure the road on")
+    grid = ground_grid(geometry)
+    pick = np.linspace(0, len(rows) - 1, min(frames, len(rows))).astype(int)
+    extents = np.concatenate([road_extent(read_image(rows[i].center), grid) for i in pick])
+    extents = extents[np.isfinite(extents)]
+    if not len(extents):
+        raise ValueError("the road's edges were not found in any frame")
+    return float(np.median(extents)) / 2.0
+
+
+def main(argv=None) -> None:
+    """python -m recordings.worlds.recorded.road LOG_DIR... [--renderer]: the road's half-width."""
+    import argparse
+    import json
+
+    from recordings.worlds.recorded.geometry import RENDERER_CAMERA, UDACITY_CAMERA
+
+    p = argparse.ArgumentParser(prog="python -m recordings.worlds.recorded.road", description=main.__doc__)
+    p.add_argument("logs", nargs="+")
+    p.add_argument("--renderer", action="store_true", help="bidil-sim's camera geometry instead of the Udacity one")
+    a = p.parse_args(argv)
+    g = RENDERER_CAMERA if a.renderer else UDACITY_CAMERA
+    print(json.dumps({"half_width_m": round(measure_half_width(a.logs, g), 3), "geometry": g.to_dict()}))
+
+
+if __name__ == "__main__":
+    main()
