@@ -37,6 +37,7 @@ from models.defaults import BACKENDS, DEFAULT_MODEL
 from models.threads import add_threads_argument
 from recordings.logs.driving_log import DrivingLogError, read_driving_log
 from recordings.sim_client import ProtocolError, SimulatorClient
+from recordings.worlds.recorded.geometry import RENDERER_CAMERA, UDACITY_CAMERA
 from recordings.worlds.recorded.road import ROADS, Road
 from server import protocol
 
@@ -300,6 +301,9 @@ def main(argv=None) -> None:
     p.add_argument("--fps", type=float, help="simulated frames per second, 10 to 60 (default: the recording's rate)")
     p.add_argument("--track", choices=sorted(ROADS), default="lake",
                    help="with --closed-loop: the Udacity track recorded, for its road's half-width (default lake)")
+    p.add_argument("--camera", choices=("udacity", "renderer"), default="udacity",
+                   help="with --closed-loop: the camera geometry, the Udacity simulator's calibrated one or bidil-sim's "
+                        "renderer (for its recordings)")
     p.add_argument("--half-width", type=float, metavar="M",
                    help="with --closed-loop: the road's half-width in m (default: the --track's measured one)")
     p.add_argument("--part", choices=("all", "val"), default="all",
@@ -321,7 +325,8 @@ def main(argv=None) -> None:
         log = read_driving_log(a.log_dir)  # unusable input is exit 2 before any connection
         if a.closed_loop:
             road = ROADS[a.track] if a.half_width is None else Road(a.half_width, note="--half-width")
-            world = recorded_world(a.log_dir, a.frames, a.val_frac if a.part == "val" else None, road=road,
+            geometry = RENDERER_CAMERA if a.camera == "renderer" else UDACITY_CAMERA
+            world = recorded_world(a.log_dir, a.frames, a.val_frac if a.part == "val" else None, road=road, geometry=geometry,
                                    speed_mode="recorded" if a.speed == "recorded" else "server", fps=a.fps)
             fps = world.fps
             run = lambda url: closed_loop_replay(world, url, a.timeout, realtime=a.realtime)  # noqa: E731

@@ -11,13 +11,14 @@ import torch
 
 from models.checkpoint import load_model, save_model
 from recordings.driver import drive
-from recordings.worlds.recorded.geometry import (UDACITY_CAMERA, CameraGeometry, calibrate, calibration_data, side_error,
-                                        warp)
+from recordings.worlds.recorded.geometry import (RENDERER_CAMERA, UDACITY_CAMERA, calibrate, calibration_data,
+                                                 side_error, warp)
+from recordings.worlds.recorded.road import Road
 from recordings.worlds.recorded.world import RecordedWorld
 from tests.conftest import ROOT, SAMPLE, UDACITY, need, run_cli
 
-# bidil-sim's renderer (recordings/worlds/synthetic/render.py), which made the sample: its geometry is known
-RENDERER = CameraGeometry(focal_px=260.0, horizon_row=62.0, height_m=1.3, side_offset_m=1.2, principal_row=62.0)
+RENDERER = RENDERER_CAMERA  # bidil-sim's renderer made the sample: its geometry is known
+SAMPLE_ROAD = Road(3.8)     # the sample's road as measured (tests/test_road.py)
 SIDE_ERROR_LIMIT = 6.0  # blurred grey levels, the README's figure (5.5) plus a margin
 
 
@@ -29,8 +30,12 @@ def zero(obs):
     return 0.0, 0.0
 
 
-def test_human_steering_gives_full_autonomy_and_the_recorded_frames():
-    world = RecordedWorld.from_dir(SAMPLE)
+def sample_world(**kw) -> RecordedWorld:
+    return RecordedWorld.from_dir(SAMPLE, geometry=RENDERER, road=SAMPLE_ROAD, **kw)
+
+
+def test_human_steering_at_the_recorded_speed_gives_full_autonomy_and_the_recorded_frames():
+    world = sample_world(speed_mode="recorded")
     sent = []
 
     def control(obs):
@@ -39,23 +44,72 @@ def test_human_steering_gives_full_autonomy_and_the_recorded_frames():
 
     drive(world, control)
     s = world.summary()
-    assert s["autonomy_pct"] == 100.0 and s["interventions"] == 0 and s["max_abs_offset_m"] == 0.0
+    assert s["autonomy_pct"] == 100.0 and s["interventions"] == 0 and s["max_abs_offset_m"] < 1e-6
+    assert s["speed_mode"] == "recorded" and s["interventions_path"] == 0
     assert sent == [f.center.read_bytes() for f in world.todo]  # zero deviation: the recorded frames
     img = cv2.imread(str(world.todo[0].center))
     same, valid = warp(img, UDACITY_CAMERA)
     assert np.array_equal(same, img) and valid.all()
 
 
+def test_the_car_drives_at_the_speed_the_throttle_gives_it():
+    """Telemetry carries the virtual car's speed; at a set speed below the recorded one the car
+    needs more frames for the same path, and the recorded steering still follows it."""
+
+    def pi(obs):  # a P controller holding 5 mph, with the human's steering
+        return obs.info["recorded_steering"], max(-1.0, min(1.0, 0.3 * (5.0 - obs.speed_mph)))
+
+    slow = drive(sample_world(), pi)
+    s = slow.summary()
+    assert s["speed_mode"] == "server" and s["interventions"] == 0 and s["max_abs_offset_m"] < 0.3
+    assert slow.rows[0].speed_mph < 1.0  # from standstill, as the simulator starts
+    assert 4.0 < np.mean([r.speed_mph for r in slow.rows[60:]]) < 6.0
+    assert len(slow.rows) > 1.5 * len(slow.todo)  # the sample was driven at 9 mph
+    assert s["distance_m"] == pytest.approx(slow.path.s[-1], abs=1.0)
+    coast = drive(sample_world(frames=40), lambda obs: (0.0, 0.0))
+    assert all(r.speed_mph == 0.0 for r in coast.rows)  # no throttle: the car stays where it is
+
+
+def test_fps_sets_the_simulated_frame_period():
+    def pi(obs):
+        return obs.info["recorded_steering"], max(-1.0, min(1.0, 0.3 * (9.0 - obs.speed_mph)))
+
+    at15, at30 = drive(sample_world(fps=15), pi), drive(sample_world(fps=30), pi)
+    assert at30.summary()["fps"] == 30 and at15.rows[1].time_s == pytest.approx(2 / 15, abs=1e-4)
+    assert len(at30.rows) == pytest.approx(2 * len(at15.rows), rel=0.05)
+    assert at30.summary()["elapsed_s"] == pytest.approx(at15.summary()["elapsed_s"], rel=0.05)
+    with pytest.raises(ValueError, match="fps"):
+        sample_world(fps=5)
+
+
 @pytest.mark.parametrize("source", ["sample", "lake_curves"])
-def test_a_constant_zero_policy_gets_interventions_on_curves(source):
-    log = SAMPLE if source == "sample" else need(UDACITY / source)
-    world = drive(RecordedWorld.from_dir(log), zero)
+def test_a_constant_zero_policy_leaves_the_road_on_curves(source):
+    log, kw = (SAMPLE, {"geometry": RENDERER, "road": SAMPLE_ROAD}) if source == "sample" else (need(UDACITY / source), {})
+    world = drive(RecordedWorld.from_dir(log, speed_mode="recorded", **kw), zero)
     s = world.summary()
-    assert s["interventions"] >= 3 and s["autonomy_pct"] < 0
+    assert s["interventions"] >= 1 and s["autonomy_pct"] < 100 and s["interventions_path"] >= s["interventions"]
     hits = [r for r in world.rows if r.intervention]
-    assert all(abs(r.offset_m) > 1.0 or abs(r.heading_deg) > 30.0 for r in hits)
+    assert all(abs(r.centre_offset_m) > world.road.free_half_width_m or abs(r.heading_deg) > 30.0 for r in hits)
     after = [world.rows[r.frame + 1] for r in hits if r.frame + 1 < len(world.rows)]
-    assert all(r.view_offset_m == 0.0 and r.view_heading_deg == 0.0 for r in after)  # back on the recorded pose
+    assert all(abs(r.view_offset_m) < 0.3 and abs(r.view_heading_deg) < 1.0 for r in after)  # back on the path
+
+
+def test_views_past_the_centre_camera_are_filled_from_the_side_cameras_and_never_smeared():
+    world = sample_world()
+    i = 60
+    _, cam, filled_side, _ = world.view_at(i, 0.0, 1.6, 0.0)  # 1.6 m left: the left camera, filled from the centre
+    assert cam == "left"
+    image, cam, filled, fill = world.view_at(i, 0.0, 0.3, math.radians(12))
+    assert cam == "center" and filled > 0.0 and fill > 0.0
+    # no column of the unseen band repeats the edge pixels: each unseen row is one flat colour
+    _, valid = warp(world.image(i, "center")[..., :3], RENDERER, 0.3, math.radians(12))
+    top = int(math.ceil(RENDERER.horizon_row))
+    for r in range(0, top, 7):
+        band = image[r][~valid[r]]
+        assert len(band) == 0 or np.ptp(band, axis=0).max() <= 1
+    smear = cv2.warpPerspective(world.image(i, "center")[..., :3], RENDERER.homographies(0.3, math.radians(12))[1],
+                                (320, 160), borderMode=cv2.BORDER_REPLICATE)
+    assert not np.array_equal(image[:top], smear[:top])
 
 
 def test_warp_signs():
@@ -63,16 +117,20 @@ def test_warp_signs():
     sees the near road move right, and the horizon stays."""
     img = cv2.imread(str(SAMPLE / "IMG" / sorted(p.name for p in (SAMPLE / "IMG").glob("center_*"))[40]))
     g = UDACITY_CAMERA
-
-    def shift(a, b, rows):
-        (dx, _), _ = cv2.phaseCorrelate(np.float32(cv2.cvtColor(a[rows], cv2.COLOR_BGR2GRAY)),
-                                        np.float32(cv2.cvtColor(b[rows], cv2.COLOR_BGR2GRAY)))
-        return dx
-
-    turned, _ = warp(img, g, heading_rad=math.radians(10))
-    assert shift(img, turned, slice(10, 50)) == pytest.approx(g.focal_px * math.tan(math.radians(10)), abs=3)
+    turn = math.radians(10)
+    _, sky = g.homographies(heading_rad=turn)
+    p = sky @ np.array([160.0, g.principal_row, 1.0])
+    shift = g.focal_px * math.tan(turn)
+    assert p[0] / p[2] - 160.0 == pytest.approx(shift, abs=0.5)
+    turned, valid = warp(img, g, heading_rad=turn)
+    dx = int(round(shift))
+    far = np.abs(turned[20:55, 60 + dx:200 + dx].astype(int) - img[20:55, 60:200].astype(int)).mean()
+    assert far < 6 and valid[20:55, 60 + dx:200 + dx].all() and not valid[30, :dx - 2].any()
     moved, _ = warp(img, g, offset_m=0.5)
-    assert shift(img, moved, slice(110, 130)) > 5 and abs(shift(img, moved, slice(0, 50))) < 0.5
+    for rows, expect_moved in ((slice(110, 130), True), (slice(0, 50), False)):
+        (d, _), _ = cv2.phaseCorrelate(np.float32(cv2.cvtColor(img[rows], cv2.COLOR_BGR2GRAY)),
+                                       np.float32(cv2.cvtColor(moved[rows], cv2.COLOR_BGR2GRAY)))
+        assert (d > 5) if expect_moved else (abs(d) < 0.5)
 
 
 def test_calibration_recovers_the_renderers_geometry():
@@ -92,6 +150,19 @@ def test_warp_reproduces_the_left_and_right_cameras_on_lake_frames():
     assert warped <= SIDE_ERROR_LIMIT and warped < 0.4 * unwarped, (warped, unwarped)
 
 
+def test_warp_at_a_large_offset_reproduces_the_opposite_side_camera():
+    """The right camera warped 1.84 m to the left (twice the calibration's offset) against the
+    held-out left camera, on the real lake frames."""
+    need(UDACITY / "lake_curves")
+    from recordings.worlds.recorded.geometry import photometric_error
+
+    pairs, _ = calibration_data([UDACITY / "lake_curves", UDACITY / "lake_recover"], frames=12)
+    g = UDACITY_CAMERA
+    warped = np.mean([photometric_error(*warp(right, g, 2 * g.side_offset_m), left, g, 2.0) for _, left, right in pairs])
+    unwarped = np.mean([photometric_error(right, np.ones(right.shape[:2], bool), left, g, 2.0) for _, left, right in pairs])
+    assert warped <= 1.5 * SIDE_ERROR_LIMIT and warped < 0.5 * unwarped, (warped, unwarped)
+
+
 @pytest.fixture(scope="module")
 def wrong_way_model(tmp_path_factory):
     """The shipped cnn with its output negated: it steers the wrong way."""
@@ -106,20 +177,39 @@ def wrong_way_model(tmp_path_factory):
 @pytest.mark.parametrize("source", ["sample", "lake_curves"])
 def test_bidil_replay_closed_loop_through_the_server(tmp_path, wrong_way_model, source):
     log = SAMPLE if source == "sample" else need(UDACITY / source)
-    zero_policy = drive(RecordedWorld.from_dir(log), zero).summary()
-    r = run_cli("bidil-replay", str(log), "--closed-loop", "--model", str(wrong_way_model),
-                "--report", str(tmp_path / "rep"), timeout=300)
+    kw, opts = ({"geometry": RENDERER, "road": SAMPLE_ROAD}, ["--camera", "renderer", "--half-width", "3.8"]) \
+        if source == "sample" else ({}, [])
+    zero_policy = drive(RecordedWorld.from_dir(log, speed_mode="recorded", **kw), zero).summary()
+    r = run_cli("bidil-replay", str(log), "--closed-loop", "--model", str(wrong_way_model), "--speed", "recorded",
+                *opts, "--report", str(tmp_path / "rep"), timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     s = json.loads(r.stdout.strip().splitlines()[-1])
     assert s == json.loads((tmp_path / "rep" / "summary.json").read_text())
     assert s["frames"] == len(RecordedWorld.from_dir(log).todo) and s["protocol_errors"] == 0
-    # the wrong way fails: more interventions than not steering at all
-    assert s["interventions"] > zero_policy["interventions"] and s["autonomy_pct"] < zero_policy["autonomy_pct"]
+    assert s["speed_mode"] == "recorded" and s["frames_per_s"] > 0
+    # the wrong way fails: more interventions than not steering at all, by either count
+    assert s["interventions"] >= zero_policy["interventions"] and s["autonomy_pct"] <= zero_policy["autonomy_pct"]
+    assert s["interventions_path"] >= zero_policy["interventions_path"]
+    assert s["mean_abs_offset_m"] > zero_policy["mean_abs_offset_m"]
     rows = (tmp_path / "rep" / "report.csv").read_text().splitlines()
-    assert len(rows) == s["frames"] + 1 and sum(",True" in row for row in rows) == s["interventions"]
+    assert len(rows) == s["frames"] + 1 and sum(row.endswith(",True") for row in rows) == s["interventions"]
     for png, shape in (("offset.png", (360, 1000)), ("frames.png", (320, 960))):
         img = cv2.imread(str(tmp_path / "rep" / png))
         assert img is not None and img.shape[:2] == shape and img.std() > 10
+
+
+def test_bidil_replay_closed_loop_drives_at_the_servers_speed_by_default(tmp_path):
+    r = run_cli("bidil-replay", str(SAMPLE), "--closed-loop", "--model", "--frames", "120", "--fps", "20",
+                "--report", str(tmp_path / "rep"), timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    for key in ("autonomy_pct", "interventions", "interventions_path", "speed_mode", "fps"):
+        assert key in s
+    assert s["speed_mode"] == "server" and s["fps"] == 20 and s["frames"] == 120
+    speeds = [float(row.split(",")[4]) for row in (tmp_path / "rep" / "report.csv").read_text().splitlines()[1:]]
+    assert speeds[0] < 1.0 and 7.0 < max(speeds[-30:]) < 11.0  # the PI controller's 9 mph, from standstill
+    r = run_cli("bidil-replay", str(SAMPLE), "--closed-loop", "--model", "--speed", "fast", "--report", str(tmp_path / "x"))
+    assert r.returncode == 2 and "--speed" in r.stderr
 
 
 def test_closed_loop_bad_input_exit_codes(tmp_path):

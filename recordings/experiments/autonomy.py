@@ -1,57 +1,85 @@
-"""The autonomy table: models driven closed loop in the recorded world (real camera logs) and in
-bidil-sim's synthetic world, side by side.
+"""The autonomy table: models driven closed loop in the recorded world of real camera logs, at
+the server's set speed and at the recorded speed, with road-relative and path-relative
+interventions.
 
-    python -m recordings.experiments.autonomy MODEL.pt... --log DIR... [--part val] [--sim-track lake]
+    python -m recordings.experiments.autonomy MODEL.pt... --log DIR... [--part val] [--frames 400]
+                                              [--names ...] [--json OUT.json]
 
-For each model: bidil-replay --closed-loop on every log (pooled autonomy over all of them:
-NVIDIA's formula on the summed interventions and elapsed time), and one bidil-sim run of a lap
-(distance driven in laps, time off the road). Each run goes through a real bidil-drive with the
-model, speaking the simulator's bytes. Prints a Markdown table.
+For each model, one bidil-drive (told the simulated frame period) drives every log's recorded
+world twice: speed from the server's throttle (bidil-drive's default 9 mph) and the recorded
+speed. Pooled over the logs: autonomy (NVIDIA's formula on the summed interventions and elapsed
+time), interventions charged where the car would leave the road, the 1 m-from-the-path count
+beside it, and the mean |offset from the estimated centre line|. Prints a Markdown table.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 from recordings.worlds.recorded.world import INTERVENTION_S
 
 
-def run_json(cmd: list[str]) -> dict:
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed: {r.stderr.strip().splitlines()[-1:]}")
-    return json.loads(r.stdout.strip().splitlines()[-1])
+def drive_logs(model: Path, logs: list[Path], part: str, frames: int | None, speed_modes=("server", "recorded"),
+               val_frac: float = 0.2) -> dict[str, list[dict]]:
+    """speed mode -> the summaries of `model` driving each log's recorded world."""
+    from recordings.replay import closed_loop_replay, drive_server, recorded_world
+
+    out: dict[str, list[dict]] = {m: [] for m in speed_modes}
+    worlds = {(m, log): recorded_world(log, frames, val_frac if part == "val" else None, speed_mode=m)
+              for m in speed_modes for log in logs}
+    fps = {round(w.fps, 3) for w in worlds.values()}
+    for rate in sorted(fps):  # one server per frame period: it is told the simulated time
+        with drive_server([str(model), "--fixed-dt", f"{1 / rate:.6f}", "--threads", "1"]) as server:
+            for (mode, log), world in worlds.items():
+                if round(world.fps, 3) == rate:
+                    world, _ = closed_loop_replay(world, server.url, progress=False)
+                    out[mode].append(world.summary())
+    return out
+
+
+def pooled(runs: list[dict]) -> dict:
+    n = sum(r["interventions"] for r in runs)
+    n_path = sum(r["interventions_path"] for r in runs)
+    elapsed = sum(r["elapsed_s"] for r in runs)
+    frames = sum(r["frames"] for r in runs)
+    return {"autonomy_pct": round((1 - n * INTERVENTION_S / elapsed) * 100, 1), "interventions": n,
+            "interventions_path": n_path, "elapsed_s": round(elapsed, 1), "frames": frames,
+            "mean_abs_centre_offset_m": round(sum(r["mean_abs_centre_offset_m"] * r["frames"] for r in runs) / frames, 2),
+            "mean_speed_mph": round(sum(r["mean_speed_mph"] * r["frames"] for r in runs) / frames, 1)}
 
 
 def main(argv=None) -> None:
+    from tqdm import tqdm
+
     p = argparse.ArgumentParser(prog="python -m recordings.experiments.autonomy", description=__doc__.splitlines()[0])
     p.add_argument("models", nargs="+", type=Path)
     p.add_argument("--log", nargs="+", type=Path, required=True)
     p.add_argument("--part", choices=("all", "val"), default="val")
-    p.add_argument("--sim-track", default="lake")
+    p.add_argument("--frames", type=int, help="frames driven per log and speed at most")
     p.add_argument("--names", nargs="+", help="row names (default: the model files' stems)")
+    p.add_argument("--json", type=Path, help="write every run's summary here")
     a = p.parse_args(argv)
-    bindir = Path(sys.executable).parent
     names = a.names or [m.stem for m in a.models]
-    print(f"| model | recorded world: autonomy | interventions | elapsed s | mean abs offset m | "
-          f"bidil-sim {a.sim_track}: laps | off road s |")
-    print("|---|---|---|---|---|---|---|")
-    for name, model in zip(names, a.models):
-        work = Path(tempfile.mkdtemp(prefix="bidil-autonomy-"))
-        runs = [run_json([str(bindir / "bidil-replay"), str(log), "--closed-loop", "--model", str(model),
-                          "--part", a.part, "--report", str(work / f"replay-{k}")]) for k, log in enumerate(a.log)]
-        n = sum(r["interventions"] for r in runs)
-        elapsed = sum(r["elapsed_s"] for r in runs)
-        offset = sum(r["mean_abs_offset_m"] * r["frames"] for r in runs) / sum(r["frames"] for r in runs)
-        sim = run_json([str(bindir / "bidil-sim"), "--track", a.sim_track, "--model", str(model), "--laps", "1",
-                        "--report", str(work / "sim")])
-        print(f"| {name} | {(1 - n * INTERVENTION_S / elapsed) * 100:.1f}% | {n} | {elapsed:.0f} | {offset:.2f} | "
-              f"{sim['distance_laps']:.2f} | {sim['time_off_road_s']:.1f} |", flush=True)
+    if len(names) != len(a.models):
+        p.error("--names needs one name per model")
+    print("| model | set speed: autonomy | interventions (road) | at 1 m from the path | mean abs centre offset m | "
+          "recorded speed: autonomy | interventions (road) | at 1 m from the path | mean abs centre offset m |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    every = {}
+    for name, model in tqdm(list(zip(names, a.models)), desc="models", unit="model", file=sys.stderr):
+        runs = drive_logs(model, a.log, a.part, a.frames)
+        every[name] = runs
+        cells = []
+        for mode in ("server", "recorded"):
+            s = pooled(runs[mode])
+            cells += [f"{s['autonomy_pct']:.1f}% ({s['elapsed_s']:.0f} s, {s['mean_speed_mph']:.0f} mph)",
+                      str(s["interventions"]), str(s["interventions_path"]), f"{s['mean_abs_centre_offset_m']:.2f}"]
+        print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
+        if a.json:
+            a.json.write_text(json.dumps(every, indent=1))
 
 
 if __name__ == "__main__":

@@ -15,8 +15,8 @@ the road's width measured from the camera images.
   is resampled onto the ground plane (a bird's-eye grid, 0.1 m cells from 4 to 16 m ahead), the
   road is the cells whose colour is within a threshold of the asphalt straight ahead (the car
   is on the road), markings up to ``BRIDGE_M`` wide count as road, and the road's lateral extent
-  per grid row is measured where both edges are in view. The half-width is half the median extent over rows and frames
-  driven straight (|steering| <= 0.05). ``python -m recordings.worlds.recorded.road LOG...``
+  per grid row is measured where both edges are in view. The half-width is half the median
+  extent over rows and frames driven straight (|steering| <= 0.05). ``python -m recordings.worlds.recorded.road LOG...``
   prints it; `ROADS` keeps the figures measured on the simulator's tracks.
 
 An intervention is charged where the car's centre would leave the road (VISTA's rule, Amini et
@@ -188,13 +188,14 @@ def road_extent(image: np.ndarray, grid, threshold: float = 28.0, bridge_m: floa
 
 
 def measure_half_width(logs, geometry: CameraGeometry, frames: int = 120) -> float:
-    """The road's half-width (m) from the centre images of recordings, frames driven straight."""
+    """The road's half-width (m) from the centre images of recordings: `frames` of the frames
+    driven straight (all frames where fewer than 20 are)."""
     from models.preprocess import read_image
     from recordings.logs.driving_log import read_driving_log
 
-    rows = [f for log in logs for f in read_driving_log(log).frames if abs(f.steering) <= STRAIGHT_STEER]
-    if not rows:
-        raise ValueError("no frames driven straight to measure the road on")
+    every = [f for log in logs for f in read_driving_log(log).frames]
+    rows = [f for f in every if abs(f.steering) <= STRAIGHT_STEER]
+    rows = rows if len(rows) >= 20 else every  # a short drive in a bend: all of it
     grid = ground_grid(geometry)
     pick = np.linspace(0, len(rows) - 1, min(frames, len(rows))).astype(int)
     extents = np.concatenate([road_extent(read_image(rows[i].center), grid) for i in pick])

@@ -245,6 +245,7 @@ class RecordedWorld:
                 intervention = True
                 break
         self.sim_time_s += dt
+        centre_offset = self.offset_m + self.centre_at(self.s)
         if self.row_locked:  # the integration drifts by rounding only: snap to the row
             self._row = i + 1
             self.s = float(path.s[min(i + 1, hi - 1)])
@@ -256,7 +257,7 @@ class RecordedWorld:
             len(self.rows), i, f.center.name, round(self.sim_time_s, 4), round(self.v / MPH, 3), f.steering, steering,
             throttle, round(fwd, 4), round(left, 4), round(math.degrees(turn), 3), camera, round(100 * filled, 2),
             round(100 * fill, 2), self.offset_m, math.degrees(self.heading_rad),
-            self.offset_m + self.centre_at(self.s), intervention))
+            centre_offset, intervention))
         if intervention:
             self.offset_m = self.heading_rad = 0.0
             self._away = False

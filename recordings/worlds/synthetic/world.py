@@ -61,14 +61,14 @@ class DriveReport:
 class TrackWorld:
     """One drive on a track from its start line: `laps` laps, at most `max_sim_s` simulated s.
 
-    recorder: a DrivingLogWriter for the three cameras; its rows are stamped with simulated time
-    from `clock_start` when given (deterministic logs), else with the wall clock.
+    recorder: a DrivingLogWriter for the three cameras; its rows are stamped with simulated time,
+    counted from `clock_start` (deterministic logs) or else from the wall clock at the start.
     """
 
     def __init__(self, track: Track, weather: str, laps: float, max_sim_s: float = 600.0, recorder=None,
                  seed: int = 0, start_speed_mph: float = 0.0, clock_start: datetime | None = None) -> None:
         self.track, self.weather, self.laps, self.max_sim_s = track, weather, laps, max_sim_s
-        self.recorder, self.clock_start = recorder, clock_start
+        self.recorder, self.clock_start = recorder, clock_start or datetime.now().replace(microsecond=0)
         self.rng = np.random.default_rng(seed)
         self.car = Car(*track.centre[0], float(track.heading(0)), start_speed_mph * MPH)
         self.rep = DriveReport(track.name, weather)
@@ -98,7 +98,7 @@ class TrackWorld:
         if self.recorder is not None:
             sides = [encode_jpeg(render(track, car.x, car.y, car.yaw, self.weather, cam, self.index, self.rng))
                      for cam in ("left", "right")]
-            when = None if self.clock_start is None else self.clock_start + timedelta(seconds=rep.frames / FRAME_HZ)
+            when = self.clock_start + timedelta(seconds=rep.frames / FRAME_HZ)
             self.recorder.write(self._jpeg, steering, max(0.0, throttle), car.speed_mph,
                                 brake=max(0.0, -throttle), when=when, left=sides[0], right=sides[1])
         car.step(steering, throttle, 1.0 / FRAME_HZ)

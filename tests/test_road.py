@@ -1,0 +1,74 @@
+"""The road as the recording tells it (recordings.worlds.recorded.road): the path rebuilt from speed
+and steering, the centre line estimated from it, the road's half-width measured from the images,
+checked against bidil-sim, where the truth is known; and the simulated time bidil-sim records."""
+
+import json
+from datetime import datetime
+
+import numpy as np
+import pytest
+
+from recordings.logs.driving_log import DrivingLogWriter, read_driving_log
+from recordings.worlds.recorded.geometry import RENDERER_CAMERA, UDACITY_CAMERA
+from recordings.worlds.recorded.road import ROADS, centre_offsets, measure_half_width, recorded_path
+from recordings.worlds.synthetic.track import TRACKS
+from recordings.worlds.synthetic.world import FRAME_HZ, drive_track, expert_control
+from tests.conftest import SAMPLE, UDACITY, need, run_cli
+
+
+@pytest.fixture(scope="module")
+def expert_drive(tmp_path_factory):
+    """0.4 laps of the lake track by the drifting expert: the log, and bidil-sim's own record of
+    the car's cross-track error at each row (the truth the estimate is checked against)."""
+    out = tmp_path_factory.mktemp("expert") / "log"
+    writer = DrivingLogWriter(out)
+    track = TRACKS["lake"]
+    rep = drive_track(track, "day", 0.4, expert_control(track, 12.0, seed=3), recorder=writer, seed=3,
+                      clock_start=datetime(2026, 1, 1, 12))
+    writer.close()
+    return read_driving_log(out), rep
+
+
+def test_the_rebuilt_path_is_the_driven_one(expert_drive):
+    log, rep = expert_drive
+    path = recorded_path(log.frames)
+    driven = np.array(rep.path)  # bidil-sim's car after each frame
+    start = np.array(TRACKS["lake"].centre[0])
+    # the rebuilt path starts at the origin heading +x; the car started on the centre line's start heading
+    h0 = float(TRACKS["lake"].heading(0))
+    rot = np.array([[np.cos(h0), -np.sin(h0)], [np.sin(h0), np.cos(h0)]])
+    rebuilt = (rot @ np.stack([path.x, path.y])).T + start
+    err = np.linalg.norm(rebuilt[1:] - driven[:-1], axis=1)
+    assert err.max() < 1.0 and np.median(err) < 0.3, err.max()
+    assert path.s[-1] == pytest.approx(0.4 * TRACKS["lake"].length_m, rel=0.08)
+
+
+def test_the_centre_line_estimate_follows_the_true_centre(expert_drive):
+    log, rep = expert_drive
+    estimate = centre_offsets(recorded_path(log.frames))
+    truth = np.array(rep.cross_track)  # + left of bidil-sim's centre line
+    err = np.abs(estimate - truth)
+    assert np.abs(truth).max() > 1.0                    # the expert wanders
+    assert np.median(err) < 0.35 and np.percentile(err, 95) < 1.0, (np.median(err), np.percentile(err, 95))
+    assert np.corrcoef(estimate, truth)[0, 1] > 0.45
+    # better than taking the human's path as the centre line, where the human strays most
+    assert np.percentile(err, 95) < np.percentile(np.abs(truth), 95)
+
+
+def test_the_half_width_measured_from_images_matches_the_renderers_road():
+    measured = measure_half_width([SAMPLE], RENDERER_CAMERA)
+    assert measured == pytest.approx(TRACKS["lake"].half_width_m, abs=0.3)
+
+
+def test_the_lake_tracks_half_width_is_what_the_shared_logs_measure():
+    logs = [need(UDACITY / "lake_curves"), need(UDACITY / "lake_recover")]
+    assert measure_half_width(logs, UDACITY_CAMERA) == pytest.approx(ROADS["lake"].half_width_m, abs=0.05)
+
+
+def test_bidil_sim_record_stamps_simulated_time(tmp_path):
+    r = run_cli("bidil-sim", "--track", "lake", "--expert", "--laps", "0.05", "--record", str(tmp_path / "log"),
+                "--report", str(tmp_path / "rep"))
+    assert r.returncode == 0, r.stderr[-2000:]
+    t = np.array([f.timestamp_s for f in read_driving_log(tmp_path / "log").frames])
+    assert len(t) > 20 and np.allclose(np.diff(t), 1 / FRAME_HZ, atol=2e-3)
+    assert json.loads(r.stdout.strip().splitlines()[-1])["frames"] == len(t)
