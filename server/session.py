@@ -20,6 +20,7 @@ from server.metrics import Metrics
 log = logging.getLogger("bidil.session")
 
 SAFE = (0.0, 0.0)  # steering, throttle sent when a frame cannot be used
+STALE_AFTER_S = 1.0  # a gap between frames longer than this starts the drive afresh (wall-clock seconds)
 
 
 class DriveSession:
@@ -28,6 +29,12 @@ class DriveSession:
     ``handle(payload)`` returns ``(event, payload)``: ``("manual", {})`` for manual mode, else
     ``("steer", {...})`` with the model's steering and the controller's throttle, or a safe
     control (0, 0) plus one warning line when the frame cannot be used. It never raises.
+
+    The model's state is never stale. A connection starts from the zero state. After manual mode
+    (the simulator's menu, or a human driving) and after a gap of more than STALE_AFTER_S
+    between frames (a pause, a stall), the next frame starts from the zero state again, with the
+    controller's integral cleared, and one log line says why. Shorter gaps age the state by the
+    elapsed time, clamped to models.policy.DT_RANGE_S.
     """
 
     def __init__(self, sid: str, policy: DrivePolicy, controller: PIController, recorder=None,
@@ -51,6 +58,7 @@ class DriveSession:
         self.frame_times: deque[float] = deque(maxlen=100)
         self.last_jpeg: bytes | None = None  # the latest camera frame, for the dashboard
         self._last_frame_t: float | None = None
+        self._paused = False  # manual telemetry since the last frame
         self._report_t = self.connected_at
         self._report_frames = 0
 
@@ -76,6 +84,7 @@ class DriveSession:
         if telemetry is None:
             self.manual += 1
             self.metrics.manual += 1
+            self._paused = True
             return "manual", {}
         self.decimal_mark = telemetry.decimal_mark
         try:
@@ -96,6 +105,11 @@ class DriveSession:
         if frame.shape[:2] != frame_hw:
             return self.safe(f"image decodes to {frame.shape[1]}x{frame.shape[0]}, expected {frame_hw[1]}x{frame_hw[0]}")
         now = self.clock()
+        if self._last_frame_t is not None and (self._paused or now - self._last_frame_t > STALE_AFTER_S):
+            why = "after manual mode" if self._paused else f"after a {now - self._last_frame_t:.1f} s gap"
+            log.info("%s: state reset %s", self.sid, why)
+            self.reset()
+        self._paused = False
         elapsed = None if self._last_frame_t is None else (self.fixed_dt_s or now - self._last_frame_t)
         self._last_frame_t = now
         try:

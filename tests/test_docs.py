@@ -47,3 +47,16 @@ def test_the_readme_is_short_and_its_images_exist():
     assert len(readme.splitlines()) <= 160
     images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", readme)
     assert images and all((ROOT / i).stat().st_size > 10_000 for i in images)
+
+
+def test_every_python_dash_m_in_the_docs_names_a_runnable_module():
+    import importlib.util
+
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    names = {m for p in pages for m in re.findall(r"python -m ([A-Za-z_][\w.]*)", p.read_text())}
+    assert {"recordings.experiments.world_validation", "models.experiments.lodo"} <= names
+    for name in sorted(names - {"pytest"}):
+        spec = importlib.util.find_spec(name)
+        assert spec is not None and spec.origin and spec.origin.endswith(".py"), name
+        source = Path(spec.origin).read_text()
+        assert '__name__ == "__main__"' in source or spec.origin.endswith("__main__.py"), f"{name} has no main"

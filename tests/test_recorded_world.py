@@ -218,3 +218,37 @@ def test_closed_loop_bad_input_exit_codes(tmp_path):
     r = run_cli("bidil-replay", str(SAMPLE), "--closed-loop", "--url", "ws://127.0.0.1:9",
                 "--report", str(tmp_path / "r"))
     assert r.returncode == 1 and json.loads(r.stdout.strip().splitlines()[-1])["protocol_errors"] == 1
+
+
+def test_warp_at_a_large_heading_reproduces_a_later_frame():
+    """Frames where the human turned 6+ degrees within half a second: the earlier frame warped to
+    the later one's pose (forward, sideways and turned, from the path rebuilt with the bicycle
+    model) against the later frame, on the real lake frames. The full pose beats the forward move
+    alone, and half or one and a half times the turn: the heading the steering gives is the one
+    the images show."""
+    log = need(UDACITY / "lake_curves")
+    from recordings.worlds.recorded.geometry import photometric_error
+    from recordings.worlds.recorded.road import recorded_path
+
+    world = RecordedWorld.from_dir(log)
+    p, g = recorded_path(world.todo), UDACITY_CAMERA
+    pairs = []
+    for k in range(0, len(world.todo) - 6, 3):
+        lo, hi = p.segment_of(k)
+        n = next((n for n in range(1, 7) if k + n < hi and abs(p.heading[k + n] - p.heading[k]) > math.radians(6)), None)
+        if n is not None:
+            pairs.append((k, k + n))
+    assert len(pairs) >= 20
+
+    def error(scale: float) -> float:
+        errs = []
+        for a, b in pairs[:20]:
+            dx, dy = p.x[b] - p.x[a], p.y[b] - p.y[a]
+            c, s = math.cos(p.heading[a]), math.sin(p.heading[a])
+            fwd, left, turn = c * dx + s * dy, -s * dx + c * dy, p.heading[b] - p.heading[a]
+            view, valid = warp(world.image(a, "center")[..., :3], g, scale * left, scale * turn, fwd)
+            errs.append(photometric_error(view, valid, world.image(b, "center")[..., :3], g, 2.0))
+        return float(np.mean(errs))
+
+    full = error(1.0)
+    assert full < 0.75 * error(0.0) and full < error(0.5) and full < error(1.5), full

@@ -63,7 +63,10 @@ class Road:
 # Measured with `python -m recordings.worlds.recorded.road` on the named recordings (the calibrated
 # Udacity geometry); see docs/closed-loop.md.
 ROADS = {
-    "lake": Road(3.85, note="Udacity lake track: measured on ../shared/data/udacity/lake_curves and lake_recover"),
+    "lake": Road(3.85, note="Udacity lake track: ../shared/data/udacity/lake_curves and lake_recover together "
+                            "(the 8 public lake recordings one by one: 4.3 to 5.1 m; the strictest is kept)"),
+    "jungle": Road(2.7, note="Udacity jungle track: the two public jungle recordings (2.75 and 2.71 m), the whole "
+                             "road: their drivers straddle the centre line, so no lane is kept"),
 }
 
 
