@@ -339,6 +339,8 @@ def main(argv=None) -> None:
             clock = [] if a.realtime else ["--fixed-dt", f"{1 / fps:.6f}"]  # simulated, not wall, time
             speed = [] if set_speed is None else ["--speed", f"{set_speed:g}"]
             with drive_server([str(a.model), *clock, *speed, *server_options(a)]) as server:
+                print("bidil-drive:", next(line for line in server.lines if "serving" in line).split(": ", 1)[-1],
+                      file=sys.stderr)
                 result = run(server.url)
         else:
             result = run(a.url)

@@ -84,9 +84,10 @@ def main(argv=None) -> None:
     except OSError as e:
         fail(f"cannot listen on {a.host}:{a.port}: {e.strerror or e}")
     log.info("serving %s (%s, time unit %s) on http://%s:%d, device %s, backend %s, %d thread%s, state %s, "
-             "set speed %.1f mph", model, net.arch, record["time_unit"], a.host, listener.getsockname()[1], device,
+             "set speed %.1f mph, %s", model, net.arch, record["time_unit"], a.host, listener.getsockname()[1], device,
              backend, threads, "" if threads == 1 else "s",
-             default_state_mode(record) if a.state == "auto" else a.state, a.speed)
+             default_state_mode(record) if a.state == "auto" else a.state, a.speed,
+             "wall-clock dt" if a.fixed_dt is None else f"fixed dt {a.fixed_dt:g} s")
     try:
         server.serve(listener=listener)
     except KeyboardInterrupt:

@@ -76,3 +76,13 @@ def test_unusable_input_exits_2(tmp_path, model_file):
     assert r.returncode == 2 and "not empty" in r.stderr and (full / "x").read_text() == "keep"
     r = run_cli("bidil-replay", str(SAMPLE), "--model", str(tmp_path / "none.pt"))
     assert r.returncode == 2 and "no such model" in r.stderr
+
+
+def test_replay_tells_the_server_the_recordings_frame_period(tmp_path):
+    """Plain replay runs faster than real time: the bidil-drive it starts gets --fixed-dt 1/fps
+    (the recording's rate, or --fps), so a stateful model sees the simulator's dt."""
+    r = run_cli("bidil-replay", str(SAMPLE), "--model", "--frames", "5", "--report", str(tmp_path / "a"))
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "fixed dt 0.067 s" in r.stderr  # the sample is 15 frames/s of simulated time
+    r = run_cli("bidil-replay", str(SAMPLE), "--model", "--frames", "5", "--fps", "20", "--report", str(tmp_path / "b"))
+    assert r.returncode == 0 and "fixed dt 0.05 s" in r.stderr

@@ -12,16 +12,20 @@ the road's width measured from the camera images.
   corners as a plain moving average would. The human's offset from the centre line (m, + left)
   is the path's signed distance from the fit at that row.
 - **The road's width.** From the images, with the calibrated camera geometry: each centre frame
-  is resampled onto the ground plane (a bird's-eye grid, 0.1 m cells from 4 to 16 m ahead), the
-  road is the cells whose colour is within a threshold of the asphalt straight ahead (the car
-  is on the road), markings up to ``BRIDGE_M`` wide count as road, and the road's lateral extent
-  per grid row is measured where both edges are in view. The half-width is half the median
-  extent over rows and frames driven straight (|steering| <= 0.05). ``python -m recordings.worlds.recorded.road LOG...``
-  prints it; `ROADS` keeps the figures measured on the simulator's tracks.
+  is resampled onto the ground plane (a bird's-eye grid, 0.1 m cells from 4 to 16 m ahead). The
+  road is the cells near the colour of the asphalt straight ahead (the car is on the road;
+  within 2.5 times the asphalt's own median spread, at least 10) or paint (much brighter, at
+  most 0.4 m wide: edge and centre lines); gaps up to ``BRIDGE_M`` between road cells count as
+  road. Per grid row, its extent across the road (corrected for the road's direction) where
+  both edges are in view; the half-width is half the median over rows and frames driven
+  straight (|steering| <= 0.05). ``python -m recordings.worlds.recorded.road LOG...`` prints
+  it; `ROADS` keeps the figures measured on the simulator's tracks.
 
-An intervention is charged where the car's centre would leave the road (VISTA's rule, Amini et
-al. 2020, less half the car: ``free_half_width_m``): where the track has a centre line that
-separates lanes, the lane instead (the Udacity jungle track).
+An intervention is charged where the car's centre would leave the road: VISTA's rule (Amini et
+al. 2020) counts the car's edge, half the road width less half the car width
+(``free_half_width_m``); here the half car width is 0, the event bidil-sim counts as off the
+road, so that the two worlds can be compared. The Udacity jungle track has a centre line, but
+the public jungle recordings' drivers straddle it: its figure is the whole road's.
 """
 
 from __future__ import annotations
@@ -39,7 +43,9 @@ from recordings.worlds.recorded.geometry import CameraGeometry
 CAR_HALF_WIDTH_M = 0.0   # the rule is the car's centre, as bidil-sim counts off the road
 CENTRE_WINDOW_M = 30.0   # the half-window of the centre line's low-pass, m along the path
 BRIDGE_M = 0.6           # gaps narrower than this between road cells count as road
-MARKING_LUMA = 45.0      # paint: this much brighter (grey levels) than the asphalt ahead
+MARKING_LUMA = 45.0      # paint: this much brighter (grey levels) than the asphalt ahead,
+PAINT_MAX_M = 0.4        # and at most this wide
+MIN_THRESHOLD = 10.0     # asphalt: within max(this, 2.5 x its own median spread) of the asphalt ahead (RGB distance)
 STRAIGHT_STEER = 0.05
 DEFAULT_DT_S = 1.0 / 15.0  # a row period where the log has no timestamps
 
@@ -63,10 +69,10 @@ class Road:
 # Measured with `python -m recordings.worlds.recorded.road` on the named recordings (the calibrated
 # Udacity geometry); see docs/closed-loop.md.
 ROADS = {
-    "lake": Road(3.85, note="Udacity lake track: ../shared/data/udacity/lake_curves and lake_recover together "
-                            "(the 8 public lake recordings one by one: 4.3 to 5.1 m; the strictest is kept)"),
-    "jungle": Road(2.7, note="Udacity jungle track: the two public jungle recordings (2.75 and 2.71 m), the whole "
-                             "road: their drivers straddle the centre line, so no lane is kept"),
+    "lake": Road(3.99, note="Udacity lake track: ../shared/data/udacity/lake_curves and lake_recover together "
+                            "(the 8 public lake recordings one by one: 3.34 to 4.10 m, median 3.62 m)"),
+    "jungle": Road(2.5, note="Udacity jungle track: the two public jungle recordings together, the whole road "
+                             "(their drivers straddle the centre line, so no lane is kept)"),
 }
 
 
@@ -156,7 +162,19 @@ def ground_grid(geometry: CameraGeometry, ahead_m: tuple[float, float] = (4.0, 1
     return (pix[..., 0] / pix[..., 2]).astype(np.float32), (pix[..., 1] / pix[..., 2]).astype(np.float32), x
 
 
-def road_extent(image: np.ndarray, grid, threshold: float = 28.0, bridge_m: float = BRIDGE_M,
+def paint(bright: np.ndarray, widest: int) -> np.ndarray:
+    """The bright cells that are paint: runs along each grid row at most `widest` cells wide
+    (edge and centre lines), not a bright verge (sand, kerbs, concrete)."""
+    out = np.zeros_like(bright)
+    for r in range(len(bright)):
+        cols = np.flatnonzero(np.diff(np.concatenate([[0], bright[r].view(np.int8), [0]])))
+        for a, b in zip(cols[::2], cols[1::2]):
+            if b - a <= widest:
+                out[r, a:b] = True
+    return out
+
+
+def road_extent(image: np.ndarray, grid, spread: float = 2.5, bridge_m: float = BRIDGE_M,
                 cell_m: float = 0.1) -> np.ndarray:
     """Per bird's-eye row, the road's width (m) measured across the road, from one RGB frame: the
     lateral extent of the road cells connected to the car's column, times the cosine of the
@@ -169,8 +187,10 @@ def road_extent(image: np.ndarray, grid, threshold: float = 28.0, bridge_m: floa
     mid = len(lateral) // 2
     ref = np.median(bev[:, mid - 5:mid + 6].reshape(-1, 3), axis=0)
     luma = bev @ np.float32([0.299, 0.587, 0.114])
-    marking = seen & (luma > float(ref @ np.float32([0.299, 0.587, 0.114])) + MARKING_LUMA)  # white, yellow paint
-    road = (np.linalg.norm(bev - ref, axis=-1) < threshold) | marking
+    bright = seen & (luma > float(ref @ np.float32([0.299, 0.587, 0.114])) + MARKING_LUMA)
+    d = np.linalg.norm(bev - ref, axis=-1)
+    threshold = max(MIN_THRESHOLD, spread * float(np.median(d[:, mid - 5:mid + 6][seen[:, mid - 5:mid + 6]])))
+    road = (d < threshold) | paint(bright, max(1, int(round(PAINT_MAX_M / cell_m))))
     run = max(1, int(round(bridge_m / cell_m)))
     left, right = np.full(len(bev), np.nan), np.full(len(bev), np.nan)
     for r in np.flatnonzero(road[:, mid] & seen[:, mid]):
