@@ -25,7 +25,6 @@ from models.preprocess import UDACITY_YUV
 from models.wiring import Wiring
 
 FORMAT = "bidil-drive/model"
-from models.defaults import DEFAULT_MODEL  # noqa: F401  (re-exported)
 FORMAT_VERSION = 1
 TIME_UNITS = ("frame", "second")
 # Udacity labels are normalised steering in [-1, 1]; the simulator multiplies by 25 degrees.

@@ -36,7 +36,6 @@ from models.checkpoint import ModelFileError, load_model
 from models.nets import DriveNet, State
 
 META_KEY = "bidil_record"
-from models.defaults import BACKENDS  # noqa: E402  (re-exported)
 OPSET = 18
 
 

@@ -7,9 +7,10 @@ import logging
 import sys
 from pathlib import Path
 
-from models.checkpoint import DEFAULT_MODEL, ModelFileError
+from models.checkpoint import ModelFileError
+from models.defaults import BACKENDS, DEFAULT_MODEL
 from models.cli import fail
-from models.onnx_step import BACKENDS, load_backend
+from models.onnx_step import load_backend
 from models.policy import STATE_MODES, default_state_mode
 from models.threads import add_threads_argument, use_step_threads
 from recordings.logs.driving_log import DrivingLogError

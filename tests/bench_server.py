@@ -225,7 +225,7 @@ def main() -> None:
     lake = sorted((UDACITY / "lake_curves" / "IMG").glob("center_*.jpg"))[:200]
     frames = [f.read_bytes() for f in lake] or [synthetic_jpeg(i) for i in range(50)]
     if a.load:
-        from models.checkpoint import DEFAULT_MODEL
+        from models.defaults import DEFAULT_MODEL
 
         return load_benchmark(frames, a.model or DEFAULT_MODEL, a.frames)
     model = a.model

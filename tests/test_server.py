@@ -296,7 +296,7 @@ def test_auto_state_mode_follows_how_the_model_was_trained(tmp_path, model_file)
 
 
 def test_without_model_it_serves_the_shipped_default():
-    from models.checkpoint import DEFAULT_MODEL
+    from models.defaults import DEFAULT_MODEL
 
     assert DEFAULT_MODEL.name == "cnn_dncp_v2.pt" and DEFAULT_MODEL.exists()
     with start_server() as s:

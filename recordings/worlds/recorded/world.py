@@ -44,7 +44,7 @@ from models.preprocess import read_image
 from recordings.driver import Observation, encode_jpeg
 from recordings.logs.driving_log import DrivingLog, read_driving_log
 from recordings.logs.segments import val_start
-from recordings.worlds.car import MPH, PHYSICS_DT_S, STEER_LIMIT_DEG, WHEELBASE_M, accelerate
+from recordings.worlds.car import MPH, PHYSICS_DT_S, STEER_LIMIT_DEG, accelerate, curvature
 from recordings.worlds.recorded.geometry import UDACITY_CAMERA, CameraGeometry, rgba, warp_ground_box, warp_rgba
 from recordings.worlds.recorded.road import ROADS, Road, centre_offsets, recorded_path
 
@@ -223,7 +223,7 @@ class RecordedWorld:
         else:
             dt = 1.0 / self.fps
         n = max(1, round(dt / PHYSICS_DT_S))
-        k_car = math.tan(-steering * math.radians(STEER_LIMIT_DEG)) / WHEELBASE_M
+        k_car = curvature(steering)
         intervention = False
         for _ in range(n):
             j = path.row_at(lo, hi, self.s)
