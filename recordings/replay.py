@@ -37,7 +37,7 @@ from models.defaults import BACKENDS, DEFAULT_MODEL
 from models.threads import add_threads_argument
 from recordings.logs.driving_log import DrivingLogError, read_driving_log
 from recordings.sim_client import ProtocolError, SimulatorClient
-from recordings.worlds.recorded.geometry import RENDERER_CAMERA, UDACITY_CAMERA
+from recordings.logs.camera import RENDERER_CAMERA, UDACITY_CAMERA
 from recordings.worlds.recorded.road import ROADS, Road
 from server import protocol
 

@@ -1,5 +1,6 @@
 """The package layers and the house rules (issue 23):
-- recordings.logs (the formats, pauses and held-out parts) imports nothing else of the project;
+- recordings.logs (what a recording is: its formats, pauses and held-out parts, its cameras and the
+  path it drove) imports nothing else of the project;
 - models and server import nothing of recordings but recordings.logs;
 - the worlds live under recordings/worlds, one folder each, and import no training module; the car
   model both drive sits beside them (recordings/worlds/car.py);

@@ -11,8 +11,8 @@ import torch
 
 from models.checkpoint import load_model, save_model
 from recordings.driver import drive
-from recordings.worlds.recorded.geometry import (RENDERER_CAMERA, UDACITY_CAMERA, calibrate, calibration_data,
-                                                 side_error, warp)
+from recordings.logs.camera import RENDERER_CAMERA, UDACITY_CAMERA, warp
+from recordings.worlds.recorded.geometry import calibrate, calibration_data, side_error
 from recordings.worlds.recorded.road import Road
 from recordings.worlds.recorded.world import RecordedWorld
 from tests.conftest import ROOT, SAMPLE, UDACITY, need, run_cli
@@ -228,7 +228,7 @@ def test_warp_at_a_large_heading_reproduces_a_later_frame():
     the images show."""
     log = need(UDACITY / "lake_curves")
     from recordings.worlds.recorded.geometry import photometric_error
-    from recordings.worlds.recorded.road import recorded_path
+    from recordings.logs.path import recorded_path
 
     world = RecordedWorld.from_dir(log)
     p, g = recorded_path(world.todo), UDACITY_CAMERA

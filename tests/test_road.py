@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from recordings.logs.driving_log import DrivingLogWriter, read_driving_log
-from recordings.worlds.recorded.geometry import RENDERER_CAMERA, UDACITY_CAMERA
-from recordings.worlds.recorded.road import ROADS, centre_offsets, measure_half_width, recorded_path
+from recordings.logs.camera import RENDERER_CAMERA, UDACITY_CAMERA
+from recordings.logs.path import recorded_path
+from recordings.worlds.recorded.road import ROADS, centre_offsets, measure_half_width
 from recordings.worlds.synthetic.track import TRACKS
 from recordings.worlds.synthetic.world import FRAME_HZ, drive_track, expert_control
 from tests.conftest import SAMPLE, UDACITY, need, run_cli

@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from recordings.worlds.car import MPH, TOP_SPEED_MPH, Car
+from recordings.logs.path import MPH
+from recordings.worlds.car import TOP_SPEED_MPH, Car
 from recordings.worlds.synthetic.world import drive_track, expert_control, pure_pursuit
 from recordings.worlds.synthetic.render import WEATHERS, render
 from recordings.worlds.synthetic.track import TRACKS

@@ -108,7 +108,7 @@ def drive_both(model: Path, worlds: dict[str, tuple[Path, float]], laps: float =
     from recordings.driver import drive, server_control
     from recordings.replay import drive_server
     from recordings.sim_client import SimulatorClient
-    from recordings.worlds.recorded.geometry import RENDERER_CAMERA
+    from recordings.logs.camera import RENDERER_CAMERA
     from recordings.worlds.recorded.road import Road
     from recordings.worlds.recorded.world import RecordedWorld
     from recordings.worlds.synthetic.track import TRACKS
@@ -195,7 +195,7 @@ def run(work: Path, tracks: list[str], models: dict[str, Path], laps: float = 1.
     "results", "checks"} (also WORK/results.json, which a rerun continues from)."""
     from tqdm import tqdm
 
-    from recordings.worlds.recorded.geometry import RENDERER_CAMERA
+    from recordings.logs.camera import RENDERER_CAMERA
     from recordings.worlds.recorded.road import measure_half_width
 
     work.mkdir(parents=True, exist_ok=True)

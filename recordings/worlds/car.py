@@ -7,10 +7,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-MPH = 0.44704               # m/s per mph
-STEER_LIMIT_DEG = 25.0      # as the Udacity simulator
+from recordings.logs.path import MPH, STEER_LIMIT_DEG, WHEELBASE_M
+
 TOP_SPEED_MPH = 30.0
-WHEELBASE_M = 2.6
 PHYSICS_DT_S = 1.0 / 60.0
 MAX_ACCEL = 4.0             # m/s^2 at full throttle
 MAX_BRAKE = 8.0             # m/s^2 at full brake (negative throttle or brake)
@@ -25,11 +24,6 @@ def accelerate(v: float, throttle: float, h: float, brake: float = 0.0) -> float
     a = MAX_ACCEL * throttle if throttle > 0 else MAX_BRAKE * throttle
     a -= MAX_BRAKE * brake + DRAG * v
     return min(max(0.0, v + a * h), TOP_SPEED_MPH * MPH)
-
-
-def curvature(steering: float) -> float:
-    """Path curvature (1/m, + left) of the bicycle at normalised `steering` (+ right, clipped)."""
-    return math.tan(-max(-1.0, min(1.0, steering)) * math.radians(STEER_LIMIT_DEG)) / WHEELBASE_M
 
 
 @dataclass

@@ -1,10 +1,7 @@
-"""The road as a recording alone tells it: the recorded path, a centre line estimated from it, and
+"""The road as a recording alone tells it: a centre line estimated from the recorded path, and
 the road's width measured from the camera images.
 
-- **The recorded path.** Each row's recorded speed and steering, through the bicycle model of
-  recordings.worlds.car, give the distance driven to the next row (m) and the path's curvature
-  over it (1/m, + left). Integrated, they give the path in the plane (x, y in m, heading in rad),
-  one piece per gap-free segment (recordings.logs.segments).
+- **The recorded path** is recordings.logs.path.
 - **The centre line.** Human drivers wander from the road's centre; over a few seconds they come
   back. The centre line is the recorded path low-passed over distance: at each row, a quadratic
   fitted (least squares) to the path's points within ``window_m`` of it along the path, in x and
@@ -36,9 +33,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from recordings.logs.segments import gap_threshold_s
-from recordings.worlds.car import MPH, curvature
-from recordings.worlds.recorded.geometry import CameraGeometry
+from recordings.logs.camera import CameraGeometry
+from recordings.logs.path import RecordedPath
 
 CAR_HALF_WIDTH_M = 0.0   # the rule is the car's centre, as bidil-sim counts off the road
 CENTRE_WINDOW_M = 30.0   # the half-window of the centre line's low-pass, m along the path
@@ -47,7 +43,6 @@ MARKING_LUMA = 45.0      # paint: this much brighter (grey levels) than the asph
 PAINT_MAX_M = 0.4        # and at most this wide
 MIN_THRESHOLD = 10.0     # asphalt: within max(this, 2.5 x its own median spread) of the asphalt ahead (RGB distance)
 STRAIGHT_STEER = 0.05
-DEFAULT_DT_S = 1.0 / 15.0  # a row period where the log has no timestamps
 
 
 @dataclass(frozen=True)
@@ -74,54 +69,6 @@ ROADS = {
     "jungle": Road(2.5, note="Udacity jungle track: the two public jungle recordings together, the whole road "
                              "(their drivers straddle the centre line, so no lane is kept)"),
 }
-
-
-@dataclass
-class RecordedPath:
-    """The recorded drive as a path, one entry per row: distance along its segment s (m), the
-    plane pose x, y (m), heading (rad), the curvature until the next row (1/m, + left), the
-    recorded speed (m/s), and the segments as [lo, hi) row ranges."""
-
-    s: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    heading: np.ndarray
-    curvature: np.ndarray
-    speed: np.ndarray
-    segments: list[tuple[int, int]]
-    t: np.ndarray
-
-    def segment_of(self, i: int) -> tuple[int, int]:
-        return next(seg for seg in self.segments if seg[0] <= i < seg[1])
-
-    def row_at(self, lo: int, hi: int, s: float) -> int:
-        """The last row of segment [lo, hi) at or behind distance s."""
-        return lo + max(0, int(np.searchsorted(self.s[lo:hi], s, side="right")) - 1)
-
-
-def row_times(frames) -> np.ndarray:
-    t = np.array([f.timestamp_s if f.timestamp_s is not None else np.nan for f in frames], float)
-    return np.arange(len(frames)) * DEFAULT_DT_S if np.isnan(t).any() else t
-
-
-def recorded_path(frames) -> RecordedPath:
-    """The path of `frames` (rows of a DrivingLog), from their times, speeds and steering."""
-    n = len(frames)
-    t = row_times(frames)
-    v = np.array([f.speed_mph for f in frames], float) * MPH
-    k = np.array([curvature(f.steering) for f in frames], float)
-    gap = gap_threshold_s(t) if n > 2 else 1.0
-    dt = np.diff(t)
-    cuts = [0] + [i + 1 for i in range(n - 1) if not 0 <= dt[i] <= gap] + [n]
-    s, x, y, h = (np.zeros(n) for _ in range(4))
-    for lo, hi in zip(cuts, cuts[1:]):
-        for i in range(lo, hi - 1):
-            ds = 0.5 * (v[i] + v[i + 1]) * dt[i]
-            s[i + 1] = s[i] + ds
-            h[i + 1] = h[i] + k[i] * ds
-            mid = h[i] + 0.5 * k[i] * ds
-            x[i + 1], y[i + 1] = x[i] + ds * math.cos(mid), y[i] + ds * math.sin(mid)
-    return RecordedPath(s, x, y, h, k, v, [(a, b) for a, b in zip(cuts, cuts[1:]) if b > a], t)
 
 
 def centre_offsets(path: RecordedPath, window_m: float = CENTRE_WINDOW_M) -> np.ndarray:
@@ -233,7 +180,7 @@ def main(argv=None) -> None:
     import argparse
     import json
 
-    from recordings.worlds.recorded.geometry import RENDERER_CAMERA, UDACITY_CAMERA
+    from recordings.logs.camera import RENDERER_CAMERA, UDACITY_CAMERA
 
     p = argparse.ArgumentParser(prog="python -m recordings.worlds.recorded.road", description=main.__doc__)
     p.add_argument("logs", nargs="+")

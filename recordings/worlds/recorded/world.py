@@ -42,11 +42,12 @@ import numpy as np
 
 from models.preprocess import read_image
 from recordings.driver import Observation, encode_jpeg
+from recordings.logs.camera import UDACITY_CAMERA, CameraGeometry, rgba, warp_ground_box, warp_rgba
 from recordings.logs.driving_log import DrivingLog, read_driving_log
+from recordings.logs.path import MPH, STEER_LIMIT_DEG, curvature, recorded_path
 from recordings.logs.segments import val_start
-from recordings.worlds.car import MPH, PHYSICS_DT_S, STEER_LIMIT_DEG, accelerate, curvature
-from recordings.worlds.recorded.geometry import UDACITY_CAMERA, CameraGeometry, rgba, warp_ground_box, warp_rgba
-from recordings.worlds.recorded.road import ROADS, Road, centre_offsets, recorded_path
+from recordings.worlds.car import PHYSICS_DT_S, accelerate
+from recordings.worlds.recorded.road import ROADS, Road, centre_offsets
 
 PATH_LIMIT_M = 1.0        # NVIDIA's intervention: this far from the recorded path
 MAX_HEADING_DEG = 30.0

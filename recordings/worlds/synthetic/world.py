@@ -16,8 +16,9 @@ from datetime import datetime, timedelta
 
 import numpy as np
 
-from recordings.worlds.car import MPH, STEER_LIMIT_DEG, WHEELBASE_M, Car
 from recordings.driver import Observation, drive, encode_jpeg
+from recordings.logs.path import MPH, STEER_LIMIT_DEG, WHEELBASE_M
+from recordings.worlds.car import Car
 from recordings.worlds.synthetic.render import render
 from recordings.worlds.synthetic.track import Track
 

@@ -1,0 +1,120 @@
+"""The Udacity simulator's cameras as a recording has them: a pinhole model of the centre camera
+and its two side cameras, and the views a camera moved on the ground would see (homographies).
+
+A pinhole camera of focal length ``focal_px`` (principal point at the image centre, or at row
+``principal_row``), ``height_m`` above flat ground, pitched down so that the horizon is at image
+row ``horizon_row``; the left and right cameras sit ``side_offset_m`` to either side, parallel to
+the centre one. Camera coordinates: x right, y down, z forward. A virtual camera moved
+``offset_m`` to the left of the recorded one, ``forward_m`` ahead, and turned ``heading_rad`` to
+the left (counter-clockwise seen from above) sees
+
+- below the horizon, the ground plane: ``H = K R (I - t n^T / h) K^-1``;
+- above it, everything as infinitely far away: ``H = K R K^-1`` (rotation only, exact for any
+  scene).
+
+(t the camera's displacement, n the ground normal, both in camera coordinates; R the turn.)
+The calibration of these numbers from recordings is recordings.worlds.recorded.geometry; the
+recorded world and the recovery augmentation of training (models.recovery) warp with them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import cv2
+import numpy as np
+
+W, H = 320, 160
+UNITY_FOCAL_PX = (H / 2) / math.tan(math.radians(30.0))  # Unity's default 60 degree vertical field of view
+
+
+@dataclass(frozen=True)
+class CameraGeometry:
+    focal_px: float
+    horizon_row: float
+    height_m: float
+    side_offset_m: float
+    principal_row: float = H / 2
+
+    @property
+    def pitch_rad(self) -> float:
+        return math.atan2(self.principal_row - self.horizon_row, self.focal_px)
+
+    def K(self) -> np.ndarray:
+        return np.array([[self.focal_px, 0, W / 2], [0, self.focal_px, self.principal_row], [0, 0, 1.0]])
+
+    def replace(self, **changes) -> "CameraGeometry":
+        return CameraGeometry(**{**asdict(self), **changes})
+
+    def _pitch(self) -> np.ndarray:
+        """World (x right, y down, z forward) -> camera coordinates."""
+        c, s = math.cos(self.pitch_rad), math.sin(self.pitch_rad)
+        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+    def homographies(self, offset_m: float = 0.0, heading_rad: float = 0.0,
+                     forward_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(ground, sky) homographies from the recorded camera's pixels to those of a camera
+        moved offset_m to the left and forward_m ahead, turned heading_rad to the left."""
+        p = self._pitch()
+        c, s = math.cos(heading_rad), math.sin(heading_rad)
+        turn_left = np.array([[c, 0, -s], [0, 1, 0], [s, 0, c]])  # the camera's forward axis towards -x
+        R = p @ turn_left.T @ p.T
+        t = p @ np.array([-offset_m, 0.0, forward_m])
+        n = p @ np.array([0.0, 1.0, 0.0])
+        K, K_inv = self.K(), np.linalg.inv(self.K())
+        ground = K @ R @ (np.eye(3) - np.outer(t, n) / self.height_m) @ K_inv
+        sky = K @ R @ K_inv
+        return ground, sky
+
+    def to_dict(self) -> dict:
+        return {k: round(v, 4) for k, v in asdict(self).items()}
+
+
+# Fitted on the two shared lake logs by `python -m recordings.worlds.recorded.geometry ../shared/data/udacity/lake_*`
+# (focal length: Unity's default camera, not identifiable from these warps)
+UDACITY_CAMERA = CameraGeometry(focal_px=UNITY_FOCAL_PX, horizon_row=59.5, height_m=1.4375, side_offset_m=0.92)
+# bidil-sim's renderer (recordings/worlds/synthetic/render.py): its recordings' known calibration
+RENDERER_CAMERA = CameraGeometry(focal_px=260.0, horizon_row=62.0, height_m=1.3, side_offset_m=1.2, principal_row=62.0)
+
+
+def rgba(image: np.ndarray) -> np.ndarray:
+    """An RGB frame with an alpha channel of 255 (a pixel the camera saw), for warp_rgba."""
+    return np.dstack([image, np.full(image.shape[:2], 255, np.uint8)])
+
+
+def warp_ground_box(image_rgba: np.ndarray, geometry: CameraGeometry, box: tuple[int, int, int, int],
+                    offset_m: float = 0.0, heading_rad: float = 0.0, forward_m: float = 0.0) -> np.ndarray:
+    """The ground warp of warp_rgba for the pixels of box (row0, row1, col0, col1) only."""
+    r0, r1, c0, c1 = box
+    ground, _ = geometry.homographies(offset_m, heading_rad, forward_m)
+    shift = np.array([[1.0, 0, -c0], [0, 1.0, -r0], [0, 0, 1.0]])
+    return cv2.warpPerspective(image_rgba, shift @ ground, (c1 - c0, r1 - r0), flags=cv2.INTER_LINEAR,
+                               borderMode=cv2.BORDER_CONSTANT)
+
+
+def warp_rgba(image_rgba: np.ndarray, geometry: CameraGeometry, offset_m: float = 0.0, heading_rad: float = 0.0,
+              forward_m: float = 0.0, sky: bool = True) -> np.ndarray:
+    """The RGBA view from the moved camera: alpha 255 where the source saw the pixel, 0 (black)
+    outside its view (and above the horizon with sky=False: only the ground)."""
+    ground, sky_h = geometry.homographies(offset_m, heading_rad, forward_m)
+    h = int(math.ceil(geometry.horizon_row))
+    out = cv2.warpPerspective(image_rgba, ground, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    if sky:
+        out[:h] = cv2.warpPerspective(image_rgba, sky_h, (W, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    else:
+        out[:h] = 0
+    return out
+
+
+def warp(image: np.ndarray, geometry: CameraGeometry, offset_m: float = 0.0, heading_rad: float = 0.0,
+         forward_m: float = 0.0, sky: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """The RGB view from the moved camera and a mask of the pixels it could fill (bool (H, W));
+    pixels outside the mask are black. At zero motion the image comes back unchanged."""
+    if offset_m == 0.0 and heading_rad == 0.0 and forward_m == 0.0:
+        return image.copy(), np.ones(image.shape[:2], bool)
+    out = warp_rgba(rgba(image), geometry, offset_m, heading_rad, forward_m, sky)
+    valid = out[..., 3] == 255
+    view = out[..., :3].copy()
+    view[~valid] = 0
+    return view, valid
