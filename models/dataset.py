@@ -15,6 +15,7 @@ frames with no gap (no recording pause); windows never cross a gap or a file bou
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 from dataclasses import dataclass, field
@@ -187,7 +188,6 @@ def smoothed(rec: Recording, seconds: float) -> Recording:
     """A copy of `rec` whose steering labels are a centred moving average over `seconds`, within
     each gap-free segment (keyboard labels are pulses; the car's path is their integral). The
     window shrinks at a segment's ends. Training targets only: scoring stays on raw labels."""
-    import dataclasses
 
     if seconds <= 0 or len(rec) < 2:
         return rec
@@ -224,14 +224,22 @@ class WindowDataset(torch.utils.data.Dataset):
     is the real elapsed time clamped as the server clamps it, and the window's first step gets
     the nominal frame period (the server's first frame does too); in "frame" unit dt is 1.0.
     Augmentation is drawn once per window from (seed, epoch, index): reproducible, and fresh
-    every epoch.
+    every epoch. With `recovery` (frame mode, Udacity recordings), an augmented sample is a view
+    synthesised at a random offset and heading with its return-to-path label (models.recovery)
+    instead of a side camera and a pixel shift; flip, shadow and brightness stay.
     """
 
     def __init__(self, segs: list[Segment], seq_len: int = 1, stride: int | None = None,
-                 time_unit: str = "frame", nominal_dt: float = 0.1, augment_p: float = 0.0, seed: int = 0) -> None:
-        self.segs, self.seq_len = segs, seq_len
+                 time_unit: str = "frame", nominal_dt: float = 0.1, augment_p: float = 0.0, seed: int = 0,
+                 recovery: bool = False) -> None:
+        if recovery and seq_len != 1:
+            raise ValueError("recovery views are for frame mode (one frame per sample)")
+        if recovery and any(seg.recording.spec["name"] != UDACITY_YUV["name"] for seg in segs):
+            raise ValueError("recovery views need Udacity recordings (their camera geometry)")
+        self.segs, self.seq_len, self.recovery = segs, seq_len, recovery
         self.time_unit, self.nominal_dt = time_unit, nominal_dt
         self.augment_p, self.seed, self.epoch = augment_p, seed, 0
+        self._paths: dict[int, object] = {}
         stride = stride or seq_len
         self.windows = [(k, s) for k, seg in enumerate(segs) for s in range(seg.lo, seg.hi - seq_len + 1, stride)]
 
@@ -249,12 +257,32 @@ class WindowDataset(torch.utils.data.Dataset):
         if self.augment_p > 0:
             rng = np.random.default_rng((self.seed, self.epoch, i))
             aug = augment.draw(rng, self.augment_p, tuple(rec.cameras))
-        frames = rec.cameras[aug.camera]
-        window = aug.apply(np.stack([frames[int(rec.frame_index[r])] for r in rows]))
+        if self.recovery and aug != augment.Augmentation():
+            window, labels = self.recovery_sample(rec, start, rng)
+            aug = dataclasses.replace(aug, camera="center", shift_x=0.0, shift_y=0.0)
+        else:
+            frames = rec.cameras[aug.camera]
+            window, labels = np.stack([frames[int(rec.frame_index[r])] for r in rows]), rec.steering[rows]
+        window = aug.apply(window)
         x = np.stack([preprocess(f, rec.spec, np.uint8) for f in window])
-        y = np.clip(aug.steering(rec.steering[rows]), -1.0, 1.0).astype(np.float32)
+        y = np.clip(aug.steering(labels), -1.0, 1.0).astype(np.float32)
         if self.time_unit == "frame":
             dt = np.ones(self.seq_len, np.float32)
         else:
             dt = elapsed_dt(rec.t[rows], self.nominal_dt)
         return torch.from_numpy(x), torch.from_numpy(y), torch.from_numpy(dt)
+
+    def recovery_sample(self, rec: Recording, row: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """(1, H, W, 3) view of row `row` from a random deviation, and its (1,) return-to-path label."""
+        from models import recovery
+        from recordings.logs.path import path_of
+
+        if id(rec) not in self._paths:
+            self._paths[id(rec)] = path_of(rec.t, rec.speed_mph, rec.steering)
+        offset, heading = recovery.draw_deviation(rng)
+        camera, at = recovery.nearest_camera(rec.cameras, offset)
+        frames = rec.cameras[camera]
+        band = (frames.lo, frames.lo + frames.band.shape[1]) if isinstance(frames, BandFrames) else None
+        view = recovery.synthesised_view(frames[int(rec.frame_index[row])], offset - at, heading, band)
+        label = recovery.return_steering(self._paths[id(rec)], float(rec.steering[row]), row, offset, heading)
+        return view[None], np.array([label], np.float32)

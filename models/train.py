@@ -112,7 +112,7 @@ def train(cfg: TrainConfig) -> Path:
     run_len = seq_len * cfg.carry  # the frames one dataset item holds: `carry` windows back to back
     time_unit = "second" if cfg.mode == "sequence" else "frame"
     dt0 = nominal_dt_s(recordings)
-    ds_train = WindowDataset(train_segs, run_len, cfg.stride, time_unit, dt0, cfg.augment_p, cfg.seed)
+    ds_train = WindowDataset(train_segs, run_len, cfg.stride, time_unit, dt0, cfg.augment_p, cfg.seed, cfg.recovery)
     ds_val = WindowDataset(val_segs, run_len, run_len, time_unit, dt0)
     if len(ds_train) == 0 or len(ds_val) == 0:
         raise ValueError(f"not enough frames for {run_len}-frame windows: {len(ds_train)} train, {len(ds_val)} val")
@@ -134,6 +134,7 @@ def train(cfg: TrainConfig) -> Path:
                             "batch": cfg.batch, "lr": cfg.lr,
                             "seed": cfg.seed, "augment_p": cfg.augment_p, "val_frac": cfg.val_frac,
                             "precision": cfg.precision, "max_items": cfg.max_items, "smooth_s": cfg.smooth_s,
+                            "recovery": cfg.recovery,
                             **({"init": init_provenance(cfg.init)} if cfg.init else {}),
                             "torch": str(torch.__version__), "world_size": ddp.world, **cfg.extra})
 
@@ -243,6 +244,10 @@ def main(argv=None) -> None:
     p.add_argument("--smooth-s", type=float, default=0.0, metavar="SECONDS",
                    help="train on labels averaged over a centred window of this many seconds (keyboard steering "
                         "is pulses); validation and bidil-eval score the raw labels (default 0: raw)")
+    p.add_argument("--recovery", action="store_true",
+                   help="frame mode: augment with views synthesised at random offsets (+-1.5 m) and headings "
+                        "(+-10 degrees), labelled with the steering back to the recorded path (models/recovery.py), "
+                        "instead of the side cameras' fixed correction and the pixel shift")
     p.add_argument("--init", default="", metavar="MODEL.pt",
                    help="start from this model file's weights (same architecture); a frame-mode model that starts "
                         "--mode sequence keeps its per-frame behaviour at the nominal frame rate")

@@ -35,17 +35,18 @@ from models.nets import ARCHITECTURES
 from models.train import train
 from models.training_run import TrainConfig, collapsed, paths_for, zero_mse
 from models.train_ncps import train_ncps
-from recordings.logs.public import PUBLIC_RECORDINGS, found, shared_lake_logs
+from recordings.logs.public import TRACKS, found, shared_lake_logs
 
 PRETRAINED = Path(__file__).resolve().parents[1] / "pretrained"
 TRIES = 3
 SHARED_LOGS = shared_lake_logs()
 
 
-def training_logs() -> list[str]:
-    """The two shared lake logs and the 8 public recordings; all must be present."""
-    public = found()
-    missing = [r.repo for r in PUBLIC_RECORDINGS if r.repo not in {d.repo for d, _ in public}]
+def training_logs(tracks=("lake",)) -> list[str]:
+    """The two shared lake logs and the public recordings of `tracks`; all must be present."""
+    wanted = [r for t in tracks for r in TRACKS[t]]
+    public = found(recordings=tuple(wanted))
+    missing = [r.repo for r in wanted if r.repo not in {d.repo for d, _ in public}]
     absent = [str(p) for p in SHARED_LOGS if not (p / "driving_log.csv").is_file()]
     if missing or absent:
         raise SystemExit(f"error: training data missing: {', '.join(missing + absent)} "
@@ -60,14 +61,20 @@ def main(argv=None) -> None:
     p.add_argument("--ncps-epochs", type=int, default=0, help="epochs of the two-stage stateful model (0: none)")
     p.add_argument("--lr", type=float, default=3e-4, help="Adam's learning rate of the frame-mode stage")
     p.add_argument("--archs", nargs="+", default=list(ARCHITECTURES), choices=list(ARCHITECTURES))
+    p.add_argument("--tracks", nargs="+", default=["lake"], choices=sorted(TRACKS),
+                   help="the public recordings of these tracks, beside the shared lake logs (default lake)")
+    p.add_argument("--recovery", action="store_true",
+                   help="view-synthesis recovery samples instead of side cameras and pixel shifts (models/recovery.py)")
+    p.add_argument("--out", type=Path, default=PRETRAINED,
+                   help="where the winners go (default models/pretrained: they ship)")
     a = p.parse_args(argv)
-    logs = training_logs()
-    origin = {"public_recordings": [{"repo": r.repo, "commit": r.commit, "folder": r.folder or "."}
-                                    for r in PUBLIC_RECORDINGS],
+    logs = training_logs(a.tracks)
+    origin = {"public_recordings": [{"repo": r.repo, "commit": r.commit, "folder": r.folder or ".",
+                                     "track": t} for t in a.tracks for r in TRACKS[t]],
               "shared_logs": [p.name for p in SHARED_LOGS], "trained_by": "python -m models.experiments.pretrain"}
     val_zero_mse = zero_mse(split(load_recordings(logs), 0.2)[1])  # for run files that predate val_mse_zero
-    PRETRAINED.mkdir(exist_ok=True)
-    summary_path = PRETRAINED / "metrics.json"
+    a.out.mkdir(parents=True, exist_ok=True)
+    summary_path = a.out / "metrics.json"
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
     features: dict = {}
     for arch in a.archs:
@@ -77,6 +84,7 @@ def main(argv=None) -> None:
             # an interrupted run continues from its last epoch (bidil-train --resume)
             train(TrainConfig(logs, arch, str(frame), mode="frame", epochs=a.epochs, batch=40, lr=a.lr,
                               precision="bf16", smooth_s=1.5, seed=seed, progress=False, extra=origin,
+                              recovery=a.recovery,
                               resume=paths_for(frame)["resume"].exists()))
             if not collapsed(frame, val_zero_mse):
                 break
@@ -98,7 +106,7 @@ def main(argv=None) -> None:
             run.update(val_mse=rec["metrics"]["val_mse"], best_epoch=rec["metrics"]["epoch"],
                        time_unit=rec["time_unit"])
         best = min(runs, key=lambda k: runs[k]["val_mse"])
-        src, dst = runs[best]["file"], PRETRAINED / f"{arch}.pt"
+        src, dst = runs[best]["file"], a.out / f"{arch}.pt"
         shutil.copyfile(src, dst)
         for kind in ("metrics", "plot"):
             if paths_for(src)[kind].exists():

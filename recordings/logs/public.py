@@ -1,6 +1,7 @@
-"""The public Udacity-simulator recordings of the lake track that bidil-drive trains on (issue 12).
+"""The public Udacity-simulator recordings that bidil-drive trains on: eight drivers' recordings of
+the lake track (issue 12) and two of the jungle track (issue 21).
 
-Eight drivers' recordings from public GitHub repositories, pinned by commit: 41,578 rows with
+From public GitHub repositories, pinned by commit: 41,578 lake rows and 8,018 jungle rows with
 centre, left and right cameras, recorded with the real simulator. They are not part of this
 repository (about 2 GB). Put each one's folder under one root, as
 ``ROOT/<owner>+<name>/<folder>`` (``git archive COMMIT FOLDER | tar -x -C ROOT/<owner>+<name>``),
@@ -47,6 +48,14 @@ PUBLIC_RECORDINGS = (
 )
 
 
+JUNGLE_RECORDINGS = (
+    PublicRecording("rmunoz78/Self_Driving_Car_Data", "929e57519c48c19d88ee36543f71047c3d819413", "Track_2", 4805,
+                    "analogue steering"),
+    PublicRecording("7558422012/track3", "0bb6ff0ee22ed94ffa9ce4ec4e6954456908049c", "", 3213, "keyboard steering"),
+)
+TRACKS = {"lake": PUBLIC_RECORDINGS, "jungle": JUNGLE_RECORDINGS}
+
+
 def public_root() -> Path:
     default = Path(__file__).resolve().parents[2].parent / "data" / "public"
     return Path(os.environ.get("BIDIL_PUBLIC_DATA", default))
@@ -59,10 +68,11 @@ def shared_lake_logs() -> list[Path]:
     return [shared / "lake_curves", shared / "lake_recover"]
 
 
-def found(root: Path | None = None) -> list[tuple[PublicRecording, Path]]:
-    """The public recordings present under root (each as its folder holding driving_log.csv)."""
+def found(root: Path | None = None, recordings=PUBLIC_RECORDINGS) -> list[tuple[PublicRecording, Path]]:
+    """The `recordings` (default: the lake ones) present under root, each as its folder holding
+    driving_log.csv."""
     root = root or public_root()
-    return [(r, r.path(root)) for r in PUBLIC_RECORDINGS if (r.path(root) / "driving_log.csv").is_file()]
+    return [(r, r.path(root)) for r in recordings if (r.path(root) / "driving_log.csv").is_file()]
 
 
 def main(argv=None) -> None:
@@ -70,8 +80,8 @@ def main(argv=None) -> None:
 
     args = sys.argv[1:] if argv is None else argv
     root = Path(args[0]) if args else public_root()
-    present = dict((r.repo, p) for r, p in found(root))
-    for r in PUBLIC_RECORDINGS:
+    present = dict((r.repo, p) for r, p in found(root, PUBLIC_RECORDINGS + JUNGLE_RECORDINGS))
+    for r in PUBLIC_RECORDINGS + JUNGLE_RECORDINGS:
         if r.repo in present:
             log = read_driving_log(present[r.repo])
             print(f"{r.repo}@{r.commit[:7]} {r.folder or '.'}: {len(log)} rows read ({r.rows} expected)")

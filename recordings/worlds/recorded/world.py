@@ -42,7 +42,7 @@ import numpy as np
 
 from models.preprocess import read_image
 from recordings.driver import Observation, encode_jpeg
-from recordings.logs.camera import UDACITY_CAMERA, CameraGeometry, rgba, warp_ground_box, warp_rgba
+from recordings.logs.camera import UDACITY_CAMERA, CameraGeometry, fill_unseen, rgba, warp_ground_box, warp_rgba
 from recordings.logs.driving_log import DrivingLog, read_driving_log
 from recordings.logs.path import MPH, STEER_LIMIT_DEG, curvature, recorded_path
 from recordings.logs.segments import val_start
@@ -188,17 +188,8 @@ class RecordedWorld:
             np.copyto(sub_out, view, where=new[..., None])
             sub_valid |= new
         filled = float((valid & ~primary).mean())
-        out = np.ascontiguousarray(out[..., :3])
-        missing = ~valid
-        out[missing] = 0
-        if missing.any():
-            counts = cv2.reduce(valid.view(np.uint8), 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0]
-            sums = cv2.reduce(out, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0]  # invalid pixels are black
-            overall = sums.sum(axis=0) / max(1, counts.sum())
-            means = np.where(counts[:, None] > 0, sums / np.maximum(counts, 1)[:, None], overall)
-            rows = np.nonzero(missing)[0]
-            out[missing] = means.astype(np.uint8)[rows]
-        return out, cams[0][0], filled, float(missing.mean())
+        out = fill_unseen(np.ascontiguousarray(out[..., :3]), valid)
+        return out, cams[0][0], filled, float(1.0 - valid.mean())
 
     def observe(self) -> Observation:
         i = self.row()

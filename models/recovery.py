@@ -1,0 +1,88 @@
+"""Recovery by view synthesis, after NVIDIA's PilotNet training (Bojarski et al. 2016): training
+views from where the car was not, labelled with the steering that brings it back.
+
+A sample's virtual car stands a random lateral offset (up to +-OFFSET_M, + left) and heading
+error (up to +-HEADING_DEG, + left) away from the recorded pose of its row. Its view is warped
+from the nearest of the row's three cameras with the calibrated camera geometry
+(recordings.logs.camera), the pixels that camera cannot see filled as the recorded world fills
+them. Its label is the recorded steering plus the pure-pursuit correction towards the recorded
+path (recordings.logs.path) RETURN_S seconds ahead at the recorded speed (at least
+MIN_LOOKAHEAD_M): the curvature that reaches the path's point from the displaced pose, less the
+curvature that reaches it from the recorded pose. At zero deviation the label is the recorded one
+exactly; it replaces the side cameras' fixed +-0.2 and the pixel shift's 0.002 per px, which
+have no geometry behind them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from recordings.logs.camera import UDACITY_CAMERA, CameraGeometry, fill_unseen, warp_rgba
+from recordings.logs.path import RecordedPath, steering_for
+
+OFFSET_M = 1.5
+HEADING_DEG = 10.0
+RETURN_S = 2.0
+MIN_LOOKAHEAD_M = 6.0
+
+
+def draw_deviation(rng: np.random.Generator) -> tuple[float, float]:
+    """A random (lateral offset m, heading error rad), uniform over the ranges."""
+    return float(rng.uniform(-OFFSET_M, OFFSET_M)), math.radians(float(rng.uniform(-HEADING_DEG, HEADING_DEG)))
+
+
+def path_point(path: RecordedPath, i: int, ahead_m: float) -> tuple[float, float]:
+    """The recorded path's point `ahead_m` along it from row i, in row i's frame (forward m,
+    left m); past its segment's end, straight on from the last row."""
+    lo, hi = path.segment_of(i)
+    target = path.s[i] + ahead_m
+    if target <= path.s[hi - 1]:
+        x, y = np.interp(target, path.s[lo:hi], path.x[lo:hi]), np.interp(target, path.s[lo:hi], path.y[lo:hi])
+    else:
+        rest = target - path.s[hi - 1]
+        x = path.x[hi - 1] + rest * math.cos(path.heading[hi - 1])
+        y = path.y[hi - 1] + rest * math.sin(path.heading[hi - 1])
+    c, s = math.cos(path.heading[i]), math.sin(path.heading[i])
+    dx, dy = x - path.x[i], y - path.y[i]
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+def pursuit_curvature(target: tuple[float, float], offset_m: float = 0.0, heading_rad: float = 0.0) -> float:
+    """Pure pursuit: the curvature (1/m, + left) of the arc from a pose offset_m left of the
+    origin, turned heading_rad left, through `target` (forward, left m)."""
+    dx, dy = target[0], target[1] - offset_m
+    lateral = -dx * math.sin(heading_rad) + dy * math.cos(heading_rad)
+    return 2.0 * lateral / max(dx * dx + dy * dy, 1e-6)
+
+
+def return_steering(path: RecordedPath, steering: float, i: int, offset_m: float, heading_rad: float,
+                    return_s: float = RETURN_S) -> float:
+    """The normalised steering (+ right) that brings a car offset_m left of row i's recorded
+    pose, turned heading_rad left, back to the recorded path (`steering`: the row's label)."""
+    if offset_m == 0.0 and heading_rad == 0.0:
+        return float(steering)
+    target = path_point(path, i, max(MIN_LOOKAHEAD_M, float(path.speed[i]) * return_s))
+    correction = steering_for(pursuit_curvature(target, offset_m, heading_rad)) - steering_for(pursuit_curvature(target))
+    return float(np.clip(steering + correction, -1.0, 1.0))
+
+
+def nearest_camera(cameras, offset_m: float, geometry: CameraGeometry = UDACITY_CAMERA) -> tuple[str, float]:
+    """(name, lateral position m) of the camera in `cameras` nearest a car offset_m to the left."""
+    at = {"center": 0.0, "left": geometry.side_offset_m, "right": -geometry.side_offset_m}
+    name = min((c for c in cameras if c in at), key=lambda c: abs(offset_m - at[c]))
+    return name, at[name]
+
+
+def synthesised_view(frame: np.ndarray, offset_m: float, heading_rad: float, rows: tuple[int, int] | None = None,
+                     geometry: CameraGeometry = UDACITY_CAMERA) -> np.ndarray:
+    """The RGB view from a camera offset_m left of the one that took `frame`, turned heading_rad
+    left. rows: the band of rows `frame` holds (the rest is unknown, as in the training cache)."""
+    if offset_m == 0.0 and heading_rad == 0.0:
+        return frame
+    alpha = np.zeros(frame.shape[:2], np.uint8)
+    lo, hi = rows or (0, frame.shape[0])
+    alpha[lo:hi] = 255
+    out = warp_rgba(np.dstack([frame, alpha]), geometry, offset_m, heading_rad)
+    return fill_unseen(np.ascontiguousarray(out[..., :3]), out[..., 3] == 255)

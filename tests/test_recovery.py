@@ -1,0 +1,84 @@
+"""Recovery by view synthesis (models.recovery): the return-to-path label, the synthesised view,
+and the training samples that use them."""
+
+import math
+
+import numpy as np
+import pytest
+
+from models import recovery
+from models.dataset import WindowDataset, load_recordings, segments
+from recordings.logs.driving_log import read_driving_log
+from recordings.logs.path import path_of, recorded_path
+from tests.conftest import SAMPLE
+
+
+@pytest.fixture(scope="module")
+def sample_path():
+    log = read_driving_log(SAMPLE)
+    return log, recorded_path(log.frames)
+
+
+def test_zero_deviation_gives_the_recorded_label_and_frame(sample_path):
+    log, path = sample_path
+    for i in (0, 40, 100):
+        assert recovery.return_steering(path, log.frames[i].steering, i, 0.0, 0.0) == log.frames[i].steering
+    frame = np.full((160, 320, 3), 90, np.uint8)
+    assert recovery.synthesised_view(frame, 0.0, 0.0) is frame
+
+
+@pytest.mark.parametrize("offset, heading", [(1.0, 0.0), (0.0, math.radians(5)), (1.5, math.radians(10))])
+def test_the_label_steers_back_toward_the_path(sample_path, offset, heading):
+    """Left of the path or turned left: steer right (positive), and the mirror image steers left."""
+    log, path = sample_path
+    i = 60
+    s = log.frames[i].steering
+    left = recovery.return_steering(path, s, i, offset, heading)
+    right = recovery.return_steering(path, s, i, -offset, -heading)
+    assert left > s > right
+    assert -1.0 <= right < left <= 1.0
+
+
+def test_the_label_returns_the_car_within_the_lookahead(sample_path):
+    """Driven with the label's curvature from 1 m left, the car reaches the path's lookahead point."""
+    from recordings.logs.path import curvature
+
+    log, path = sample_path
+    i = 30
+    label = recovery.return_steering(path, 0.0, i, 1.0, 0.0)  # against a straight reference (label 0)
+    k = float(curvature(label)) - float(curvature(0.0))
+    ahead = max(recovery.MIN_LOOKAHEAD_M, float(path.speed[i]) * recovery.RETURN_S)
+    # the arc from (0, 1) heading along the path, of curvature k, reaches lateral 0 near `ahead`
+    x = np.linspace(0, ahead, 200)
+    y = 1.0 + k * x * x / 2
+    assert k < 0 and abs(y[-1]) < 0.35
+
+
+def test_the_view_moves_the_road_and_fills_what_no_camera_saw():
+    img = np.zeros((160, 320, 3), np.uint8)
+    img[:, 150:170] = 255  # a white stripe down the middle of the ground
+    moved = recovery.synthesised_view(img.copy(), 1.0, 0.0)
+    row = 130
+    assert np.argmax(moved[row, :, 0]) > 175  # the camera moved left: the stripe moved right
+    turned = recovery.synthesised_view(img.copy(), 0.0, math.radians(10), rows=(55, 139))
+    band = turned[40, :20]  # above the band and at the side: filled, one flat colour per row
+    assert np.ptp(band, axis=0).max() == 0
+
+
+def test_recovery_samples_in_the_training_data():
+    rec = load_recordings([SAMPLE], ("center", "left", "right"))[0]
+    segs = segments(rec, 0, len(rec))
+    plain = WindowDataset(segs, 1, augment_p=0.0)
+    rec_ds = WindowDataset(segs, 1, augment_p=1.0, seed=1, recovery=True)
+    x0, y0, _ = plain[50]
+    labels = np.array([float(rec_ds[i][1][0]) for i in range(0, 140, 7)])
+    recorded = np.array([float(plain[i][1][0]) for i in range(0, 140, 7)])
+    assert rec_ds[50][0].shape == x0.shape and rec_ds[50][0].dtype == x0.dtype
+    assert not np.allclose(labels, recorded) and np.all(np.abs(labels) <= 1.0)
+    # corrections within the range a 1.5 m, 10 degree deviation asks for, and none from a fixed +-0.2 rule
+    assert np.abs(labels - recorded).max() < 1.0
+    assert not np.any(np.isclose(np.abs(labels - recorded), 0.2, atol=1e-6))
+    with pytest.raises(ValueError, match="frame mode"):
+        WindowDataset(segs, 4, recovery=True)
+    path = path_of(rec.t, rec.speed_mph, rec.steering)
+    assert path.s[-1] > 30.0
