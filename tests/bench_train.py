@@ -115,8 +115,9 @@ def time_ltc(ours: DriveNet, ref: NcpsDriveNet, dt, repeats: int) -> tuple[float
     return float(np.median(times["ncps"])), float(np.median(times["bidil"]))
 
 
-def time_loader(batches: int) -> tuple[float, int] | None:
-    """Median seconds per 40x16 batch of bidil-train's loader on the shared lake logs."""
+def time_loader(batches: int, seq_len: int = 16, recovery: bool = False) -> tuple[float, int] | None:
+    """Median seconds per batch of 40 windows of `seq_len` frames of bidil-train's loader on the
+    shared lake logs (recovery: view-synthesis samples, frame mode)."""
     logs = [SHARED_LOGS / "lake_curves", SHARED_LOGS / "lake_recover"]
     if not all(p.is_dir() for p in logs):
         return None
@@ -125,7 +126,8 @@ def time_loader(batches: int) -> tuple[float, int] | None:
 
     recs = load_recordings(logs, ("center", "left", "right"))
     train, _ = split(recs, 0.2)
-    ds = WindowDataset(train, 16, 1, "second", nominal_dt_s(recs), 0.6, 0)
+    ds = WindowDataset(train, seq_len, 1, "second" if seq_len > 1 else "frame", nominal_dt_s(recs), 0.6, 0,
+                       recovery)
     order = np.random.default_rng(0).permutation(len(ds))
     times, t = [], time.perf_counter()
     for i, _ in enumerate(loader(ds, 40, order, 0)):
@@ -197,6 +199,14 @@ def print_loader(step_s: float | None) -> None:
     if step_s is not None:
         print(f"| loading + float32 step, in series (bidil-train, --workers 0) | {t_load + step_s:.3f} | "
               f"{frames / (t_load + step_s):.0f} |")
+    plain, views = time_loader(16, 1)[0], time_loader(16, 1, recovery=True)[0]
+    print("\nframe mode, batches of 40 frames, augment p 0.6: the side cameras and pixel shift against "
+          "view-synthesis recovery (bidil-train --recovery)")
+    print("| augmentation | s/batch | frames/s | vs side cameras + shift |")
+    print("|---|---|---|---|")
+    print(f"| side cameras +-0.2, shift 0.002/px | {plain:.4f} | {40 / plain:.0f} | 1.00x |")
+    print(f"| recovery views (+-1.5 m, +-10 deg, return-to-path labels) | {views:.4f} | {40 / views:.0f} | "
+          f"{plain / views:.2f}x |")
 
 
 if __name__ == "__main__":

@@ -73,3 +73,50 @@ def test_bidil_sim_record_stamps_simulated_time(tmp_path):
     t = np.array([f.timestamp_s for f in read_driving_log(tmp_path / "log").frames])
     assert len(t) > 20 and np.allclose(np.diff(t), 1 / FRAME_HZ, atol=2e-3)
     assert json.loads(r.stdout.strip().splitlines()[-1])["frames"] == len(t)
+
+
+@pytest.mark.parametrize("offset_m, heading_deg, limit", [(0.0, 0.0, 5.0), (1.0, 0.0, 5.0), (0.0, 5.0, 7.0),
+                                                          (1.5, 10.0, 12.0), (-1.5, -10.0, 12.0), (2.5, 0.0, 9.0)])
+def test_synthesised_views_match_what_bidil_sim_renders_there(expert_drive_poses, offset_m, heading_deg, limit):
+    """Where the truth is known: the recorded world's view from a deviated pose against bidil-sim's
+    renderer at that pose (mean |RGB difference| below the horizon), better than the recorded frame
+    sent unwarped."""
+    import math
+
+    from recordings.worlds.recorded.road import Road
+    from recordings.worlds.recorded.world import RecordedWorld
+    from recordings.worlds.synthetic.render import render
+
+    log_dir, poses = expert_drive_poses
+    world = RecordedWorld.from_dir(log_dir, geometry=RENDERER_CAMERA, road=Road(4.0))
+    track, h = TRACKS["jungle"], math.radians(heading_deg)
+    errors, baseline = [], []
+    for i in range(20, len(poses) - 5, 60):
+        x, y, yaw = poses[i]
+        truth = render(track, x - offset_m * math.sin(yaw), y + offset_m * math.cos(yaw), yaw + h, "day").astype(int)
+        view, *_ = world.view_at(i, 0.0, offset_m, h)
+        recorded = world.image(i, "center")[..., :3].astype(int)
+        view = recorded if view is None else view.astype(int)
+        errors.append(np.abs(view - truth)[63:].mean())
+        baseline.append(np.abs(recorded - truth)[63:].mean())
+    assert np.mean(errors) < limit, np.mean(errors)
+    if offset_m or heading_deg:
+        assert np.mean(errors) < 0.8 * np.mean(baseline), (np.mean(errors), np.mean(baseline))
+
+
+@pytest.fixture(scope="module")
+def expert_drive_poses(tmp_path_factory):
+    """0.3 laps of the jungle track (tight bends) by the expert, and the car's true pose at each row."""
+    out = tmp_path_factory.mktemp("jungle") / "log"
+    writer = DrivingLogWriter(out)
+    track, poses = TRACKS["jungle"], []
+    expert = expert_control(track, 12.0, seed=0)
+
+    def control(obs):
+        car = obs.info["car"]
+        poses.append((car.x, car.y, car.yaw))
+        return expert(obs)
+
+    drive_track(track, "day", 0.3, control, recorder=writer, seed=0, clock_start=datetime(2026, 1, 1, 12))
+    writer.close()
+    return out, poses

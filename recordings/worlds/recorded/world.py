@@ -17,11 +17,12 @@
   and no fps given, each frame instead advances to the next recorded row's time and place at the
   speed the path was built with, so the human's own steering retraces the recording exactly.
 - **The views.** Each frame is synthesised from the recorded row at or just behind the car's
-  position: from the nearest of its three cameras, warped (recordings.worlds.recorded.geometry)
-  forward for the rest of the way, sideways for the offset and turned for the heading. Pixels
-  that camera cannot see are filled from the other two cameras warped to the same pose; pixels
-  none sees get the mean colour of the filled pixels of their image row (a flat band, not the
-  smear of repeated edge pixels). At zero deviation the recorded JPEG is sent as it is.
+  position: from the nearest of its three cameras, warped (recordings.logs.camera) forward for
+  the rest of the way, sideways for the offset and turned for the heading. Ground that camera
+  cannot see is filled from the other two cameras warped to the same pose, then from the centre
+  frames of earlier rows (they saw the ground ahead from further back); pixels none sees get
+  the mean colour of the seen pixels of their image row (a flat band, not the smear of repeated
+  edge pixels). At zero deviation the recorded JPEG is sent as it is.
 - **Interventions.** Counted when the car's centre would leave the road, |e + c(s)| > the free
   half-width (c the human's offset from the centre line), or its heading error passes 30 degrees;
   the car is then put back on the recorded path, keeping its speed. autonomy = (1 -
@@ -34,6 +35,7 @@
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -54,7 +56,10 @@ MAX_HEADING_DEG = 30.0
 INTERVENTION_S = 6.0      # NVIDIA's time charged per intervention
 SPEED_MODES = ("server", "recorded")
 FPS_RANGE = (10.0, 60.0)
-SAME_POSE = (1e-3, 1e-6)  # m, rad: closer than this to a recorded row, its JPEG is sent as it is
+EARLIER_ROWS, EARLIER_ROWS_STEP = 12, 4  # the centre frames of up to 12 rows back (every 4th) fill the ground too,
+EARLIER_MIN_UNSEEN = 0.005                # while more than this share of the ground is unseen
+SAME_POSE = (1e-3, 1e-6)
+IMAGE_CACHE = 48          # decoded camera images kept  # m, rad: closer than this to a recorded row, its JPEG is sent as it is
 
 
 @dataclass
@@ -124,7 +129,7 @@ class RecordedWorld:
         self._ended = False
         self._row = lo
         self._steering = self._throttle = 0.0
-        self._images: dict[tuple[int, str], np.ndarray] = {}
+        self._images: OrderedDict[tuple[int, str], np.ndarray] = OrderedDict()  # the least recently used go
         self._view: tuple = ()
 
     # --- the path ----------------------------------------------------------------------
@@ -147,6 +152,15 @@ class RecordedWorld:
         fwd, left = (math.sin(turn) / k, (1 - math.cos(turn)) / k) if abs(k) > 1e-9 else (f, 0.0)
         return fwd - self.offset_m * math.sin(turn), left + self.offset_m * math.cos(turn), turn + self.heading_rad
 
+    def pose_from_earlier_row(self, i: int, j: int, pose: tuple[float, float, float]) -> tuple[float, float, float]:
+        """`pose` (forward, left, turn) relative to row i, as seen from an earlier row j of its segment."""
+        p = self.path
+        c, s = math.cos(p.heading[i]), math.sin(p.heading[i])
+        x = p.x[i] + pose[0] * c - pose[1] * s - p.x[j]
+        y = p.y[i] + pose[0] * s + pose[1] * c - p.y[j]
+        cj, sj = math.cos(p.heading[j]), math.sin(p.heading[j])
+        return x * cj + y * sj, -x * sj + y * cj, float(p.heading[i] - p.heading[j]) + pose[2]
+
     # --- the world ---------------------------------------------------------------------
     def done(self) -> bool:
         return self._ended or (self.frames is not None and len(self.rows) >= self.frames)
@@ -154,13 +168,15 @@ class RecordedWorld:
     def image(self, i: int, camera: str) -> np.ndarray | None:
         """Row i's image from `camera` as RGBA (recordings.worlds.recorded.geometry.rgba), cached."""
         key = (i, camera)
-        if key not in self._images:
+        if key in self._images:
+            self._images.move_to_end(key)
+        else:
             path = getattr(self.todo[i], camera)
             if path is None:
                 return None
-            if len(self._images) > 12:
-                self._images.clear()
             self._images[key] = rgba(read_image(path))
+            if len(self._images) > IMAGE_CACHE:
+                self._images.popitem(last=False)
         return self._images[key]
 
     def view_at(self, i: int, forward_m: float, offset_m: float, heading_rad: float):
@@ -176,13 +192,18 @@ class RecordedWorld:
         valid = out[..., 3] == 255
         primary = valid.copy()
         top = int(math.ceil(self.geometry.horizon_row))  # the sky is the same from every camera: fill the ground
-        for name, at in cams[1:]:
+        lo, _ = self.path.segment_of(i)
+        earlier = [(i, name, (forward_m, offset_m - at, heading_rad)) for name, at in cams[1:]]
+        earlier += [(j, "center", self.pose_from_earlier_row(i, j, (forward_m, offset_m, heading_rad)))
+                    for j in range(i - EARLIER_ROWS_STEP, max(lo, i - EARLIER_ROWS) - 1, -EARLIER_ROWS_STEP)
+                    if getattr(self.todo[j], "center") is not None]
+        for j, name, (fwd, left, turn) in earlier:
             rows = np.flatnonzero(~valid[top:].all(axis=1))
-            if not len(rows):
+            if not len(rows) or (j != i and (~valid[top:]).mean() < EARLIER_MIN_UNSEEN):
                 break
             cols = np.flatnonzero(~valid[top:].all(axis=0))
             box = (top + rows[0], top + rows[-1] + 1, cols[0], cols[-1] + 1)
-            view = warp_ground_box(self.image(i, name), self.geometry, box, offset_m - at, heading_rad, forward_m)
+            view = warp_ground_box(self.image(j, name), self.geometry, box, left, turn, fwd)
             sub_out, sub_valid = out[box[0]:box[1], box[2]:box[3]], valid[box[0]:box[1], box[2]:box[3]]
             new = (view[..., 3] == 255) & ~sub_valid
             np.copyto(sub_out, view, where=new[..., None])
