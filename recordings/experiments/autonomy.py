@@ -3,7 +3,7 @@ the server's set speed and at the recorded speed, with road-relative and path-re
 interventions.
 
     python -m recordings.experiments.autonomy MODEL.pt... --log DIR... [--part val] [--frames 400]
-                                              [--names ...] [--json OUT.json]
+                                              [--track lake|jungle] [--names ...] [--json OUT.json]
 
 For each model, one bidil-drive (told the simulated frame period) drives every log's recorded
 world twice: speed from the server's throttle (bidil-drive's default 9 mph) and the recorded
@@ -23,13 +23,14 @@ from recordings.worlds.recorded.world import INTERVENTION_S
 
 
 def drive_logs(model: Path, logs: list[Path], part: str, frames: int | None, speed_modes=("server", "recorded"),
-               val_frac: float = 0.2) -> dict[str, list[dict]]:
-    """speed mode -> the summaries of `model` driving each log's recorded world."""
+               val_frac: float = 0.2, track: str = "lake") -> dict[str, list[dict]]:
+    """speed mode -> the summaries of `model` driving each log's recorded world (`track`'s road)."""
     from recordings.replay import closed_loop_replay, drive_server, recorded_world
+    from recordings.worlds.recorded.road import ROADS
 
     out: dict[str, list[dict]] = {m: [] for m in speed_modes}
-    worlds = {(m, log): recorded_world(log, frames, val_frac if part == "val" else None, speed_mode=m)
-              for m in speed_modes for log in logs}
+    worlds = {(m, log): recorded_world(log, frames, val_frac if part == "val" else None, speed_mode=m,
+                                       road=ROADS[track]) for m in speed_modes for log in logs}
     fps = {round(w.fps, 3) for w in worlds.values()}
     for rate in sorted(fps):  # one server per frame period: it is told the simulated time
         with drive_server([str(model), "--fixed-dt", f"{1 / rate:.6f}", "--threads", "1"]) as server:
@@ -59,6 +60,7 @@ def main(argv=None) -> None:
     p.add_argument("--log", nargs="+", type=Path, required=True)
     p.add_argument("--part", choices=("all", "val"), default="val")
     p.add_argument("--frames", type=int, help="frames driven per log and speed at most")
+    p.add_argument("--track", choices=("lake", "jungle"), default="lake", help="the Udacity track the logs are of")
     p.add_argument("--names", nargs="+", help="row names (default: the model files' stems)")
     p.add_argument("--json", type=Path, help="write every run's summary here")
     a = p.parse_args(argv)
@@ -70,7 +72,7 @@ def main(argv=None) -> None:
     print("|---|---|---|---|---|---|---|---|---|")
     every = {}
     for name, model in tqdm(list(zip(names, a.models)), desc="models", unit="model", file=sys.stderr):
-        runs = drive_logs(model, a.log, a.part, a.frames)
+        runs = drive_logs(model, a.log, a.part, a.frames, track=a.track)
         every[name] = runs
         cells = []
         for mode in ("server", "recorded"):
