@@ -65,6 +65,9 @@ def main(argv=None) -> None:
                    help="the public recordings of these tracks, beside the shared lake logs (default lake)")
     p.add_argument("--recovery", action="store_true",
                    help="view-synthesis recovery samples instead of side cameras and pixel shifts (models/recovery.py)")
+    p.add_argument("--max-items", type=int, default=0, metavar="N",
+                   help="train on a fresh random subset of N frames each epoch (default 0: all), a cut budget")
+    p.add_argument("--seed", type=int, default=0, help="the first seed (a collapsed run retries with the next)")
     p.add_argument("--out", type=Path, default=PRETRAINED,
                    help="where the winners go (default models/pretrained: they ship)")
     a = p.parse_args(argv)
@@ -79,12 +82,12 @@ def main(argv=None) -> None:
     features: dict = {}
     for arch in a.archs:
         t0 = time.perf_counter()
-        for seed in range(TRIES):  # a collapsed run (it learned nothing) is retried with the next seed
+        for seed in range(a.seed, a.seed + TRIES):  # a collapsed run (it learned nothing) is retried with the next seed
             frame = a.work / f"{arch}_frame{f'_s{seed}' if seed else ''}.pt"
             # an interrupted run continues from its last epoch (bidil-train --resume)
             train(TrainConfig(logs, arch, str(frame), mode="frame", epochs=a.epochs, batch=40, lr=a.lr,
                               precision="bf16", smooth_s=1.5, seed=seed, progress=False, extra=origin,
-                              recovery=a.recovery,
+                              recovery=a.recovery, max_items=a.max_items,
                               resume=paths_for(frame)["resume"].exists()))
             if not collapsed(frame, val_zero_mse):
                 break
