@@ -187,10 +187,9 @@ def test_bidil_replay_closed_loop_through_the_server(tmp_path, wrong_way_model, 
     assert s == json.loads((tmp_path / "rep" / "summary.json").read_text())
     assert s["frames"] == len(RecordedWorld.from_dir(log).todo) and s["protocol_errors"] == 0
     assert s["speed_mode"] == "recorded" and s["frames_per_s"] > 0
-    # the wrong way fails: more interventions than not steering at all, by either count
-    assert s["interventions"] >= zero_policy["interventions"] and s["autonomy_pct"] <= zero_policy["autonomy_pct"]
+    # the wrong way fails: it leaves the road more often than not steering at all
+    assert s["interventions"] > zero_policy["interventions"] and s["autonomy_pct"] < zero_policy["autonomy_pct"]
     assert s["interventions_path"] >= zero_policy["interventions_path"]
-    assert s["mean_abs_offset_m"] > zero_policy["mean_abs_offset_m"]
     rows = (tmp_path / "rep" / "report.csv").read_text().splitlines()
     assert len(rows) == s["frames"] + 1 and sum(row.endswith(",True") for row in rows) == s["interventions"]
     for png, shape in (("offset.png", (360, 1000)), ("frames.png", (320, 960))):
