@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 
 from recordings.logs.camera import UDACITY_CAMERA, CameraGeometry, fill_unseen, warp_rgba
@@ -78,11 +79,23 @@ def nearest_camera(cameras, offset_m: float, geometry: CameraGeometry = UDACITY_
 def synthesised_view(frame: np.ndarray, offset_m: float, heading_rad: float, rows: tuple[int, int] | None = None,
                      geometry: CameraGeometry = UDACITY_CAMERA) -> np.ndarray:
     """The RGB view from a camera offset_m left of the one that took `frame`, turned heading_rad
-    left. rows: the band of rows `frame` holds (the rest is unknown, as in the training cache)."""
+    left. rows: the band of rows `frame` holds and the view needs (the training cache's; the rest
+    is unknown, and comes back black). Below the horizon the ground warp alone is exact; above
+    it, with rows=None, everything is taken as infinitely far away."""
     if offset_m == 0.0 and heading_rad == 0.0:
         return frame
-    alpha = np.zeros(frame.shape[:2], np.uint8)
-    lo, hi = rows or (0, frame.shape[0])
-    alpha[lo:hi] = 255
-    out = warp_rgba(np.dstack([frame, alpha]), geometry, offset_m, heading_rad)
-    return fill_unseen(np.ascontiguousarray(out[..., :3]), out[..., 3] == 255)
+    if rows is None:
+        out = warp_rgba(cv2.merge([*cv2.split(frame), np.full(frame.shape[:2], 255, np.uint8)]), geometry,
+                        offset_m, heading_rad)
+        return fill_unseen(np.ascontiguousarray(out[..., :3]), out[..., 3] == 255)
+    lo, hi = rows
+    band = np.ascontiguousarray(frame[lo:hi])
+    band_rgba = cv2.merge([*cv2.split(band), np.full(band.shape[:2], 255, np.uint8)])
+    shift = np.array([[1.0, 0, 0], [0, 1.0, lo], [0, 0, 1.0]])  # band pixels -> frame pixels
+    ground, _ = geometry.homographies(offset_m, heading_rad)
+    to_band = np.linalg.inv(shift) @ ground @ shift
+    out = cv2.warpPerspective(band_rgba, to_band, (band.shape[1], hi - lo), flags=cv2.INTER_LINEAR,
+                              borderMode=cv2.BORDER_CONSTANT)
+    view = np.zeros_like(frame)
+    view[lo:hi] = fill_unseen(np.ascontiguousarray(out[..., :3]), out[..., 3] == 255)
+    return view

@@ -124,13 +124,13 @@ def fill_unseen(image: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """The one fill for pixels no camera saw (in place, RGB uint8): the mean colour of the seen
     pixels of the same image row (of the whole image where a row has none), a flat band instead
     of the streaks of repeated edge pixels."""
-    missing = ~valid
-    if not missing.any():
+    if valid.all():
         return image
-    image[missing] = 0
-    counts = cv2.reduce(valid.view(np.uint8), 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0]
+    seen = valid.view(np.uint8)
+    image *= seen[..., None]
+    counts = cv2.reduce(seen, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0]
     sums = cv2.reduce(image, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0]
     overall = sums.sum(axis=0) / max(1, counts.sum())
-    means = np.where(counts[:, None] > 0, sums / np.maximum(counts, 1)[:, None], overall)
-    image[missing] = means.astype(np.uint8)[np.nonzero(missing)[0]]
+    means = np.where(counts[:, None] > 0, sums / np.maximum(counts, 1)[:, None], overall).astype(np.uint8)
+    image += (1 - seen)[..., None] * means[:, None, :]
     return image
