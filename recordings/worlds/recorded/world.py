@@ -1,8 +1,9 @@
 """A recorded world: a Udacity recording replayed closed loop, after NVIDIA's PilotNet simulator
 (Bojarski et al. 2016) and MIT's VISTA (Amini et al. 2020).
 
-- **The road.** The recording is a path (recordings.worlds.recorded.road): distance, curvature and
-  speed per row, a centre line estimated from it and the road's half-width.
+- **The road.** The recording is a path (recordings.logs.path: distance, curvature and speed per
+  row), with a centre line estimated from it and the road's half-width
+  (recordings.worlds.recorded.road).
 - **The car.** The virtual car drives along that path by distance, with the steering and throttle
   that come back, through bidil-sim's car (recordings.worlds.car): its speed follows the throttle
   (``speed_mode="server"``, the default) or is the recorded speed at its position
