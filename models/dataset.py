@@ -25,11 +25,12 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from models import augment
+from models import augment, recovery
 from models.policy import DT_RANGE_S
 from models.preprocess import COMMA_RGB, UDACITY_YUV, preprocess, read_image
 from recordings.logs.comma import read_comma
 from recordings.logs.driving_log import CSV_NAME, read_driving_log
+from recordings.logs.path import path_of
 from recordings.logs.segments import gap_threshold_s, val_start
 
 DEFAULT_COMMA_SCALE_DEG = 100.0  # comma.ai steering-wheel degrees per unit of normalised steering
@@ -274,9 +275,6 @@ class WindowDataset(torch.utils.data.Dataset):
 
     def recovery_sample(self, rec: Recording, row: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """(1, H, W, 3) view of row `row` from a random deviation, and its (1,) return-to-path label."""
-        from models import recovery
-        from recordings.logs.path import path_of
-
         if id(rec) not in self._paths:
             self._paths[id(rec)] = path_of(rec.t, rec.speed_mph, rec.steering)
         offset, heading = recovery.draw_deviation(rng)

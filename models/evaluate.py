@@ -26,10 +26,10 @@ from tqdm import tqdm
 from models import metrics
 from models.checkpoint import ModelFileError, load_model
 from models.dataset import DEFAULT_COMMA_SCALE_DEG, Segment, load_recordings, segments
-from recordings.logs.segments import val_start
 from models.perturb import Perturbation, parse_perturbation
 from models.policy import STATE_MODES, DrivePolicy
 from models.threads import add_threads_argument, use_step_threads
+from recordings.logs.segments import val_start
 
 ZERO = "always 0"
 POOLED = "all (pooled)"  # the log name of the rows that pool every log's frames

@@ -17,10 +17,9 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 
-from recordings.logs.camera import UDACITY_CAMERA, CameraGeometry, fill_unseen, warp_rgba
+from recordings.logs.camera import UDACITY_CAMERA, CameraGeometry, fill_unseen, rgba, warp_ground_box, warp_rgba
 from recordings.logs.path import RecordedPath, steering_for
 
 OFFSET_M = 1.5
@@ -85,17 +84,11 @@ def synthesised_view(frame: np.ndarray, offset_m: float, heading_rad: float, row
     if offset_m == 0.0 and heading_rad == 0.0:
         return frame
     if rows is None:
-        out = warp_rgba(cv2.merge([*cv2.split(frame), np.full(frame.shape[:2], 255, np.uint8)]), geometry,
-                        offset_m, heading_rad)
+        out = warp_rgba(rgba(frame), geometry, offset_m, heading_rad)
         return fill_unseen(np.ascontiguousarray(out[..., :3]), out[..., 3] == 255)
     lo, hi = rows
-    band = np.ascontiguousarray(frame[lo:hi])
-    band_rgba = cv2.merge([*cv2.split(band), np.full(band.shape[:2], 255, np.uint8)])
-    shift = np.array([[1.0, 0, 0], [0, 1.0, lo], [0, 0, 1.0]])  # band pixels -> frame pixels
-    ground, _ = geometry.homographies(offset_m, heading_rad)
-    to_band = np.linalg.inv(shift) @ ground @ shift
-    out = cv2.warpPerspective(band_rgba, to_band, (band.shape[1], hi - lo), flags=cv2.INTER_LINEAR,
-                              borderMode=cv2.BORDER_CONSTANT)
+    out = warp_ground_box(rgba(np.ascontiguousarray(frame[lo:hi])), geometry, (lo, hi, 0, frame.shape[1]),
+                          offset_m, heading_rad, source_row0=lo)
     view = np.zeros_like(frame)
     view[lo:hi] = fill_unseen(np.ascontiguousarray(out[..., :3]), out[..., 3] == 255)
     return view

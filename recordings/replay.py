@@ -35,10 +35,12 @@ import numpy as np
 
 from models.defaults import BACKENDS, DEFAULT_MODEL
 from models.threads import add_threads_argument
-from recordings.logs.driving_log import DrivingLogError, read_driving_log
-from recordings.sim_client import ProtocolError, SimulatorClient
 from recordings.logs.camera import RENDERER_CAMERA, UDACITY_CAMERA
+from recordings.logs.driving_log import DrivingLogError, read_driving_log
+from recordings.logs.path import frame_rate, row_times
+from recordings.sim_client import ProtocolError, SimulatorClient
 from recordings.worlds.recorded.road import ROADS, Road
+from recordings.worlds.recorded.world import FPS_RANGE
 from server import protocol
 
 
@@ -267,14 +269,6 @@ def speed_option(p: argparse.ArgumentParser, value: str) -> float | None:
     return mph
 
 
-def recording_fps(log) -> float:
-    """The recording's median frame rate (frames per s), 15 where it has no timestamps."""
-    t = [f.timestamp_s for f in log.frames if f.timestamp_s is not None]
-    d = np.diff(t) if len(t) == len(log.frames) and len(t) > 1 else np.array([])
-    d = d[d > 0]
-    return float(np.clip(1.0 / np.median(d), 10.0, 60.0)) if len(d) else 15.0
-
-
 def default_report_dir(log_dir: Path) -> Path:
     return Path.cwd() / f"replay_{log_dir.resolve().name}_{datetime.now():%Y%m%d-%H%M%S}"
 
@@ -314,8 +308,8 @@ def main(argv=None) -> None:
     if a.part == "val" and not a.closed_loop:
         p.error("--part val goes with --closed-loop")
     set_speed = speed_option(p, a.speed)
-    if a.fps is not None and not 10 <= a.fps <= 60:
-        p.error("--fps must be between 10 and 60")
+    if a.fps is not None and not FPS_RANGE[0] <= a.fps <= FPS_RANGE[1]:
+        p.error(f"--fps must be between {FPS_RANGE[0]:g} and {FPS_RANGE[1]:g}")
     report_dir = a.report or default_report_dir(a.log_dir)
     try:
         if report_dir.exists() and any(report_dir.iterdir()):
@@ -331,7 +325,7 @@ def main(argv=None) -> None:
             fps = world.fps
             run = lambda url: closed_loop_replay(world, url, a.timeout, realtime=a.realtime)  # noqa: E731
         else:
-            fps = a.fps or recording_fps(log)
+            fps = a.fps or float(np.clip(frame_rate(row_times(log.frames)), *FPS_RANGE))
             run = lambda url: replay(a.log_dir, url, a.frames, a.timeout, realtime=a.realtime)  # noqa: E731
         if a.model is not None:
             if not a.model.exists():

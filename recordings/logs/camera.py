@@ -80,16 +80,19 @@ RENDERER_CAMERA = CameraGeometry(focal_px=260.0, horizon_row=62.0, height_m=1.3,
 
 def rgba(image: np.ndarray) -> np.ndarray:
     """An RGB frame with an alpha channel of 255 (a pixel the camera saw), for warp_rgba."""
-    return np.dstack([image, np.full(image.shape[:2], 255, np.uint8)])
+    return cv2.merge([*cv2.split(image), np.full(image.shape[:2], 255, np.uint8)])
 
 
 def warp_ground_box(image_rgba: np.ndarray, geometry: CameraGeometry, box: tuple[int, int, int, int],
-                    offset_m: float = 0.0, heading_rad: float = 0.0, forward_m: float = 0.0) -> np.ndarray:
-    """The ground warp of warp_rgba for the pixels of box (row0, row1, col0, col1) only."""
+                    offset_m: float = 0.0, heading_rad: float = 0.0, forward_m: float = 0.0,
+                    source_row0: int = 0) -> np.ndarray:
+    """The ground warp of warp_rgba for the pixels of box (row0, row1, col0, col1) only, from an
+    image that holds the frame's rows from source_row0 on (a band of it)."""
     r0, r1, c0, c1 = box
     ground, _ = geometry.homographies(offset_m, heading_rad, forward_m)
-    shift = np.array([[1.0, 0, -c0], [0, 1.0, -r0], [0, 0, 1.0]])
-    return cv2.warpPerspective(image_rgba, shift @ ground, (c1 - c0, r1 - r0), flags=cv2.INTER_LINEAR,
+    to_box = np.array([[1.0, 0, -c0], [0, 1.0, -r0], [0, 0, 1.0]])
+    from_band = np.array([[1.0, 0, 0], [0, 1.0, source_row0], [0, 0, 1.0]])
+    return cv2.warpPerspective(image_rgba, to_box @ ground @ from_band, (c1 - c0, r1 - r0), flags=cv2.INTER_LINEAR,
                                borderMode=cv2.BORDER_CONSTANT)
 
 

@@ -61,6 +61,14 @@ def row_times(frames) -> np.ndarray:
     return np.arange(len(frames)) * DEFAULT_DT_S if np.isnan(t).any() else t
 
 
+def frame_rate(t: np.ndarray) -> float:
+    """The median frame rate (frames per s) of rows with times `t` (s), over the gaps between
+    rows that moved on in time; 1 / DEFAULT_DT_S where there are none."""
+    d = np.diff(np.asarray(t, float))
+    d = d[d > 0]
+    return 1.0 / float(np.median(d)) if len(d) else 1.0 / DEFAULT_DT_S
+
+
 def recorded_path(frames) -> RecordedPath:
     """The path of `frames` (rows of a DrivingLog), from their times, speeds and steering."""
     return path_of(row_times(frames), np.array([f.speed_mph for f in frames], float),

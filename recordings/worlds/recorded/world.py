@@ -47,7 +47,7 @@ from models.preprocess import read_image
 from recordings.driver import Observation, encode_jpeg
 from recordings.logs.camera import UDACITY_CAMERA, CameraGeometry, fill_unseen, rgba, warp_ground_box, warp_rgba
 from recordings.logs.driving_log import DrivingLog, read_driving_log
-from recordings.logs.path import MPH, STEER_LIMIT_DEG, curvature, recorded_path
+from recordings.logs.path import MPH, STEER_LIMIT_DEG, curvature, frame_rate, recorded_path
 from recordings.logs.segments import val_start
 from recordings.worlds.car import PHYSICS_DT_S, accelerate
 from recordings.worlds.recorded.road import ROADS, Road, centre_offsets
@@ -59,8 +59,8 @@ SPEED_MODES = ("server", "recorded")
 FPS_RANGE = (10.0, 60.0)
 EARLIER_ROWS, EARLIER_ROWS_STEP = 12, 4  # the centre frames of up to 12 rows back (every 4th) fill the ground too,
 EARLIER_MIN_UNSEEN = 0.005                # while more than this share of the ground is unseen
-SAME_POSE = (1e-3, 1e-6)
-IMAGE_CACHE = 48          # decoded camera images kept  # m, rad: closer than this to a recorded row, its JPEG is sent as it is
+SAME_POSE = (1e-3, 1e-6)  # m, rad: closer than this to a recorded row, its JPEG is sent as it is
+IMAGE_CACHE = 48          # decoded camera images kept
 
 
 @dataclass
@@ -79,7 +79,7 @@ class FrameRecord:
     view_offset_m: float
     view_heading_deg: float
     camera: str
-    filled_pct: float        # pixels taken from the other cameras
+    filled_pct: float        # pixels taken from the other cameras and earlier rows' frames
     fill_pct: float          # pixels no camera saw
     offset_m: float          # from the recorded path, after the frame's control (before a reset)
     heading_deg: float
@@ -114,9 +114,8 @@ class RecordedWorld:
         if self.path.s[-1] <= 0 and all(hi - lo < 2 for lo, hi in self.path.segments):
             raise ValueError(f"{self.log.root}: the recording does not move")
         self.centre = centre_offsets(self.path, self.road.centre_window_m)
-        recorded_fps = 1.0 / float(np.median(np.diff(self.path.t)))
         self.row_locked = self.speed_mode == "recorded" and self.fps is None  # one frame per recorded row
-        self.fps = float(self.fps or min(max(recorded_fps, FPS_RANGE[0]), FPS_RANGE[1]))
+        self.fps = float(self.fps or np.clip(frame_rate(self.path.t), *FPS_RANGE))
         if not FPS_RANGE[0] <= self.fps <= FPS_RANGE[1]:
             raise ValueError(f"fps must be in {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g}, got {self.fps:g}")
         self.segment = 0
