@@ -50,6 +50,32 @@ def test_renderer_views_and_weathers():
     assert np.abs(off[150, 100:220].astype(int) - road).mean() > 20
 
 
+
+@pytest.mark.parametrize("name", ["lake", "jungle"])
+def test_the_road_keeps_its_width_when_the_camera_turns(name):
+    """A turned camera sees the same scene rotated: the pure-rotation homography (exact for any
+    scene) of the straight-ahead view must show the road where the renderer draws it turned 15
+    degrees. (The renderer once measured the road's width across the camera, not across the road,
+    which narrowed it by 1/cos of the turn.) Pixels within 2 of the road's outline are left out."""
+    import cv2
+
+    from recordings.logs.camera import RENDERER_CAMERA, warp
+
+    t = TRACKS[name]
+    dist = lambda img, rgb: np.abs(img.astype(int) - rgb).sum(-1)
+    is_road = lambda img: np.minimum(dist(img, t.road_rgb), dist(img, t.line_rgb)) < dist(img, t.ground_rgb)
+    wrong = []
+    for i in range(0, len(t.centre), len(t.centre) // 8):
+        x, y = t.centre[i]
+        yaw = float(t.heading(i))
+        for deg in (-15.0, 15.0):
+            view, valid = warp(render(t, x, y, yaw), RENDERER_CAMERA, 0.0, math.radians(deg))
+            truth = is_road(render(t, x, y, yaw + math.radians(deg))).astype(np.uint8)
+            k = np.ones((5, 5), np.uint8)
+            inside = (cv2.erode(truth, k) == truth) & (cv2.dilate(truth, k) == truth) & valid
+            wrong.append(((is_road(view) != truth.astype(bool)) & inside)[63:].sum() / inside[63:].sum())
+    assert np.mean(wrong) < 3e-4, np.mean(wrong)
+
 def test_car_limits():
     car = Car(0.0, 0.0, 0.0)
     for _ in range(600):

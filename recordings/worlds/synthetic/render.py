@@ -1,9 +1,11 @@
 """A camera renderer for the headless simulator: 320x160 RGB frames from the car's pose.
 
 Ground-plane projection with numpy: each image row below the horizon is a distance ahead,
-each column a lateral position; the track's centre line ahead of the car, in the camera's
-frame, gives the road's position per row. Weather and lighting change the palette, the haze,
-the light (night: headlights only) and add rain streaks. Left and right cameras sit 1.2 m to
+each column a lateral position. The road's edges and lines are the centre line offset across
+the road (perpendicular to it); each, ahead of the car in the camera's frame, gives its
+position per row, so the road keeps its true width when the car is turned against it. Weather
+and lighting change the palette, the haze, the light (night: headlights only) and add rain
+streaks. Left and right cameras sit 1.2 m to
 either side of the centre one, as the Udacity simulator's do.
 """
 
@@ -39,20 +41,30 @@ def render(track: Track, x: float, y: float, yaw: float, weather: str = "day", c
     cx, cy = x - shift * np.sin(yaw), y + shift * np.cos(yaw)  # +left of the heading
     i0 = track.nearest(cx, cy, index_hint)
     ahead = (i0 + np.arange(int(VIEW_M / 0.5) + 40)) % len(track.centre)
-    d = track.centre[ahead] - (cx, cy)
-    u = d[:, 0] * np.cos(yaw) + d[:, 1] * np.sin(yaw)           # forward
-    v = d[:, 0] * np.sin(yaw) - d[:, 1] * np.cos(yaw)           # to the right
-    s = track.s[ahead] + np.where(ahead < i0, track.length_m, 0.0)
-    keep = u >= np.maximum.accumulate(u)                         # the part of the road that runs away
-    u, v, s = u[keep], v[keep], s[keep]
-    visible = _z <= u.max()
-    centre = np.interp(_z, u, v)
-    along = np.interp(_z, u, s)
-    lateral = _cols[None, :] * _z[:, None] - centre[:, None]    # metres from the centre line, per pixel
+    h = track.heading(ahead)
+    normal = np.stack([np.sin(h), -np.cos(h)], axis=1)       # unit normal, to the right of the road
+    c, s = np.cos(yaw), np.sin(yaw)
+    px_m = _cols[None, :] * _z[:, None]                       # each pixel's metres to the right of the camera
+
+    def line(offset_m: float):
+        """The line `offset_m` to the right of the centre line (measured across the road), per
+        image row: its metres to the right of the camera, whether it reaches that far, and its
+        points' forward distances and the mask of those that run away from the camera."""
+        d = track.centre[ahead] + offset_m * normal - (cx, cy)
+        u = d[:, 0] * c + d[:, 1] * s                         # forward
+        v = d[:, 0] * s - d[:, 1] * c                         # to the right
+        keep = u >= np.maximum.accumulate(u)                  # the part of the road that runs away
+        return np.interp(_z, u[keep], v[keep]), _z <= u[keep].max(), u, keep
+
+    def between(lo_m: float, hi_m: float) -> np.ndarray:
+        return (px_m > line(lo_m)[0][:, None]) & (px_m < line(hi_m)[0][:, None])
+
+    _, visible, u, keep = line(0.0)
+    along = np.interp(_z, u[keep], (track.s[ahead] + np.where(ahead < i0, track.length_m, 0.0))[keep])
     hw = track.half_width_m
-    road = (np.abs(lateral) < hw) & visible[:, None]
-    edge = road & (np.abs(np.abs(lateral) - (hw - 0.25)) < 0.12)
-    dash = road & (np.abs(lateral) < 0.1) & (((along[:, None] + 0.0) % 6.0) < 3.0)
+    road = between(-hw, hw) & visible[:, None]
+    edge = road & (between(-(hw - 0.13), -(hw - 0.37)) | between(hw - 0.37, hw - 0.13))
+    dash = road & between(-0.1, 0.1) & ((along[:, None] % 6.0) < 3.0)
     texture = 0.85 + 0.15 * np.sin(_z[:, None] * 1.7 + np.arange(W)[None, :] * 0.05)
     ground = np.array(track.ground_rgb, np.float32) * texture[..., None]
     img_ground = np.where(road[..., None], np.array(track.road_rgb, np.float32), ground)
