@@ -284,3 +284,12 @@ class WindowDataset(torch.utils.data.Dataset):
         view = recovery.synthesised_view(frames[int(rec.frame_index[row])], offset - at, heading, band)
         label = recovery.return_steering(self._paths[id(rec)], float(rec.steering[row]), row, offset, heading)
         return view[None], np.array([label], np.float32)
+
+
+class Joined(torch.utils.data.ConcatDataset):
+    """Several WindowDatasets as one (e.g. the recordings and the on-policy drives of DAgger
+    rounds), each told the epoch."""
+
+    def set_epoch(self, epoch: int) -> None:
+        for ds in self.datasets:
+            ds.set_epoch(epoch)

@@ -49,22 +49,25 @@ def path_point(path: RecordedPath, i: int, ahead_m: float) -> tuple[float, float
     return c * dx + s * dy, -s * dx + c * dy
 
 
-def pursuit_curvature(target: tuple[float, float], offset_m: float = 0.0, heading_rad: float = 0.0) -> float:
-    """Pure pursuit: the curvature (1/m, + left) of the arc from a pose offset_m left of the
-    origin, turned heading_rad left, through `target` (forward, left m)."""
-    dx, dy = target[0], target[1] - offset_m
+def pursuit_curvature(target: tuple[float, float], offset_m: float = 0.0, heading_rad: float = 0.0,
+                      forward_m: float = 0.0) -> float:
+    """Pure pursuit: the curvature (1/m, + left) of the arc from a pose forward_m ahead of the
+    origin and offset_m left of it, turned heading_rad left, through `target` (forward, left m)."""
+    dx, dy = target[0] - forward_m, target[1] - offset_m
     lateral = -dx * math.sin(heading_rad) + dy * math.cos(heading_rad)
     return 2.0 * lateral / max(dx * dx + dy * dy, 1e-6)
 
 
 def return_steering(path: RecordedPath, steering: float, i: int, offset_m: float, heading_rad: float,
-                    return_s: float = RETURN_S) -> float:
+                    return_s: float = RETURN_S, forward_m: float = 0.0) -> float:
     """The normalised steering (+ right) that brings a car offset_m left of row i's recorded
-    pose, turned heading_rad left, back to the recorded path (`steering`: the row's label)."""
-    if offset_m == 0.0 and heading_rad == 0.0:
+    pose (and forward_m ahead of it, along the row's heading), turned heading_rad left, back to
+    the recorded path (`steering`: the row's label)."""
+    if offset_m == 0.0 and heading_rad == 0.0 and forward_m == 0.0:
         return float(steering)
-    target = path_point(path, i, max(MIN_LOOKAHEAD_M, float(path.speed[i]) * return_s))
-    correction = steering_for(pursuit_curvature(target, offset_m, heading_rad)) - steering_for(pursuit_curvature(target))
+    target = path_point(path, i, forward_m + max(MIN_LOOKAHEAD_M, float(path.speed[i]) * return_s))
+    correction = (steering_for(pursuit_curvature(target, offset_m, heading_rad, forward_m))
+                  - steering_for(pursuit_curvature(target, forward_m=forward_m)))
     return float(np.clip(steering + correction, -1.0, 1.0))
 
 

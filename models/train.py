@@ -23,7 +23,8 @@ import torch.distributed as dist
 from tqdm import tqdm
 
 from models.checkpoint import model_record, read_record, save_model
-from models.dataset import DEFAULT_COMMA_SCALE_DEG, WindowDataset, load_recordings, nominal_dt_s, smoothed, split
+from models.dataset import (DEFAULT_COMMA_SCALE_DEG, Joined, WindowDataset, load_recordings, nominal_dt_s, segments,
+                            smoothed, split)
 from models.nets import ARCHITECTURES, DriveNet
 from models.policy import resolve_device
 from models.train_ncps import train_ncps
@@ -114,6 +115,14 @@ def train(cfg: TrainConfig) -> Path:
     dt0 = nominal_dt_s(recordings)
     ds_train = WindowDataset(train_segs, run_len, cfg.stride, time_unit, dt0, cfg.augment_p, cfg.seed, cfg.recovery)
     ds_val = WindowDataset(val_segs, run_len, run_len, time_unit, dt0)
+    if cfg.on_policy:
+        if cfg.mode != "frame":
+            raise ValueError("--on-policy drives are for frame mode")
+        drives = load_recordings(cfg.on_policy, ("center",))
+        if {r.spec["name"] for r in drives} != {spec["name"]}:
+            raise ValueError("--on-policy drives need the recordings' preprocessing")
+        ds_train = Joined([ds_train, WindowDataset([s for r in drives for s in segments(r, 0, len(r))], 1, 1, time_unit,
+                                                   dt0)])
     if len(ds_train) == 0 or len(ds_val) == 0:
         raise ValueError(f"not enough frames for {run_len}-frame windows: {len(ds_train)} train, {len(ds_val)} val")
 
@@ -134,7 +143,7 @@ def train(cfg: TrainConfig) -> Path:
                             "batch": cfg.batch, "lr": cfg.lr,
                             "seed": cfg.seed, "augment_p": cfg.augment_p, "val_frac": cfg.val_frac,
                             "precision": cfg.precision, "max_items": cfg.max_items, "smooth_s": cfg.smooth_s,
-                            "recovery": cfg.recovery,
+                            "recovery": cfg.recovery, **({"on_policy": [str(p) for p in cfg.on_policy]} if cfg.on_policy else {}),
                             **({"init": init_provenance(cfg.init)} if cfg.init else {}),
                             "torch": str(torch.__version__), "world_size": ddp.world, **cfg.extra})
 
@@ -248,6 +257,9 @@ def main(argv=None) -> None:
                    help="frame mode: augment with views synthesised at random offsets (+-1.5 m) and headings "
                         "(+-10 degrees), labelled with the steering back to the recorded path (models/recovery.py), "
                         "instead of the side cameras' fixed correction and the pixel shift")
+    p.add_argument("--on-policy", nargs="+", default=[], metavar="DIR",
+                   help="frame mode: also train on these logs of frames a model reached closed loop, as labelled "
+                        "(the DAgger rounds of bidil-dagger), in full: no split, no augmentation")
     p.add_argument("--init", default="", metavar="MODEL.pt",
                    help="start from this model file's weights (same architecture); a frame-mode model that starts "
                         "--mode sequence keeps its per-frame behaviour at the nominal frame rate")

@@ -43,6 +43,9 @@ class TrainConfig:
     max_items: int = 0        # training items per epoch, a fresh random subset each epoch (0: all)
     smooth_s: float = 0.0     # centred moving average of the training labels over this many seconds
     recovery: bool = False    # frame mode: view-synthesis recovery samples (models.recovery)
+    on_policy: list[str] = field(default_factory=list)  # frame mode: logs of frames a model reached closed loop, with
+                                                         # their return-to-path labels (DAgger, recordings.dagger):
+                                                         # trained on in full, as labelled, never validated
     init: str = ""            # a model file to start from (same architecture), e.g. a frame-mode twin
     freeze_trunk: bool = False  # with --init and sequence mode: train only the NCPs (models.train_ncps)
     feature_dropout: float | None = None  # --freeze-trunk: dropout on the trunk output (None: the trunk's own)

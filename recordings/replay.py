@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import re
 import subprocess
@@ -39,7 +40,7 @@ from recordings.logs.camera import RENDERER_CAMERA, UDACITY_CAMERA
 from recordings.logs.driving_log import DrivingLogError, read_driving_log
 from recordings.logs.path import frame_rate, row_times
 from recordings.sim_client import ProtocolError, SimulatorClient
-from recordings.worlds.recorded.road import ROADS, Road
+from recordings.worlds.recorded.road import CENTRE_ESTIMATES, ROADS, Road
 from recordings.worlds.recorded.world import FPS_RANGE
 from server import protocol
 
@@ -300,6 +301,10 @@ def main(argv=None) -> None:
                         "renderer (for its recordings)")
     p.add_argument("--half-width", type=float, metavar="M",
                    help="with --closed-loop: the road's half-width in m (default: the --track's measured one)")
+    p.add_argument("--centre", choices=CENTRE_ESTIMATES, default="path",
+                   help="with --closed-loop: the road's centre line from the recorded path's low-pass (path, the "
+                        "default) or measured in the images (images: exact on clean roads, unreliable on the real "
+                        "jungle track)")
     p.add_argument("--part", choices=("all", "val"), default="all",
                    help="with --closed-loop, val: only the held-out last --val-frac of the log, as bidil-train splits it")
     p.add_argument("--val-frac", type=float, default=0.2)
@@ -319,6 +324,7 @@ def main(argv=None) -> None:
         log = read_driving_log(a.log_dir)  # unusable input is exit 2 before any connection
         if a.closed_loop:
             road = ROADS[a.track] if a.half_width is None else Road(a.half_width, note="--half-width")
+            road = dataclasses.replace(road, centre=a.centre)
             geometry = RENDERER_CAMERA if a.camera == "renderer" else UDACITY_CAMERA
             world = recorded_world(a.log_dir, a.frames, a.val_frac if a.part == "val" else None, road=road, geometry=geometry,
                                    speed_mode="recorded" if a.speed == "recorded" else "server", fps=a.fps)

@@ -52,6 +52,19 @@ def test_human_steering_at_the_recorded_speed_gives_full_autonomy_and_the_record
     assert np.array_equal(same, img) and valid.all()
 
 
+def test_the_road_reaches_at_least_as_far_as_the_human_drove():
+    """Where the centre-line estimate puts the human past the road's edge (here a road far too
+    narrow for the drive), the human's own drive is still never charged; a car further out is."""
+    world = RecordedWorld.from_dir(SAMPLE, geometry=RENDERER, road=Road(0.2), speed_mode="recorded")
+    drive(world, human)
+    s = world.summary()
+    assert s["human_past_edge_pct"] > 20 and s["interventions"] == 0
+    i = int(np.argmax(np.abs(world.centre)))
+    c = float(world.centre[i])
+    assert not world.off_road(c, c) and world.off_road(c + 0.1 * np.sign(c), c)
+    assert world.off_road(-0.3 * np.sign(c), c) and not world.off_road(0.0, c)  # the other edge stays where it was
+
+
 def test_the_car_drives_at_the_speed_the_throttle_gives_it():
     """Telemetry carries the virtual car's speed; at a set speed below the recorded one the car
     needs more frames for the same path, and the recorded steering still follows it."""
@@ -199,12 +212,12 @@ def test_bidil_replay_closed_loop_through_the_server(tmp_path, wrong_way_model, 
 
 def test_bidil_replay_closed_loop_drives_at_the_servers_speed_by_default(tmp_path):
     r = run_cli("bidil-replay", str(SAMPLE), "--closed-loop", "--model", "--frames", "120", "--fps", "20",
-                "--report", str(tmp_path / "rep"), timeout=300)
+                "--camera", "renderer", "--centre", "images", "--report", str(tmp_path / "rep"), timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     s = json.loads(r.stdout.strip().splitlines()[-1])
     for key in ("autonomy_pct", "interventions", "interventions_path", "speed_mode", "fps"):
         assert key in s
-    assert s["speed_mode"] == "server" and s["fps"] == 20 and s["frames"] == 120
+    assert s["speed_mode"] == "server" and s["fps"] == 20 and s["frames"] == 120 and s["centre_line"] == "images"
     speeds = [float(row.split(",")[4]) for row in (tmp_path / "rep" / "report.csv").read_text().splitlines()[1:]]
     assert speeds[0] < 1.0 and 7.0 < max(speeds[-30:]) < 11.0  # the PI controller's 9 mph, from standstill
     r = run_cli("bidil-replay", str(SAMPLE), "--closed-loop", "--model", "--speed", "fast", "--report", str(tmp_path / "x"))

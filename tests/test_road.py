@@ -11,7 +11,7 @@ import pytest
 from recordings.logs.driving_log import DrivingLogWriter, read_driving_log
 from recordings.logs.camera import RENDERER_CAMERA, UDACITY_CAMERA
 from recordings.logs.path import recorded_path
-from recordings.worlds.recorded.road import ROADS, centre_offsets, measure_half_width
+from recordings.worlds.recorded.road import ROADS, centre_offsets, image_centre_offsets, measure_half_width
 from recordings.worlds.synthetic.track import TRACKS
 from recordings.worlds.synthetic.world import FRAME_HZ, drive_track, expert_control
 from tests.conftest import SAMPLE, UDACITY, need, run_cli
@@ -54,6 +54,18 @@ def test_the_centre_line_estimate_follows_the_true_centre(expert_drive):
     assert np.corrcoef(estimate, truth)[0, 1] > 0.45
     # better than taking the human's path as the centre line, where the human strays most
     assert np.percentile(err, 95) < np.percentile(np.abs(truth), 95)
+
+
+def test_the_centre_line_measured_in_the_images_is_closer_still(expert_drive):
+    """The image estimate (road edges met with the path ahead) against bidil-sim's truth: within
+    a few centimetres where the low-pass is off by tens."""
+    log, rep = expert_drive
+    path = recorded_path(log.frames)
+    truth = np.array(rep.cross_track)
+    err = np.abs(image_centre_offsets(log.frames, path, RENDERER_CAMERA, TRACKS["lake"].half_width_m) - truth)
+    lowpass = np.abs(centre_offsets(path) - truth)
+    assert np.median(err) < 0.05 and np.percentile(err, 95) < 0.25, (np.median(err), np.percentile(err, 95))
+    assert np.percentile(err, 95) < 0.5 * np.percentile(lowpass, 95)
 
 
 def test_the_half_width_measured_from_images_matches_the_renderers_road():

@@ -7,7 +7,12 @@ the road's width measured from the camera images.
   fitted (least squares) to the path's points within ``window_m`` of it along the path, in x and
   in y. A quadratic follows a bend of constant curvature exactly, so the estimate does not cut
   corners as a plain moving average would. The human's offset from the centre line (m, + left)
-  is the path's signed distance from the fit at that row.
+  is the path's signed distance from the fit at that row. The other estimate
+  (``Road(centre="images")``, ``bidil-replay --centre images``) measures it in the images
+  (image_centre_offsets): each frame's road edges where both are in view and as far apart as
+  the road is wide, met with the path of the rows ahead. On bidil-sim's clean roads it is ten
+  times closer to the truth than the low-pass; on the real jungle recordings its edges are not
+  found reliably (hills, verges, shadows), so the low-pass is the default (docs/closed-loop.md).
 - **The road's width.** From the images, with the calibrated camera geometry: each centre frame
   is resampled onto the ground plane (a bird's-eye grid, 0.1 m cells from 4 to 16 m ahead). The
   road is the cells near the colour of the asphalt straight ahead (the car is on the road;
@@ -43,6 +48,10 @@ MARKING_LUMA = 45.0      # paint: this much brighter (grey levels) than the asph
 PAINT_MAX_M = 0.4        # and at most this wide
 MIN_THRESHOLD = 10.0     # asphalt: within max(this, 2.5 x its own median spread) of the asphalt ahead (RGB distance)
 STRAIGHT_STEER = 0.05
+CENTRE_ESTIMATES = ("path", "images")
+MIN_MEASUREMENTS = 3       # the image centre line: a row's offset needs this many measurements,
+MEDIAN_ROWS = 5            # then a running median over this many rows
+WIDTH_TOLERANCE = 0.15     # both edges found, this close (a share) to the road's width apart
 
 
 @dataclass(frozen=True)
@@ -53,7 +62,12 @@ class Road:
     half_width_m: float
     car_half_width_m: float = CAR_HALF_WIDTH_M
     centre_window_m: float = CENTRE_WINDOW_M
+    centre: str = "path"     # the centre line from the path's low-pass (centre_offsets) or the images (image_centre_offsets)
     note: str = ""
+
+    def __post_init__(self) -> None:
+        if self.centre not in CENTRE_ESTIMATES:
+            raise ValueError(f"centre must be one of {CENTRE_ESTIMATES}, got {self.centre!r}")
 
     @property
     def free_half_width_m(self) -> float:
@@ -97,6 +111,51 @@ def centre_offsets(path: RecordedPath, window_m: float = CENTRE_WINDOW_M) -> np.
     return out
 
 
+def image_centre_offsets(frames, path: RecordedPath, geometry: CameraGeometry, half_width_m: float,
+                         fallback: np.ndarray | None = None, ahead_m: tuple[float, float] = (4.0, 16.0),
+                         progress=None) -> np.ndarray:
+    """The human's offset from the road's centre at each row (m, + left), measured in the images
+    of the rows behind it. Each row's centre image shows the road 4 to 16 m ahead; where both
+    edges are found (road_edges) and lie the road's width apart (within ``WIDTH_TOLERANCE``),
+    their midpoint is the centre there. The rows the human drives over in those metres are
+    placed in that image's camera frame by the recorded path, and each one's lateral distance
+    from the centre measured at its distance ahead is one measurement of its offset: no
+    extrapolation and no model of the bend; the image and the path meet where both are. A row's
+    offset is the median of its measurements; rows with fewer than ``MIN_MEASUREMENTS`` take
+    `fallback` (default: the path's low-pass, centre_offsets); then a running median over
+    ``MEDIAN_ROWS`` rows. About 5 ms a row."""
+    from models.preprocess import read_image
+
+    fallback = centre_offsets(path) if fallback is None else fallback
+    grid = ground_grid(geometry, ahead_m)
+    cell = 0.1
+    found: list[list[float]] = [[] for _ in path.s]
+    out = fallback.copy()
+    for lo, hi in path.segments:
+        for i in range(lo, hi):
+            if progress is not None:
+                progress.update(1)
+            if frames[i].center is None:
+                continue
+            left, right = road_edges(read_image(frames[i].center), grid)
+            centre = 0.5 * (left + right)                                          # + right
+            centre[np.abs(right - left - 2 * half_width_m) > WIDTH_TOLERANCE * 2 * half_width_m] = np.nan
+            c, s = math.cos(path.heading[i]), math.sin(path.heading[i])
+            for j in range(i + 1, hi):
+                dx, dy = path.x[j] - path.x[i], path.y[j] - path.y[i]
+                fwd, lat = dx * c + dy * s, -dx * s + dy * c      # lat: + left
+                if fwd > ahead_m[1] or path.s[j] - path.s[i] > 2 * ahead_m[1]:
+                    break
+                r = int(round((fwd - ahead_m[0]) / cell))
+                if 0 <= r < len(centre) and math.isfinite(centre[r]):
+                    found[j].append(lat + float(centre[r]))
+        seg = np.array([np.median(m) if len(m) >= MIN_MEASUREMENTS else np.nan for m in found[lo:hi]])
+        seg = np.where(np.isfinite(seg), seg, fallback[lo:hi])
+        padded = np.pad(seg, MEDIAN_ROWS // 2, mode="edge")
+        out[lo:hi] = np.median(np.lib.stride_tricks.sliding_window_view(padded, MEDIAN_ROWS), axis=1)
+    return out
+
+
 def ground_grid(geometry: CameraGeometry, ahead_m: tuple[float, float] = (4.0, 16.0),
                 side_m: float = 10.0, cell_m: float = 0.1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(map_x, map_y, lateral_m): cv2.remap maps of a bird's-eye grid on the ground plane (rows
@@ -121,12 +180,11 @@ def paint(bright: np.ndarray, widest: int) -> np.ndarray:
     return out
 
 
-def road_extent(image: np.ndarray, grid, spread: float = 2.5, bridge_m: float = BRIDGE_M,
-                cell_m: float = 0.1) -> np.ndarray:
-    """Per bird's-eye row, the road's width (m) measured across the road, from one RGB frame: the
-    lateral extent of the road cells connected to the car's column, times the cosine of the
-    road's direction (the slope of the extents' midpoints over the rows). NaN where the car's
-    column is not road or an edge is out of view."""
+def road_edges(image: np.ndarray, grid, spread: float = 2.5, bridge_m: float = BRIDGE_M,
+               cell_m: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+    """Per bird's-eye row, the lateral positions (m, + right of the camera) of the road's left and
+    right edges in one RGB frame: the ends of the run of road cells connected to the car's
+    column. NaN where the car's column is not road or an edge is out of view."""
     map_x, map_y, lateral = grid
     bev = cv2.remap(image.astype(np.float32), map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
                     borderValue=(-1e3,) * 3)
@@ -149,10 +207,18 @@ def road_extent(image: np.ndarray, grid, spread: float = 2.5, bridge_m: float = 
                 miss = 0 if road[r, j] else miss + 1
             ends.append(lateral[j - step * miss] if miss >= run else np.nan)  # NaN: the edge is out of view
         right[r], left[r] = ends
+    return left, right
+
+
+def road_extent(image: np.ndarray, grid, cell_m: float = 0.1) -> np.ndarray:
+    """Per bird's-eye row, the road's width (m) measured across the road, from one RGB frame: the
+    distance between its edges (road_edges) times the cosine of the road's direction (the slope
+    of the edges' midpoints over the rows). NaN where an edge is not found."""
+    left, right = road_edges(image, grid, cell_m=cell_m)
     ok = np.isfinite(left) & np.isfinite(right)
     if ok.sum() < 3:
-        return np.full(len(bev), np.nan)
-    z = np.arange(len(bev)) * cell_m
+        return np.full(len(left), np.nan)
+    z = np.arange(len(left)) * cell_m
     slope = np.polyfit(z[ok], 0.5 * (left[ok] + right[ok]), 1)[0]
     return (right - left) * math.cos(math.atan(slope))
 

@@ -25,7 +25,10 @@
   the mean colour of the seen pixels of their image row (a flat band, not the smear of repeated
   edge pixels). At zero deviation the recorded JPEG is sent as it is.
 - **Interventions.** Counted when the car's centre would leave the road, |e + c(s)| > the free
-  half-width (c the human's offset from the centre line), or its heading error passes 30 degrees;
+  half-width (c the human's offset from the centre line), or its heading error passes 30 degrees.
+  The road reaches at least as far as the human drove: where the estimate puts the human past
+  an edge (`human_past_edge_pct` of the rows; on the real jungle logs' tight bends), that edge
+  is moved out to the human, so the recorded path itself is never charged;
   the car is then put back on the recorded path, keeping its speed. autonomy = (1 -
   interventions x 6 s / elapsed s) x 100%, NVIDIA's formula. `interventions_path` counts beside it
   the times the car went more than 1 m from the recorded path, NVIDIA's trigger (no reset).
@@ -50,7 +53,7 @@ from recordings.logs.driving_log import DrivingLog, read_driving_log
 from recordings.logs.path import MPH, STEER_LIMIT_DEG, curvature, frame_rate, recorded_path
 from recordings.logs.segments import val_start
 from recordings.worlds.car import PHYSICS_DT_S, accelerate
-from recordings.worlds.recorded.road import ROADS, Road, centre_offsets
+from recordings.worlds.recorded.road import ROADS, Road, centre_offsets, image_centre_offsets
 
 PATH_LIMIT_M = 1.0        # NVIDIA's intervention: this far from the recorded path
 MAX_HEADING_DEG = 30.0
@@ -114,6 +117,8 @@ class RecordedWorld:
         if self.path.s[-1] <= 0 and all(hi - lo < 2 for lo, hi in self.path.segments):
             raise ValueError(f"{self.log.root}: the recording does not move")
         self.centre = centre_offsets(self.path, self.road.centre_window_m)
+        if self.road.centre == "images":
+            self.centre = image_centre_offsets(rows, self.path, self.geometry, self.road.half_width_m, fallback=self.centre)
         self.row_locked = self.speed_mode == "recorded" and self.fps is None  # one frame per recorded row
         self.fps = float(self.fps or np.clip(frame_rate(self.path.t), *FPS_RANGE))
         if not FPS_RANGE[0] <= self.fps <= FPS_RANGE[1]:
@@ -160,6 +165,13 @@ class RecordedWorld:
         y = p.y[i] + pose[0] * s + pose[1] * c - p.y[j]
         cj, sj = math.cos(p.heading[j]), math.sin(p.heading[j])
         return x * cj + y * sj, -x * sj + y * cj, float(p.heading[i] - p.heading[j]) + pose[2]
+
+    def off_road(self, position_m: float, human_m: float) -> bool:
+        """Whether the car's centre, position_m left of the estimated centre line, is off the
+        road; the road reaches at least as far as the human drove (human_m: the human's offset
+        there), so a centre-line estimate that puts the human past an edge moves that edge out."""
+        edge = self.road.free_half_width_m
+        return position_m > max(edge, human_m) or position_m < min(-edge, human_m)
 
     # --- the world ---------------------------------------------------------------------
     def done(self) -> bool:
@@ -253,8 +265,8 @@ class RecordedWorld:
             self.s += s_dot * dt / n
             if self.s >= path.s[hi - 1] and not self.row_locked:
                 break
-            centre = self.offset_m + self.centre_at(self.s)
-            if abs(centre) > self.road.free_half_width_m or abs(math.degrees(self.heading_rad)) > self.max_heading_deg:
+            human = self.centre_at(self.s)
+            if self.off_road(self.offset_m + human, human) or abs(math.degrees(self.heading_rad)) > self.max_heading_deg:
                 intervention = True
                 break
         self.sim_time_s += dt
@@ -292,6 +304,7 @@ class RecordedWorld:
         n = sum(r.intervention for r in rows)
         elapsed = max(self.sim_time_s, 1e-9)
         steer = np.array([r.steering for r in rows]) if rows else np.zeros(1)
+        beyond = np.abs(self.centre) > self.road.free_half_width_m
         return {"log": str(self.log.root), "frames": len(rows), "elapsed_s": round(self.sim_time_s, 2),
                 "distance_m": round(self.driven_m(), 1),
                 "interventions": n, "autonomy_pct": round((1.0 - n * INTERVENTION_S / elapsed) * 100.0, 2),
@@ -305,6 +318,7 @@ class RecordedWorld:
                 "fill_pct": round(float(np.mean([r.fill_pct for r in rows])) if rows else 0.0, 3),
                 "speed_mode": self.speed_mode, "fps": round(self.fps, 3),
                 "road_half_width_m": self.road.half_width_m, "free_half_width_m": self.road.free_half_width_m,
+                "centre_line": self.road.centre, "human_past_edge_pct": round(100.0 * float(beyond.mean()), 2),
                 "geometry": self.geometry.to_dict()}
 
     def driven_m(self) -> float:

@@ -1,0 +1,271 @@
+"""bidil-dagger: on-policy rounds (DAgger, Ross, Gordon and Bagnell 2011) in the recorded world.
+
+    bidil-dagger LOG... --init MODEL.pt --out DIR [--rounds 3] [--frames 400] [--epochs 1]
+                 [--jungle LOG...] [--eval-log LOG...] [--eval-jungle LOG...]
+
+Behavioural cloning only ever sees where the human drove; driven closed loop, small errors
+add up to views it never saw. DAgger drives the learner, labels the states it reaches with the
+expert's action, adds them and trains on. Here the expert is the recorded path: a round is
+
+1. **Drive.** The current model drives each recording's training part (its first 1 - val_frac
+   of rows; the held-out part is never driven) closed loop in the recorded world
+   (recordings.worlds.recorded.world), through one bidil-drive told the simulated frame
+   period, at the server's set speed and at the recorded speed: ``--frames`` frames each from
+   a random start. Interventions put the car back on the path, as when scoring.
+2. **Label.** Every frame the model reached is kept as the server received it (the JPEG), with
+   the steering that brings the car back to the recorded path from where it was: the human's
+   smoothed steering at the nearest row plus the pure-pursuit correction
+   (models.recovery.return_steering), the label of the recovery augmentation. Each drive is a
+   Udacity log, DIR/round-N/<recording>-<speed>/.
+3. **Train.** bidil-train fine-tunes the current model on the recordings (the recipe the model
+   file names: augmentation, label smoothing, learning rate) plus every round's drives so far
+   (``--on-policy``: in full, as labelled), for ``--epochs`` epochs.
+4. **Score.** Autonomy (road-relative, at the server's speed) on the held-out parts of the
+   recordings, and on ``--eval-log`` recordings (other drivers) when given.
+
+It stops after ``--rounds`` rounds, or after the first round whose autonomy on the held-out
+frames is not above the best so far (the other drivers are reported, never chosen on). DIR/model.pt is the best model (round 0 is --init); DIR/rounds.json holds every
+round's figures and DIR/rounds.png plots them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+from pathlib import Path
+
+import numpy as np
+
+from recordings.logs.driving_log import DrivingLogWriter, read_driving_log
+from recordings.logs.segments import val_start
+
+SPEED_MODES = ("server", "recorded")
+SMOOTH_S = 1.5     # the human's steering, as the default recipe smooths its labels
+
+
+@dataclass(frozen=True)
+class Source:
+    """One training recording and the Udacity track it is of (for its road)."""
+
+    log: Path
+    track: str = "lake"
+
+
+def nearest_row(path, lo: int, hi: int, s: float) -> int:
+    """The row of segment [lo, hi) nearest distance s along the path."""
+    i = path.row_at(lo, hi, s)
+    return i + 1 if i + 1 < hi and abs(path.s[i + 1] - s) < abs(s - path.s[i]) else i
+
+
+def smoothed_steering(frames, seconds: float = SMOOTH_S) -> np.ndarray:
+    """The rows' steering averaged over a centred `seconds` window within each gap-free segment,
+    as bidil-train smooths its labels (models.dataset.smoothed)."""
+    from models.dataset import Recording, smoothed
+    from models.preprocess import UDACITY_YUV
+
+    t = np.array([f.timestamp_s if f.timestamp_s is not None else i * 0.1 for i, f in enumerate(frames)])
+    rec = Recording("rows", UDACITY_YUV, {}, np.arange(len(frames)), np.array([f.steering for f in frames], np.float32),
+                    np.zeros(len(frames), np.float32), t)
+    return smoothed(rec, seconds).steering.astype(float)
+
+
+def drive_and_label(world, url: str, out: Path, timeout_s: float = 10.0) -> dict:
+    """Drive `world` (a RecordedWorld) closed loop through the server at `url`, writing every
+    frame it sends with its return-to-path label to a Udacity log in `out`. Returns the world's
+    summary with the frames written."""
+    from models.recovery import return_steering
+    from recordings.driver import server_control
+    from recordings.sim_client import SimulatorClient
+
+    base = smoothed_steering(world.todo)
+    start = datetime(2000, 1, 1)
+    with SimulatorClient(url, timeout_s=timeout_s) as client, DrivingLogWriter(out) as writer:
+        client.recv_reply()
+        control = server_control(client, strict=True)
+        while not world.done():
+            lo, hi = world.path.segments[world.segment]
+            j = nearest_row(world.path, lo, hi, world.s)
+            label = return_steering(world.path, float(base[j]), j, world.offset_m, world.heading_rad,
+                                    forward_m=world.s - float(world.path.s[j]))
+            obs = world.observe()
+            steering, throttle = control(obs)
+            writer.write(obs.jpeg, label, max(0.0, throttle), obs.speed_mph, brake=max(0.0, -throttle),
+                         when=start + timedelta(seconds=world.sim_time_s))
+            world.advance(steering, throttle)
+        written = writer.rows
+    return {**world.summary(), "written": written}
+
+
+def training_world(source: Source, speed_mode: str, frames: int, rng: np.random.Generator, val_frac: float = 0.2):
+    """The recorded world of a random stretch of `source`'s training part: up to `frames` frames
+    from a random start, at least a third of that part left to drive."""
+    import dataclasses
+
+    from recordings.worlds.recorded.road import ROADS
+    from recordings.worlds.recorded.world import RecordedWorld
+
+    log = read_driving_log(source.log)
+    cut = val_start(log.frames, val_frac)
+    first = int(rng.integers(0, max(1, cut - cut // 3)))
+    part = dataclasses.replace(log, frames=log.frames[first:cut])
+    return RecordedWorld(part, road=ROADS[source.track], speed_mode=speed_mode, frames=frames)
+
+
+def collect(model: Path, sources: list[Source], out: Path, frames: int, seed: int,
+            speed_modes=SPEED_MODES, progress: bool = True) -> list[dict]:
+    """One round's drives: `model` over every source at every speed mode, logs under `out`."""
+    from tqdm import tqdm
+
+    from recordings.replay import drive_server
+
+    rng = np.random.default_rng(seed)
+    worlds = [(s, m, training_world(s, m, frames, rng)) for s in sources for m in speed_modes]
+    runs = []
+    bar = tqdm(total=len(worlds), desc=f"drive {out.name}", unit="drive", disable=not progress, file=sys.stderr)
+    for rate in sorted({round(w.fps, 3) for _, _, w in worlds}):  # one server per frame period
+        with drive_server([str(model), "--fixed-dt", f"{1 / rate:.6f}", "--threads", "1"]) as server:
+            for source, mode, world in worlds:
+                if round(world.fps, 3) == rate:
+                    name = "+".join(source.log.parts[-2:]) + f"-{mode}"
+                    runs.append({"source": str(source.log), "speed_mode": mode, "dir": str(out / name),
+                                 **drive_and_label(world, server.url, out / name)})
+                    bar.update()
+    bar.close()
+    return runs
+
+
+def score(model: Path, sources: list[Source], frames: int | None, part: str) -> dict:
+    """Pooled autonomy of `model` at the server's speed over `sources` (part: val or all)."""
+    from recordings.experiments.autonomy import drive_logs, pooled
+
+    runs = []
+    for track in sorted({s.track for s in sources}):
+        logs = [s.log for s in sources if s.track == track]
+        runs += drive_logs(model, logs, part, frames, speed_modes=("server",), track=track)["server"]
+    return pooled(runs)
+
+
+def fine_tune(init: Path, logs: list[Path], on_policy: list[Path], out: Path, epochs: int, max_items: int,
+              seed: int) -> Path:
+    """bidil-train from `init` with the recipe its provenance names, plus the on-policy drives."""
+    from models.checkpoint import read_record
+    from models.train import train
+    from models.training_run import TrainConfig
+
+    record = read_record(init)
+    prov = record["provenance"]
+    recipe = {k: prov[k] for k in ("augment_p", "smooth_s", "lr", "precision", "batch", "recovery", "val_frac")
+              if k in prov}
+    cfg = TrainConfig(logs=[str(p) for p in logs], arch=record["arch"], out=str(out), init=str(init),
+                      epochs=epochs, max_items=max_items, seed=seed, on_policy=[str(p) for p in on_policy],
+                      extra={"dagger": {"init": str(init)}}, **recipe)
+    return train(cfg)
+
+
+def plot_rounds(rounds: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
+    x = [r["round"] for r in rounds]
+    for key, label in (("held_out_frames", "held-out frames of the recordings"), ("other_drivers", "other drivers")):
+        y = [r[key]["autonomy_pct"] for r in rounds if key in r]
+        if y:
+            ax.plot(x[:len(y)], y, "o-", label=label)
+    ax.set_xlabel("DAgger round (0: --init)")
+    ax.set_ylabel("autonomy at the set speed, %")
+    ax.set_xticks(x)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def run_dagger(init: Path, sources: list[Source], out: Path, rounds: int = 3, frames: int = 400, epochs: int = 1,
+               max_items: int = 0, eval_sources: list[Source] | None = None, eval_frames: int | None = 400,
+               seed: int = 0, progress: bool = True) -> list[dict]:
+    """DAgger from `init` (see the module's docstring); returns the rounds' figures."""
+    if out.exists() and any(out.iterdir()):
+        raise FileExistsError(f"{out} is not empty; choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    log = lambda msg: print(msg, file=sys.stderr) if progress else None  # noqa: E731
+
+    def figures(r: int, model: Path, extra: dict) -> dict:
+        row = {"round": r, "model": str(model), **extra,
+               "held_out_frames": score(model, sources, eval_frames, "val")}
+        if eval_sources:
+            row["other_drivers"] = score(model, eval_sources, eval_frames, "all")
+        return row
+
+    history = [figures(0, init, {})]
+    best, current, drives = history[0], init, []
+    log(f"round 0 (--init): autonomy {best['held_out_frames']['autonomy_pct']}% on the held-out frames")
+    for r in range(1, rounds + 1):
+        runs = collect(current, sources, out / f"round-{r}", frames, seed + r, progress=progress)
+        drives += [Path(run["dir"]) for run in runs if run["written"] > 0]
+        model = fine_tune(current, [s.log for s in sources], drives, out / f"round-{r}" / "model.pt", epochs,
+                          max_items, seed + r)
+        row = figures(r, model, {"drives": runs, "on_policy_frames": sum(run["written"] for run in runs),
+                                 "driven_autonomy_pct": round(float(np.mean([run["autonomy_pct"] for run in runs])), 1)})
+        history.append(row)
+        (out / "rounds.json").write_text(json.dumps(history, indent=1))
+        log(f"round {r}: {row['on_policy_frames']} on-policy frames, autonomy {row['held_out_frames']['autonomy_pct']}% "
+            f"on the held-out frames" + (f", {row['other_drivers']['autonomy_pct']}% on other drivers"
+                                         if eval_sources else ""))
+        if row["held_out_frames"]["autonomy_pct"] <= best["held_out_frames"]["autonomy_pct"]:  # never chosen on --eval-log
+            log(f"round {r} did not help; stopping")
+            break
+        best, current = row, model
+    shutil.copyfile(best["model"], out / "model.pt")
+    (out / "rounds.json").write_text(json.dumps({"best_round": best["round"], "rounds": history}, indent=1))
+    plot_rounds(history, out / "rounds.png")
+    return history
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(prog="bidil-dagger", description=__doc__.splitlines()[0])
+    p.add_argument("logs", nargs="*", type=Path, help="lake-track training recordings")
+    p.add_argument("--jungle", nargs="+", type=Path, default=[], help="jungle-track training recordings")
+    p.add_argument("--init", type=Path, required=True, help="the model to start from (trained on the same recordings)")
+    p.add_argument("--out", type=Path, required=True, help="an empty or new folder for the rounds")
+    p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--frames", type=int, default=400, help="frames driven per recording and speed each round")
+    p.add_argument("--epochs", type=int, default=1, help="fine-tuning epochs per round")
+    p.add_argument("--max-items", type=int, default=0, help="training items per epoch (0: all)")
+    p.add_argument("--eval-log", nargs="+", type=Path, default=[], help="other drivers' lake recordings to score on")
+    p.add_argument("--eval-jungle", nargs="+", type=Path, default=[], help="other drivers' jungle recordings")
+    p.add_argument("--eval-frames", type=int, default=400, help="frames scored per recording (0: all)")
+    p.add_argument("--seed", type=int, default=0)
+    a = p.parse_args(argv)
+    sources = [Source(x, "lake") for x in a.logs] + [Source(x, "jungle") for x in a.jungle]
+    evals = [Source(x, "lake") for x in a.eval_log] + [Source(x, "jungle") for x in a.eval_jungle]
+    try:
+        if not sources:
+            raise ValueError("no training recordings")
+        if min(a.rounds, a.frames, a.epochs) < 1:
+            raise ValueError("--rounds, --frames and --epochs must be >= 1")
+        for s in sources + evals:
+            read_driving_log(s.log)
+        if not a.init.is_file():
+            raise ValueError(f"{a.init}: no such model file")
+        rounds = run_dagger(a.init, sources, a.out, a.rounds, a.frames, a.epochs, a.max_items, evals,
+                            a.eval_frames or None, a.seed)
+    except (ValueError, FileExistsError, OSError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        raise SystemExit(2)
+    for r in rounds:
+        cells = [f"round {r['round']}: {r['held_out_frames']['autonomy_pct']}% held-out frames"]
+        if "other_drivers" in r:
+            cells.append(f"{r['other_drivers']['autonomy_pct']}% other drivers")
+        print(", ".join(cells))
+
+
+if __name__ == "__main__":
+    main()

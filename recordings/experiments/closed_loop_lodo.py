@@ -1,0 +1,136 @@
+"""Leave one driver out, closed loop: which recipe drives other drivers' roads?
+
+    python -m recordings.experiments.closed_loop_lodo --work DIR [--hold-out NAME...] [--seeds 0]
+        [--recipes sidecam recovery dagger] [--epochs 2] [--max-items 10000]
+        [--dagger-rounds 2] [--dagger-frames 300] [--eval-frames 400]
+
+Recordings: the public lake and jungle recordings (recordings.logs.public) and the two shared
+lake logs (always in training). For each held-out recording (default: 2 lake drivers and both
+jungle recordings), every recipe trains cnn_dncp_v2 in frame mode on all the others, lake and
+jungle, with the same budget (--epochs of --max-items frames, Adam at 3e-4, bf16 trunk, labels
+smoothed over 1.5 s, augmentation p 0.6):
+
+- ``sidecam``: the side cameras' fixed correction and the pixel shift (the shipped recipe);
+- ``recovery``: views synthesised at random offsets and headings, with return-to-path labels
+  (bidil-train --recovery, models/recovery.py);
+- ``dagger``: the recovery model, then --dagger-rounds on-policy rounds over the training
+  recordings (recordings/dagger.py; stopped on their held-out frames, never on the held-out
+  driver).
+
+Each is scored on the held-out recording's first --eval-frames rows: closed-loop autonomy in
+its recorded world at the server's set speed (road-relative, its track's road) and open-loop
+skill (1 - MSE / MSE(always 0)). Results go to WORK/results.json as they come (a stopped run
+resumes) and print as a Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from recordings.logs.public import JUNGLE_RECORDINGS, PUBLIC_RECORDINGS, found, shared_lake_logs
+
+RECIPES = ("sidecam", "recovery", "dagger")
+DEFAULT_HOLD_OUT = ("2002Esala+Track2", "Chengal14+Track", "rmunoz78+Self_Driving_Car_Data", "7558422012+track3")
+
+
+def recordings() -> dict[str, tuple[Path, str]]:
+    """name -> (folder, track) of every training recording found."""
+    out = {f"shared+{p.name}": (p, "lake") for p in shared_lake_logs() if (p / "driving_log.csv").is_file()}
+    out.update({r.name: (p, "lake") for r, p in found(recordings=PUBLIC_RECORDINGS)})
+    out.update({r.name: (p, "jungle") for r, p in found(recordings=JUNGLE_RECORDINGS)})
+    return out
+
+
+def train_recipe(recipe: str, logs: list[Path], out: Path, seed: int, epochs: int, max_items: int) -> Path:
+    from models.train import train
+    from models.training_run import TrainConfig
+
+    if out.exists():
+        return out
+    cfg = TrainConfig(logs=[str(p) for p in logs], arch="cnn_dncp_v2", out=str(out), epochs=epochs,
+                      max_items=max_items, lr=3e-4, precision="bf16", smooth_s=1.5, seed=seed,
+                      recovery=recipe == "recovery", progress=False)
+    return train(cfg)
+
+
+def evaluate(model: Path, log: Path, track: str, frames: int) -> dict:
+    """Closed-loop autonomy at the set speed and open-loop skill on a held-out recording."""
+    from models.experiments.lodo import held_out, score
+    from recordings.experiments.autonomy import drive_logs, pooled
+
+    closed = pooled(drive_logs(model, [log], "all", frames, speed_modes=("server",), track=track)["server"])
+    skill = score(model, held_out(log, frames), "reset")["skill"]
+    return {**closed, "skill_pct": round(100 * skill, 1)}
+
+
+def main(argv=None) -> None:
+    from recordings.dagger import Source, run_dagger
+
+    p = argparse.ArgumentParser(prog="python -m recordings.experiments.closed_loop_lodo",
+                                description=__doc__.splitlines()[0])
+    p.add_argument("--work", type=Path, required=True)
+    p.add_argument("--hold-out", nargs="+", default=list(DEFAULT_HOLD_OUT))
+    p.add_argument("--recipes", nargs="+", choices=RECIPES, default=list(RECIPES))
+    p.add_argument("--seeds", nargs="+", type=int, default=[0])
+    p.add_argument("--epochs", type=int, default=2)
+    p.add_argument("--max-items", type=int, default=10000)
+    p.add_argument("--dagger-rounds", type=int, default=2)
+    p.add_argument("--dagger-frames", type=int, default=300)
+    p.add_argument("--eval-frames", type=int, default=400)
+    a = p.parse_args(argv)
+    every = recordings()
+    missing = [h for h in a.hold_out if h not in every]
+    if missing:
+        p.error(f"not found: {', '.join(missing)} (have: {', '.join(every)})")
+    a.work.mkdir(parents=True, exist_ok=True)
+    results_path = a.work / "results.json"
+    results = json.loads(results_path.read_text()) if results_path.exists() else {}
+    for held in a.hold_out:
+        log, track = every[held]
+        train_logs = [(q, t) for name, (q, t) in every.items() if name != held]
+        for seed in a.seeds:
+            for recipe in a.recipes:
+                key = f"{held}|{recipe}|{seed}"
+                if key in results:
+                    continue
+                fold = a.work / held / f"seed{seed}"
+                print(f"{held} ({track}), {recipe}, seed {seed}", file=sys.stderr)
+                if recipe == "dagger":
+                    base = train_recipe("recovery", [q for q, _ in train_logs], fold / "recovery.pt", seed, a.epochs,
+                                        a.max_items)
+                    rounds = run_dagger(base, [Source(q, t) for q, t in train_logs], fold / "dagger", a.dagger_rounds,
+                                        a.dagger_frames, 1, a.max_items, [Source(log, track)], a.eval_frames, seed)
+                    model = fold / "dagger" / "model.pt"
+                    extra = {"rounds": [{"round": r["round"], "held_out_frames": r["held_out_frames"]["autonomy_pct"],
+                                         "held_out_driver": r["other_drivers"]["autonomy_pct"]} for r in rounds]}
+                else:
+                    model = train_recipe(recipe, [q for q, _ in train_logs], fold / f"{recipe}.pt", seed, a.epochs,
+                                         a.max_items)
+                    extra = {}
+                results[key] = {"held_out": held, "track": track, "recipe": recipe, "seed": seed,
+                                **evaluate(model, log, track, a.eval_frames), **extra}
+                results_path.write_text(json.dumps(results, indent=1))
+    print(markdown(results, a.hold_out, a.recipes))
+
+
+def markdown(results: dict, held: list[str], recipes: list[str]) -> str:
+    lines = ["| held-out recording | track | " + " | ".join(f"{r}: autonomy / skill" for r in recipes) + " |",
+             "|---|---|" + "---|" * len(recipes)]
+    for h in held:
+        rows = [v for v in results.values() if v["held_out"] == h]
+        if not rows:
+            continue
+        cells = []
+        for recipe in recipes:
+            got = [v for v in rows if v["recipe"] == recipe]
+            cells.append(" / ".join([", ".join(f"{v['autonomy_pct']:.1f}%" for v in got) or "-",
+                                     ", ".join(f"{v['skill_pct']:.1f}%" for v in got) or "-"]))
+        lines.append(f"| {h} | {rows[0]['track']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()

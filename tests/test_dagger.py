@@ -1,0 +1,71 @@
+"""DAgger rounds (recordings/dagger.py): the frames a model reaches closed loop, labelled with the
+steering back to the recorded path, and trained on by bidil-train --on-policy."""
+
+import json
+
+import numpy as np
+import pytest
+
+from models.checkpoint import read_record
+from recordings.dagger import Source, collect, drive_and_label, smoothed_steering, training_world
+from recordings.logs.driving_log import read_driving_log
+from recordings.replay import drive_server
+from tests.conftest import SAMPLE, run_cli
+
+
+def test_a_drive_writes_every_frame_it_sent_with_labels_back_to_the_path(tmp_path, model_file):
+    world = training_world(Source(SAMPLE), "recorded", 60, np.random.default_rng(0))
+    with drive_server([str(model_file), "--fixed-dt", f"{1 / world.fps:.6f}", "--threads", "1"]) as server:
+        summary = drive_and_label(world, server.url, tmp_path / "drive")
+    log = read_driving_log(tmp_path / "drive")
+    assert summary["written"] == summary["frames"] == len(log.frames) == len(world.rows) and 30 <= len(log.frames) <= 60
+    assert log.frames[0].center.read_bytes()[:2] == b"\xff\xd8"  # the JPEGs the server received
+    base = smoothed_steering(world.todo)
+    checked = 0
+    for k in range(1, len(world.rows)):
+        before = world.rows[k - 1]  # the pose the k-th frame was seen from (unless the car was put back)
+        j = world.rows[k].row
+        ahead = max(6.0, 2.0 * float(world.path.speed[j]))  # models.recovery's lookahead
+        drift = before.offset_m + ahead * np.sin(np.radians(before.heading_deg))  # where it would be, m left
+        if before.intervention or abs(drift) < 0.3:
+            continue
+        correction = log.frames[k].steering - base[j]
+        assert np.sign(correction) == np.sign(drift), (k, correction, drift)  # heading left of it: steer right
+        checked += 1
+    assert checked >= 3  # the untrained model wanders: there are frames to check
+    # at zero deviation a label is the human's smoothed steering
+    still = training_world(Source(SAMPLE), "recorded", 5, np.random.default_rng(1))
+    with drive_server([str(model_file), "--threads", "1"]) as server:
+        drive_and_label(still, server.url, tmp_path / "still")
+    first = read_driving_log(tmp_path / "still").frames[0]
+    assert first.steering == pytest.approx(smoothed_steering(still.todo)[0], abs=1e-6)
+
+
+def test_bidil_train_trains_on_the_on_policy_drives_in_full(tmp_path, model_file):
+    runs = collect(model_file, [Source(SAMPLE)], tmp_path / "round-1", 30, seed=0, speed_modes=("server",),
+                   progress=False)
+    assert [r["written"] for r in runs] == [30]
+    out = tmp_path / "m.pt"
+    r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(out), "--epochs", "1",
+                "--max-items", "20", "--on-policy", runs[0]["dir"], timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "150 train / 30 val items" in r.stderr  # 80% of the sample's 150 rows, plus all 30 driven
+    assert read_record(out)["provenance"]["on_policy"] == [runs[0]["dir"]]
+    r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(tmp_path / "s.pt"), "--mode",
+                "sequence", "--on-policy", runs[0]["dir"])
+    assert r.returncode == 2 and "frame mode" in r.stderr
+
+
+def test_bidil_dagger_runs_rounds_and_keeps_the_best(tmp_path, model_file):
+    out = tmp_path / "dagger"
+    r = run_cli("bidil-dagger", str(SAMPLE), "--init", str(model_file), "--out", str(out), "--rounds", "1",
+                "--frames", "30", "--eval-frames", "30", "--max-items", "20", timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    result = json.loads((out / "rounds.json").read_text())
+    rounds = result["rounds"]
+    assert [x["round"] for x in rounds] == [0, 1] and rounds[1]["on_policy_frames"] == 60  # 2 speeds x 30
+    assert (out / "model.pt").is_file() and (out / "rounds.png").is_file()
+    best = rounds[result["best_round"]]
+    assert best["held_out_frames"]["autonomy_pct"] == max(x["held_out_frames"]["autonomy_pct"] for x in rounds)
+    again = run_cli("bidil-dagger", str(SAMPLE), "--init", str(model_file), "--out", str(out))
+    assert again.returncode == 2 and "not empty" in again.stderr
