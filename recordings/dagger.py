@@ -139,14 +139,16 @@ def collect(model: Path, sources: list[Source], out: Path, frames: int, seed: in
 
 
 def score(model: Path, sources: list[Source], frames: int | None, part: str) -> dict:
-    """Pooled autonomy of `model` at the server's speed over `sources` (part: val or all)."""
-    from recordings.experiments.autonomy import drive_logs, pooled
+    """Pooled autonomy of `model` at the server's speed over `sources` (part: val or all), and
+    per track."""
+    from recordings.scoring import drive_logs, pooled
 
-    runs = []
+    runs = {}
     for track in sorted({s.track for s in sources}):
         logs = [s.log for s in sources if s.track == track]
-        runs += drive_logs(model, logs, part, frames, speed_modes=("server",), track=track)["server"]
-    return pooled(runs)
+        runs[track] = drive_logs(model, logs, part, frames, speed_modes=("server",), track=track)["server"]
+    return {**pooled([r for track_runs in runs.values() for r in track_runs]),
+            **{track: pooled(track_runs) for track, track_runs in runs.items()}}
 
 
 def fine_tune(init: Path, logs: list[Path], on_policy: list[Path], out: Path, epochs: int, max_items: int,
@@ -190,8 +192,10 @@ def plot_rounds(rounds: list[dict], path: Path) -> None:
 
 def run_dagger(init: Path, sources: list[Source], out: Path, rounds: int = 3, frames: int = 400, epochs: int = 1,
                max_items: int = 0, eval_sources: list[Source] | None = None, eval_frames: int | None = 400,
-               seed: int = 0, progress: bool = True) -> list[dict]:
-    """DAgger from `init` (see the module's docstring); returns the rounds' figures."""
+               seed: int = 0, progress: bool = True, val_frames: int | None = 400) -> list[dict]:
+    """DAgger from `init` (see the module's docstring); returns the rounds' figures. Scored on
+    `val_frames` frames of each recording's held-out part and `eval_frames` of each of
+    `eval_sources` (None: all)."""
     if out.exists() and any(out.iterdir()):
         raise FileExistsError(f"{out} is not empty; choose another --out")
     out.mkdir(parents=True, exist_ok=True)
@@ -199,7 +203,7 @@ def run_dagger(init: Path, sources: list[Source], out: Path, rounds: int = 3, fr
 
     def figures(r: int, model: Path, extra: dict) -> dict:
         row = {"round": r, "model": str(model), **extra,
-               "held_out_frames": score(model, sources, eval_frames, "val")}
+               "held_out_frames": score(model, sources, val_frames, "val")}
         if eval_sources:
             row["other_drivers"] = score(model, eval_sources, eval_frames, "all")
         return row

@@ -65,6 +65,24 @@ def test_the_road_reaches_at_least_as_far_as_the_human_drove():
     assert world.off_road(-0.3 * np.sign(c), c) and not world.off_road(0.0, c)  # the other edge stays where it was
 
 
+def test_the_cars_hood_is_never_warped_into_the_scene():
+    """The Udacity cameras see the car's hood in their bottom rows; a warped view must neither
+    move it onto the road nor lose it from where it is."""
+    from recordings.logs.camera import rgba, warp_rgba
+
+    img = cv2.imread(str(SAMPLE / "IMG" / sorted((SAMPLE / "IMG").iterdir())[0].name))[..., ::-1].copy()
+    hood = int(UDACITY_CAMERA.hood_row)
+    img[hood:] = (255, 0, 255)  # a hood no scene pixel has
+    for offset, heading, forward in ((1.0, 0.0, 0.0), (0.0, 0.2, 0.0), (0.0, 0.0, 3.0)):
+        out = warp_rgba(rgba(img, UDACITY_CAMERA), UDACITY_CAMERA, offset, heading, forward)
+        seen = out[..., 3] == 255
+        magenta = (out[..., 0] > 200) & (out[..., 1] < 60) & (out[..., 2] > 200)
+        assert not (magenta & seen).any()
+    world = RecordedWorld.from_dir(SAMPLE, geometry=UDACITY_CAMERA, road=SAMPLE_ROAD)
+    view, *_ = world.view_at(10, 2.0, 0.8, 0.1)
+    assert np.array_equal(view[hood:], world.image(10, "center")[hood:, :, :3])
+
+
 def test_the_car_drives_at_the_speed_the_throttle_gives_it():
     """Telemetry carries the virtual car's speed; at a set speed below the recorded one the car
     needs more frames for the same path, and the recorded steering still follows it."""

@@ -2,7 +2,7 @@
 
     python -m recordings.experiments.closed_loop_lodo --work DIR [--hold-out NAME...] [--seeds 0]
         [--recipes sidecam recovery dagger] [--epochs 2] [--max-items 10000]
-        [--dagger-rounds 2] [--dagger-frames 300] [--eval-frames 400]
+        [--dagger-rounds 2] [--dagger-frames 300] [--eval-frames 2000]
 
 Recordings: the public lake and jungle recordings (recordings.logs.public) and the two shared
 lake logs (always in training). For each held-out recording (default: 2 lake drivers and both
@@ -59,7 +59,7 @@ def train_recipe(recipe: str, logs: list[Path], out: Path, seed: int, epochs: in
 def evaluate(model: Path, log: Path, track: str, frames: int) -> dict:
     """Closed-loop autonomy at the set speed and open-loop skill on a held-out recording."""
     from models.experiments.lodo import held_out, score
-    from recordings.experiments.autonomy import drive_logs, pooled
+    from recordings.scoring import drive_logs, pooled
 
     closed = pooled(drive_logs(model, [log], "all", frames, speed_modes=("server",), track=track)["server"])
     skill = score(model, held_out(log, frames), "reset")["skill"]
@@ -79,7 +79,7 @@ def main(argv=None) -> None:
     p.add_argument("--max-items", type=int, default=10000)
     p.add_argument("--dagger-rounds", type=int, default=2)
     p.add_argument("--dagger-frames", type=int, default=300)
-    p.add_argument("--eval-frames", type=int, default=400)
+    p.add_argument("--eval-frames", type=int, default=2000)
     a = p.parse_args(argv)
     every = recordings()
     missing = [h for h in a.hold_out if h not in every]
@@ -101,9 +101,13 @@ def main(argv=None) -> None:
                 if recipe == "dagger":
                     base = train_recipe("recovery", [q for q, _ in train_logs], fold / "recovery.pt", seed, a.epochs,
                                         a.max_items)
-                    rounds = run_dagger(base, [Source(q, t) for q, t in train_logs], fold / "dagger", a.dagger_rounds,
-                                        a.dagger_frames, 1, a.max_items, [Source(log, track)], a.eval_frames, seed)
                     model = fold / "dagger" / "model.pt"
+                    if model.exists():  # a finished run's rounds (a resumed experiment)
+                        rounds = json.loads((fold / "dagger" / "rounds.json").read_text())["rounds"]
+                    else:
+                        rounds = run_dagger(base, [Source(q, t) for q, t in train_logs], fold / "dagger",
+                                            a.dagger_rounds, a.dagger_frames, 1, a.max_items, [Source(log, track)],
+                                            a.eval_frames, seed)
                     extra = {"rounds": [{"round": r["round"], "held_out_frames": r["held_out_frames"]["autonomy_pct"],
                                          "held_out_driver": r["other_drivers"]["autonomy_pct"]} for r in rounds]}
                 else:

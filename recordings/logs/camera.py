@@ -36,6 +36,8 @@ class CameraGeometry:
     height_m: float
     side_offset_m: float
     principal_row: float = H / 2
+    hood_row: float = H      # the first image row of the car's own hood: the rows from here down show the car, not
+                             # the scene, so a warp never moves them (they are no source, and stay in place)
 
     @property
     def pitch_rad(self) -> float:
@@ -73,14 +75,21 @@ class CameraGeometry:
 
 # Fitted on the two shared lake logs by `python -m recordings.worlds.recorded.geometry ../shared/data/udacity/lake_*`
 # (focal length: Unity's default camera, not identifiable from these warps)
-UDACITY_CAMERA = CameraGeometry(focal_px=UNITY_FOCAL_PX, horizon_row=59.5, height_m=1.4375, side_offset_m=0.92)
+# The Udacity car's hood shows in the bottom rows of all three cameras (from about row 137 in the
+# centre one, and in the corners of the side ones); below row 135, the preprocessing crop's edge.
+UDACITY_CAMERA = CameraGeometry(focal_px=UNITY_FOCAL_PX, horizon_row=59.5, height_m=1.4375, side_offset_m=0.92,
+                                hood_row=135.0)
 # bidil-sim's renderer (recordings/worlds/synthetic/render.py): its recordings' known calibration
 RENDERER_CAMERA = CameraGeometry(focal_px=260.0, horizon_row=62.0, height_m=1.3, side_offset_m=1.2, principal_row=62.0)
 
 
-def rgba(image: np.ndarray) -> np.ndarray:
-    """An RGB frame with an alpha channel of 255 (a pixel the camera saw), for warp_rgba."""
-    return cv2.merge([*cv2.split(image), np.full(image.shape[:2], 255, np.uint8)])
+def rgba(image: np.ndarray, geometry: CameraGeometry | None = None, row0: int = 0) -> np.ndarray:
+    """An RGB frame (or a band of one starting at frame row `row0`) with an alpha channel, for
+    warp_rgba: 255 where the camera saw the scene, 0 on the car's hood (geometry.hood_row on)."""
+    out = cv2.merge([*cv2.split(image), np.full(image.shape[:2], 255, np.uint8)])
+    if geometry is not None and geometry.hood_row < row0 + len(image):
+        out[max(0, int(geometry.hood_row) - row0):, :, 3] = 0
+    return out
 
 
 def warp_ground_box(image_rgba: np.ndarray, geometry: CameraGeometry, box: tuple[int, int, int, int],
@@ -116,7 +125,7 @@ def warp(image: np.ndarray, geometry: CameraGeometry, offset_m: float = 0.0, hea
     pixels outside the mask are black. At zero motion the image comes back unchanged."""
     if offset_m == 0.0 and heading_rad == 0.0 and forward_m == 0.0:
         return image.copy(), np.ones(image.shape[:2], bool)
-    out = warp_rgba(rgba(image), geometry, offset_m, heading_rad, forward_m, sky)
+    out = warp_rgba(rgba(image, geometry), geometry, offset_m, heading_rad, forward_m, sky)
     valid = out[..., 3] == 255
     view = out[..., :3].copy()
     view[~valid] = 0

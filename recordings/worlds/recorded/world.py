@@ -23,7 +23,8 @@
   cannot see is filled from the other two cameras warped to the same pose, then from the centre
   frames of earlier rows (they saw the ground ahead from further back); pixels none sees get
   the mean colour of the seen pixels of their image row (a flat band, not the smear of repeated
-  edge pixels). At zero deviation the recorded JPEG is sent as it is.
+  edge pixels). The car's own hood, in the Udacity cameras' bottom rows, is never warped: it is no
+  source and stays where it is. At zero deviation the recorded JPEG is sent as it is.
 - **Interventions.** Counted when the car's centre would leave the road, |e + c(s)| > the free
   half-width (c the human's offset from the centre line), or its heading error passes 30 degrees.
   The road reaches at least as far as the human drove: where the estimate puts the human past
@@ -186,7 +187,7 @@ class RecordedWorld:
             path = getattr(self.todo[i], camera)
             if path is None:
                 return None
-            self._images[key] = rgba(read_image(path))
+            self._images[key] = rgba(read_image(path), self.geometry)
             if len(self._images) > IMAGE_CACHE:
                 self._images.popitem(last=False)
         return self._images[key]
@@ -204,25 +205,30 @@ class RecordedWorld:
         valid = out[..., 3] == 255
         primary = valid.copy()
         top = int(math.ceil(self.geometry.horizon_row))  # the sky is the same from every camera: fill the ground
+        bottom = min(out.shape[0], int(self.geometry.hood_row))  # the car's hood stays where it is
         lo, _ = self.path.segment_of(i)
         earlier = [(i, name, (forward_m, offset_m - at, heading_rad)) for name, at in cams[1:]]
         earlier += [(j, "center", self.pose_from_earlier_row(i, j, (forward_m, offset_m, heading_rad)))
                     for j in range(i - EARLIER_ROWS_STEP, max(lo, i - EARLIER_ROWS) - 1, -EARLIER_ROWS_STEP)
                     if getattr(self.todo[j], "center") is not None]
         for j, name, (fwd, left, turn) in earlier:
-            rows = np.flatnonzero(~valid[top:].all(axis=1))
-            if not len(rows) or (j != i and (~valid[top:]).mean() < EARLIER_MIN_UNSEEN):
+            rows = np.flatnonzero(~valid[top:bottom].all(axis=1))
+            if not len(rows) or (j != i and (~valid[top:bottom]).mean() < EARLIER_MIN_UNSEEN):
                 break
-            cols = np.flatnonzero(~valid[top:].all(axis=0))
+            cols = np.flatnonzero(~valid[top:bottom].all(axis=0))
             box = (top + rows[0], top + rows[-1] + 1, cols[0], cols[-1] + 1)
             view = warp_ground_box(self.image(j, name), self.geometry, box, left, turn, fwd)
             sub_out, sub_valid = out[box[0]:box[1], box[2]:box[3]], valid[box[0]:box[1], box[2]:box[3]]
             new = (view[..., 3] == 255) & ~sub_valid
             np.copyto(sub_out, view, where=new[..., None])
             sub_valid |= new
-        filled = float((valid & ~primary).mean())
+        filled = float((valid & ~primary)[:bottom].mean())
+        unseen = float(1.0 - valid[:bottom].mean())
         out = fill_unseen(np.ascontiguousarray(out[..., :3]), valid)
-        return out, cams[0][0], filled, float(1.0 - valid.mean())
+        if bottom < out.shape[0]:
+            hood = self.image(i, "center" if self.todo[i].center is not None else cams[0][0])
+            out[bottom:] = hood[bottom:, :, :3]
+        return out, cams[0][0], filled, unseen
 
     def observe(self) -> Observation:
         i = self.row()

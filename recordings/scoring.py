@@ -1,0 +1,40 @@
+"""Closed-loop scores of a model over recorded worlds: each log driven through one bidil-drive
+told the simulated frame period, and the runs pooled as NVIDIA pools them (interventions and
+elapsed time summed). The autonomy table, DAgger's rounds and the closed-loop
+leave-one-driver-out experiment score with these."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from recordings.worlds.recorded.world import INTERVENTION_S
+
+
+def drive_logs(model: Path, logs: list[Path], part: str, frames: int | None, speed_modes=("server", "recorded"),
+               val_frac: float = 0.2, track: str = "lake") -> dict[str, list[dict]]:
+    """speed mode -> the summaries of `model` driving each log's recorded world (`track`'s road)."""
+    from recordings.replay import closed_loop_replay, drive_server, recorded_world
+    from recordings.worlds.recorded.road import ROADS
+
+    out: dict[str, list[dict]] = {m: [] for m in speed_modes}
+    worlds = {(m, log): recorded_world(log, frames, val_frac if part == "val" else None, speed_mode=m,
+                                       road=ROADS[track]) for m in speed_modes for log in logs}
+    fps = {round(w.fps, 3) for w in worlds.values()}
+    for rate in sorted(fps):  # one server per frame period: it is told the simulated time
+        with drive_server([str(model), "--fixed-dt", f"{1 / rate:.6f}", "--threads", "1"]) as server:
+            for (mode, log), world in worlds.items():
+                if round(world.fps, 3) == rate:
+                    world, _ = closed_loop_replay(world, server.url, progress=False)
+                    out[mode].append(world.summary())
+    return out
+
+
+def pooled(runs: list[dict]) -> dict:
+    n = sum(r["interventions"] for r in runs)
+    n_path = sum(r["interventions_path"] for r in runs)
+    elapsed = sum(r["elapsed_s"] for r in runs)
+    frames = sum(r["frames"] for r in runs)
+    return {"autonomy_pct": round((1 - n * INTERVENTION_S / elapsed) * 100, 1), "interventions": n,
+            "interventions_path": n_path, "elapsed_s": round(elapsed, 1), "frames": frames,
+            "mean_abs_centre_offset_m": round(sum(r["mean_abs_centre_offset_m"] * r["frames"] for r in runs) / frames, 2),
+            "mean_speed_mph": round(sum(r["mean_speed_mph"] * r["frames"] for r in runs) / frames, 1)}
