@@ -12,7 +12,8 @@ expert's action, adds them and trains on. Here the expert is the recorded path: 
    (recordings.worlds.recorded.world), through one bidil-drive told the simulated frame
    period, at the server's set speed and at the recorded speed: ``--frames`` frames each from
    a random start. Interventions put the car back on the path, as when scoring.
-2. **Label.** Every frame the model reached is kept as the server received it (the JPEG), with
+2. **Label.** Every frame the model reached (not the human's 6 s takeovers after an
+   intervention) is kept as the server received it (the JPEG), with
    the steering that brings the car back to the recorded path from where it was: the human's
    smoothed steering at the nearest row plus the pure-pursuit correction
    (models.recovery.return_steering), the label of the recovery augmentation. Each drive is a
@@ -75,8 +76,9 @@ def smoothed_steering(frames, seconds: float = SMOOTH_S) -> np.ndarray:
 
 def drive_and_label(world, url: str, out: Path, timeout_s: float = 10.0) -> dict:
     """Drive `world` (a RecordedWorld) closed loop through the server at `url`, writing every
-    frame it sends with its return-to-path label to a Udacity log in `out`. Returns the world's
-    summary with the frames written."""
+    frame the model drove (not the human's takeovers after an intervention) with its
+    return-to-path label to a Udacity log in `out`. Returns the world's summary with the frames
+    written."""
     from models.recovery import return_steering
     from recordings.driver import server_control
     from recordings.sim_client import SimulatorClient
@@ -91,10 +93,12 @@ def drive_and_label(world, url: str, out: Path, timeout_s: float = 10.0) -> dict
             j = nearest_row(world.path, lo, hi, world.s)
             label = return_steering(world.path, float(base[j]), j, world.offset_m, world.heading_rad,
                                     forward_m=world.s - float(world.path.s[j]))
+            human = world.human_driving  # after an intervention: the recorded path, not the model's states
             obs = world.observe()
             steering, throttle = control(obs)
-            writer.write(obs.jpeg, label, max(0.0, throttle), obs.speed_mph, brake=max(0.0, -throttle),
-                         when=start + timedelta(seconds=world.sim_time_s))
+            if not human:
+                writer.write(obs.jpeg, label, max(0.0, throttle), obs.speed_mph, brake=max(0.0, -throttle),
+                             when=start + timedelta(seconds=world.sim_time_s))
             world.advance(steering, throttle)
         written = writer.rows
     return {**world.summary(), "written": written}

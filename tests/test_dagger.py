@@ -18,16 +18,19 @@ def test_a_drive_writes_every_frame_it_sent_with_labels_back_to_the_path(tmp_pat
     with drive_server([str(model_file), "--fixed-dt", f"{1 / world.fps:.6f}", "--threads", "1"]) as server:
         summary = drive_and_label(world, server.url, tmp_path / "drive")
     log = read_driving_log(tmp_path / "drive")
-    assert summary["written"] == summary["frames"] == len(log.frames) == len(world.rows) and 30 <= len(log.frames) <= 60
-    assert log.frames[0].center.read_bytes()[:2] == b"\xff\xd8"  # the JPEGs the server received
+    model_rows = [r for r in world.rows if not r.human]  # the human's takeovers are not written
+    assert summary["written"] == len(log.frames) == len(model_rows) and summary["frames"] == len(world.rows) <= 60
+    assert 20 <= len(log.frames) and log.frames[0].center.read_bytes()[:2] == b"\xff\xd8"  # as the server got them
     base = smoothed_steering(world.todo)
     checked = 0
-    for k in range(1, len(world.rows)):
-        before = world.rows[k - 1]  # the pose the k-th frame was seen from (unless the car was put back)
-        j = world.rows[k].row
+    for k, row in enumerate(model_rows):
+        if row.frame == 0:
+            continue
+        before = world.rows[row.frame - 1]  # the pose the frame was seen from (unless the car was put back)
+        j = row.row
         ahead = max(6.0, 2.0 * float(world.path.speed[j]))  # models.recovery's lookahead
         drift = before.offset_m + ahead * np.sin(np.radians(before.heading_deg))  # where it would be, m left
-        if before.intervention or abs(drift) < 0.3:
+        if before.intervention or before.human or abs(drift) < 0.3:
             continue
         correction = log.frames[k].steering - base[j]
         assert np.sign(correction) == np.sign(drift), (k, correction, drift)  # heading left of it: steer right
@@ -44,12 +47,12 @@ def test_a_drive_writes_every_frame_it_sent_with_labels_back_to_the_path(tmp_pat
 def test_bidil_train_trains_on_the_on_policy_drives_in_full(tmp_path, model_file):
     runs = collect(model_file, [Source(SAMPLE)], tmp_path / "round-1", 30, seed=0, speed_modes=("server",),
                    progress=False)
-    assert [r["written"] for r in runs] == [30]
+    assert len(runs) == 1 and 0 < runs[0]["written"] <= 30
     out = tmp_path / "m.pt"
     r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(out), "--epochs", "1",
                 "--max-items", "20", "--on-policy", runs[0]["dir"], timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert "150 train / 30 val items" in r.stderr  # 80% of the sample's 150 rows, plus all 30 driven
+    assert f"{120 + runs[0]['written']} train / 30 val items" in r.stderr  # 80% of the sample's rows, plus all driven
     assert read_record(out)["provenance"]["on_policy"] == [runs[0]["dir"]]
     r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(tmp_path / "s.pt"), "--mode",
                 "sequence", "--on-policy", runs[0]["dir"])
@@ -63,7 +66,7 @@ def test_bidil_dagger_runs_rounds_and_keeps_the_best(tmp_path, model_file):
     assert r.returncode == 0, r.stderr[-3000:]
     result = json.loads((out / "rounds.json").read_text())
     rounds = result["rounds"]
-    assert [x["round"] for x in rounds] == [0, 1] and rounds[1]["on_policy_frames"] == 60  # 2 speeds x 30
+    assert [x["round"] for x in rounds] == [0, 1] and 0 < rounds[1]["on_policy_frames"] <= 60  # 2 speeds x 30
     assert (out / "model.pt").is_file() and (out / "rounds.png").is_file()
     best = rounds[result["best_round"]]
     assert best["held_out_frames"]["autonomy_pct"] == max(x["held_out_frames"]["autonomy_pct"] for x in rounds)

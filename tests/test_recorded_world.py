@@ -1,6 +1,7 @@
 """The recorded world (bidil-replay --closed-loop): the sanity checks of a closed-loop replay of
 real camera logs, the warp's signs and the calibrated geometry."""
 
+import csv
 import json
 import math
 
@@ -99,6 +100,20 @@ def test_the_car_drives_at_the_speed_the_throttle_gives_it():
     assert s["distance_m"] == pytest.approx(slow.path.s[-1], abs=1.0)
     coast = drive(sample_world(frames=40), lambda obs: (0.0, 0.0))
     assert all(r.speed_mph == 0.0 for r in coast.rows)  # no throttle: the car stays where it is
+
+
+def test_after_an_intervention_the_human_drives_the_6_s_it_is_charged():
+    """A policy that always steers hard left fails at once; the human then drives 6 s (the car on
+    the recorded path, nothing charged) before it may fail again: one charge per failure."""
+    world = drive(sample_world(fps=15), lambda obs: (-1.0, max(-1.0, min(1.0, 0.3 * (9.0 - obs.speed_mph)))))
+    s = world.summary()
+    hits = [r.frame for r in world.rows if r.intervention]
+    assert len(hits) >= 2 and all(b - a > 6.0 * 15 for a, b in zip(hits, hits[1:]))
+    for a in hits:
+        after = world.rows[a + 1:a + 1 + 90]
+        assert all(r.human and abs(r.offset_m) < 1e-6 for r in after)
+    assert s["human_s"] == pytest.approx(sum(r.human for r in world.rows) / 15, abs=1e-6)
+    assert s["autonomy_pct"] < 100.0 and s["interventions"] == len(hits)
 
 
 def test_fps_sets_the_simulated_frame_period():
@@ -210,7 +225,8 @@ def test_bidil_replay_closed_loop_through_the_server(tmp_path, wrong_way_model, 
     log = SAMPLE if source == "sample" else need(UDACITY / source)
     kw, opts = ({"geometry": RENDERER, "road": SAMPLE_ROAD}, ["--camera", "renderer", "--half-width", "3.8"]) \
         if source == "sample" else ({}, [])
-    zero_policy = drive(RecordedWorld.from_dir(log, speed_mode="recorded", **kw), zero).summary()
+    zero_world = drive(RecordedWorld.from_dir(log, speed_mode="recorded", **kw), zero)
+    zero_policy = zero_world.summary()
     r = run_cli("bidil-replay", str(log), "--closed-loop", "--model", str(wrong_way_model), "--speed", "recorded",
                 *opts, "--report", str(tmp_path / "rep"), timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
@@ -218,11 +234,14 @@ def test_bidil_replay_closed_loop_through_the_server(tmp_path, wrong_way_model, 
     assert s == json.loads((tmp_path / "rep" / "summary.json").read_text())
     assert s["frames"] == len(RecordedWorld.from_dir(log).todo) and s["protocol_errors"] == 0
     assert s["speed_mode"] == "recorded" and s["frames_per_s"] > 0
-    # the wrong way fails: it leaves the road more often than not steering at all
-    assert s["interventions"] > zero_policy["interventions"] and s["autonomy_pct"] < zero_policy["autonomy_pct"]
+    # the wrong way fails: it leaves the road at least as often as not steering at all, and sooner
+    assert s["interventions"] >= zero_policy["interventions"] >= 1 and s["autonomy_pct"] <= zero_policy["autonomy_pct"]
+    with open(tmp_path / "rep" / "report.csv") as f:
+        rows = list(csv.DictReader(f))
+    first_wrong = next(i for i, row in enumerate(rows) if row["intervention"] == "True")
+    assert first_wrong < next(r.frame for r in zero_world.rows if r.intervention)
     assert s["interventions_path"] >= zero_policy["interventions_path"]
-    rows = (tmp_path / "rep" / "report.csv").read_text().splitlines()
-    assert len(rows) == s["frames"] + 1 and sum(row.endswith(",True") for row in rows) == s["interventions"]
+    assert len(rows) == s["frames"] and sum(row["intervention"] == "True" for row in rows) == s["interventions"]
     for png, shape in (("offset.png", (360, 1000)), ("frames.png", (320, 960))):
         img = cv2.imread(str(tmp_path / "rep" / png))
         assert img is not None and img.shape[:2] == shape and img.std() > 10

@@ -30,8 +30,11 @@
   The road reaches at least as far as the human drove: where the estimate puts the human past
   an edge (`human_past_edge_pct` of the rows; on the real jungle logs' tight bends), that edge
   is moved out to the human, so the recorded path itself is never charged;
-  the car is then put back on the recorded path, keeping its speed. autonomy = (1 -
-  interventions x 6 s / elapsed s) x 100%, NVIDIA's formula. `interventions_path` counts beside it
+  the car is then put back on the recorded path, keeping its speed, and the human drives the
+  next 6 s (the car follows the recorded path whatever comes back, and nothing is charged):
+  the takeover NVIDIA's formula charges, autonomy = (1 - interventions x 6 s / elapsed s) x
+  100%, so one failure is charged once, not again at every frame while the car is still where
+  it failed (`human_s` in the summary). `interventions_path` counts beside it
   the times the car went more than 1 m from the recorded path, NVIDIA's trigger (no reset).
 - **Pauses.** Where the recording pauses (recordings.logs.segments), the car is put back on the
   recorded path where it resumes.
@@ -89,6 +92,7 @@ class FrameRecord:
     heading_deg: float
     centre_offset_m: float   # from the estimated centre line
     intervention: bool
+    human: bool = False      # the human drove this frame (the INTERVENTION_S after an intervention)
 
 
 @dataclass
@@ -132,6 +136,8 @@ class RecordedWorld:
         self.sim_time_s = 0.0
         self.interventions_path = 0
         self._away = False          # more than PATH_LIMIT_M from the path now
+        self._human_until = -1.0    # simulated time until which the human drives, after an intervention
+        self._human_s = 0.0         # simulated seconds the human drove
         self._ended = False
         self._row = lo
         self._steering = self._throttle = 0.0
@@ -173,6 +179,12 @@ class RecordedWorld:
         there), so a centre-line estimate that puts the human past an edge moves that edge out."""
         edge = self.road.free_half_width_m
         return position_m > max(edge, human_m) or position_m < min(-edge, human_m)
+
+    @property
+    def human_driving(self) -> bool:
+        """Whether the human drives now: for INTERVENTION_S after an intervention the car follows
+        the recorded path whatever comes back (NVIDIA's 6 s per intervention is that takeover)."""
+        return self.sim_time_s < self._human_until - 1e-9
 
     # --- the world ---------------------------------------------------------------------
     def done(self) -> bool:
@@ -254,10 +266,14 @@ class RecordedWorld:
         else:
             dt = 1.0 / self.fps
         n = max(1, round(dt / PHYSICS_DT_S))
+        human = self.human_driving
+        self._human_s += dt if human else 0.0
         k_car = curvature(steering)
         intervention = False
         for _ in range(n):
             j = path.row_at(lo, hi, self.s)
+            if human:  # the human's own line: the path's curvature
+                k_car = float(path.curvature[j])
             if self.row_locked:
                 self.v = float(0.5 * (path.speed[i] + path.speed[min(i + 1, hi - 1)]))
             elif self.speed_mode == "recorded":
@@ -271,8 +287,9 @@ class RecordedWorld:
             self.s += s_dot * dt / n
             if self.s >= path.s[hi - 1] and not self.row_locked:
                 break
-            human = self.centre_at(self.s)
-            if self.off_road(self.offset_m + human, human) or abs(math.degrees(self.heading_rad)) > self.max_heading_deg:
+            there = self.centre_at(self.s)
+            if not human and (self.off_road(self.offset_m + there, there)
+                              or abs(math.degrees(self.heading_rad)) > self.max_heading_deg):
                 intervention = True
                 break
         self.sim_time_s += dt
@@ -288,10 +305,11 @@ class RecordedWorld:
             len(self.rows), i, f.center.name, round(self.sim_time_s, 4), round(self.v / MPH, 3), f.steering, steering,
             throttle, round(fwd, 4), round(left, 4), round(math.degrees(turn), 3), camera, round(100 * filled, 2),
             round(100 * fill, 2), self.offset_m, math.degrees(self.heading_rad),
-            centre_offset, intervention))
+            centre_offset, intervention, human))
         if intervention:
             self.offset_m = self.heading_rad = 0.0
             self._away = False
+            self._human_until = self.sim_time_s + INTERVENTION_S
         if (self._row >= hi) if self.row_locked else (self.s >= path.s[hi - 1]):  # a segment's end: the next one
             if self.segment + 1 < len(path.segments):
                 self.segment += 1
@@ -319,6 +337,7 @@ class RecordedWorld:
                 "mean_abs_offset_m": round(float(offsets.mean()), 4), "max_abs_offset_m": round(float(offsets.max()), 4),
                 "mean_abs_centre_offset_m": round(float(centre.mean()), 4),
                 "mean_speed_mph": round(float(np.mean([r.speed_mph for r in rows])) if rows else 0.0, 2),
+                "human_s": round(self._human_s, 2),
                 "mean_abs_steering_change": round(float(np.abs(np.diff(steer)).mean()) if len(steer) > 1 else 0.0, 4),
                 "filled_pct": round(float(np.mean([r.filled_pct for r in rows])) if rows else 0.0, 3),
                 "fill_pct": round(float(np.mean([r.fill_pct for r in rows])) if rows else 0.0, 3),
