@@ -12,6 +12,8 @@ Steering is normalised [-1, 1].
 
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass
 
 import cv2
@@ -69,10 +71,18 @@ class Augmentation:
             return lit, None, None
         x1, x2, side, dark = self.shadow
         shadowed = np.clip(v * np.float32(dark) * np.float32(self.brightness), 0, 255).astype(np.uint8)
-        ys, xs = np.mgrid[0:h, 0:w]
+        ys, xs = _grid(h, w)
         left_of_line = (xs - x1 * w) * h - (x2 * w - x1 * w) * ys < 0
         mask = left_of_line if side < 0.5 else ~left_of_line
         return lit, shadowed, mask.astype(np.uint8)
+
+
+@functools.lru_cache(maxsize=4)
+def _grid(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """np.mgrid[0:h, 0:w], made once per frame size (it cost more than the rest of a shadow)."""
+    ys, xs = np.mgrid[0:h, 0:w]
+    ys.flags.writeable = xs.flags.writeable = False
+    return ys, xs
 
 
 def draw(rng: np.random.Generator, p: float = 0.6, cameras: tuple[str, ...] = ("center",)) -> Augmentation:

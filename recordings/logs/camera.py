@@ -133,11 +133,20 @@ def warp(image: np.ndarray, geometry: CameraGeometry, offset_m: float = 0.0, hea
 
 
 def fill_unseen(image: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """The one fill for pixels no camera saw (in place, RGB uint8): the mean colour of the seen
-    pixels of the same image row (of the whole image where a row has none), a flat band instead
-    of the streaks of repeated edge pixels."""
+    """The one fill for pixels no camera saw (RGB uint8; returns the filled image): the mean
+    colour of the seen pixels of the same image row (of the whole image where a row has none),
+    a flat band instead of the streaks of repeated edge pixels. OpenCV's masked operations,
+    not numpy's broadcasting: this runs once per recovery sample and per recorded-world frame."""
     if valid.all():
         return image
+    seen = valid.view(np.uint8)
+    image = cv2.bitwise_and(image, image, mask=seen)  # unseen pixels 0
+    counts = cv2.reduce(seen, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0]
+    sums = cv2.reduce(image, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0]
+    overall = sums.sum(axis=0) / max(1, counts.sum())
+    means = np.where(counts[:, None] > 0, sums / np.maximum(counts, 1)[:, None], overall).astype(np.uint8)
+    cv2.copyTo(np.ascontiguousarray(np.broadcast_to(means[:, None, :], image.shape)), 1 - seen, image)
+    return image
     seen = valid.view(np.uint8)
     image *= seen[..., None]
     counts = cv2.reduce(seen, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0]
