@@ -180,10 +180,12 @@ def plot_rounds(rounds: list[dict], path: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
     x = [r["round"] for r in rounds]
-    for key, label in (("held_out_frames", "held-out frames of the recordings"), ("other_drivers", "other drivers")):
-        y = [r[key]["autonomy_pct"] for r in rounds if key in r]
-        if y:
-            ax.plot(x[:len(y)], y, "o-", label=label)
+    for key, label in (("held_out_frames", "held-out frames"), ("other_drivers", "other drivers")):
+        for track in ("", "lake", "jungle"):  # pooled, and per track where both were scored
+            if any(key not in r or (track and track not in r[key]) for r in rounds):
+                continue
+            ax.plot(x, [(r[key][track] if track else r[key])["autonomy_pct"] for r in rounds], "o-",
+                    label=f"{label}, {track or 'pooled'}")
     ax.set_xlabel("DAgger round (0: --init)")
     ax.set_ylabel("autonomy at the set speed, %")
     ax.set_xticks(x)
