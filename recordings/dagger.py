@@ -168,7 +168,7 @@ def fine_tune(init: Path, logs: list[Path], on_policy: list[Path], out: Path, ep
               if k in prov}
     cfg = TrainConfig(logs=[str(p) for p in logs], arch=record["arch"], out=str(out), init=str(init),
                       epochs=epochs, max_items=max_items, seed=seed, on_policy=[str(p) for p in on_policy],
-                      extra={"dagger": {"init": str(init)}}, **recipe)
+                      extra={"source": "bidil-dagger"}, **recipe)
     return train(cfg)
 
 
