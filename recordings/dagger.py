@@ -124,20 +124,19 @@ def collect(model: Path, sources: list[Source], out: Path, frames: int, seed: in
     """One round's drives: `model` over every source at every speed mode, logs under `out`."""
     from tqdm import tqdm
 
-    from recordings.replay import drive_server
+    from recordings.scoring import by_frame_period
 
     rng = np.random.default_rng(seed)
-    worlds = [(s, m, training_world(s, m, frames, rng)) for s in sources for m in speed_modes]
+    drives = [(s, m, training_world(s, m, frames, rng)) for s in sources for m in speed_modes]
+    what = {id(world): (source, mode) for source, mode, world in drives}
     runs = []
-    bar = tqdm(total=len(worlds), desc=f"drive {out.name}", unit="drive", disable=not progress, file=sys.stderr)
-    for rate in sorted({round(w.fps, 3) for _, _, w in worlds}):  # one server per frame period
-        with drive_server([str(model), "--fixed-dt", f"{1 / rate:.6f}", "--threads", "1"]) as server:
-            for source, mode, world in worlds:
-                if round(world.fps, 3) == rate:
-                    name = "+".join(source.log.parts[-2:]) + f"-{mode}"
-                    runs.append({"source": str(source.log), "speed_mode": mode, "dir": str(out / name),
-                                 **drive_and_label(world, server.url, out / name)})
-                    bar.update()
+    bar = tqdm(total=len(drives), desc=f"drive {out.name}", unit="drive", disable=not progress, file=sys.stderr)
+    for world, server in by_frame_period(model, [world for _, _, world in drives]):
+        source, mode = what[id(world)]
+        name = "+".join(source.log.parts[-2:]) + f"-{mode}"
+        runs.append({"source": str(source.log), "speed_mode": mode, "dir": str(out / name),
+                     **drive_and_label(world, server.url, out / name)})
+        bar.update()
     bar.close()
     return runs
 

@@ -10,22 +10,30 @@ from pathlib import Path
 from recordings.worlds.recorded.world import INTERVENTION_S
 
 
+def by_frame_period(model: Path, worlds: list):
+    """Yield (world, server) for each recorded world in `worlds`, through one bidil-drive serving
+    `model` per frame period, told that simulated period (--fixed-dt), as a stateful model must be."""
+    from recordings.replay import drive_server
+
+    for rate in sorted({round(w.fps, 3) for w in worlds}):
+        with drive_server([str(model), "--fixed-dt", f"{1 / rate:.6f}", "--threads", "1"]) as server:
+            for world in worlds:
+                if round(world.fps, 3) == rate:
+                    yield world, server
+
+
 def drive_logs(model: Path, logs: list[Path], part: str, frames: int | None, speed_modes=("server", "recorded"),
                val_frac: float = 0.2, track: str = "lake") -> dict[str, list[dict]]:
     """speed mode -> the summaries of `model` driving each log's recorded world (`track`'s road)."""
-    from recordings.replay import closed_loop_replay, drive_server, recorded_world
+    from recordings.replay import closed_loop_replay, recorded_world
     from recordings.worlds.recorded.road import ROADS
 
     out: dict[str, list[dict]] = {m: [] for m in speed_modes}
-    worlds = {(m, log): recorded_world(log, frames, val_frac if part == "val" else None, speed_mode=m,
-                                       road=ROADS[track]) for m in speed_modes for log in logs}
-    fps = {round(w.fps, 3) for w in worlds.values()}
-    for rate in sorted(fps):  # one server per frame period: it is told the simulated time
-        with drive_server([str(model), "--fixed-dt", f"{1 / rate:.6f}", "--threads", "1"]) as server:
-            for (mode, log), world in worlds.items():
-                if round(world.fps, 3) == rate:
-                    world, _ = closed_loop_replay(world, server.url, progress=False)
-                    out[mode].append(world.summary())
+    worlds = [recorded_world(log, frames, val_frac if part == "val" else None, speed_mode=m, road=ROADS[track])
+              for m in speed_modes for log in logs]
+    for world, server in by_frame_period(model, worlds):
+        world, _ = closed_loop_replay(world, server.url, progress=False)
+        out[world.speed_mode].append(world.summary())
     return out
 
 

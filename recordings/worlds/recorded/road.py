@@ -113,7 +113,7 @@ def centre_offsets(path: RecordedPath, window_m: float = CENTRE_WINDOW_M) -> np.
 
 def image_centre_offsets(frames, path: RecordedPath, geometry: CameraGeometry, half_width_m: float,
                          fallback: np.ndarray | None = None, ahead_m: tuple[float, float] = (4.0, 16.0),
-                         progress=None) -> np.ndarray:
+                         cell_m: float = 0.1) -> np.ndarray:
     """The human's offset from the road's centre at each row (m, + left), measured in the images
     of the rows behind it. Each row's centre image shows the road 4 to 16 m ahead; where both
     edges are found (road_edges) and lie the road's width apart (within ``WIDTH_TOLERANCE``),
@@ -127,17 +127,14 @@ def image_centre_offsets(frames, path: RecordedPath, geometry: CameraGeometry, h
     from models.preprocess import read_image
 
     fallback = centre_offsets(path) if fallback is None else fallback
-    grid = ground_grid(geometry, ahead_m)
-    cell = 0.1
+    grid = ground_grid(geometry, ahead_m, cell_m=cell_m)
     found: list[list[float]] = [[] for _ in path.s]
     out = fallback.copy()
     for lo, hi in path.segments:
         for i in range(lo, hi):
-            if progress is not None:
-                progress.update(1)
             if frames[i].center is None:
                 continue
-            left, right = road_edges(read_image(frames[i].center), grid)
+            left, right = road_edges(read_image(frames[i].center), grid, cell_m=cell_m)
             centre = 0.5 * (left + right)                                          # + right
             centre[np.abs(right - left - 2 * half_width_m) > WIDTH_TOLERANCE * 2 * half_width_m] = np.nan
             c, s = math.cos(path.heading[i]), math.sin(path.heading[i])
@@ -146,7 +143,7 @@ def image_centre_offsets(frames, path: RecordedPath, geometry: CameraGeometry, h
                 fwd, lat = dx * c + dy * s, -dx * s + dy * c      # lat: + left
                 if fwd > ahead_m[1] or path.s[j] - path.s[i] > 2 * ahead_m[1]:
                     break
-                r = int(round((fwd - ahead_m[0]) / cell))
+                r = int(round((fwd - ahead_m[0]) / cell_m))
                 if 0 <= r < len(centre) and math.isfinite(centre[r]):
                     found[j].append(lat + float(centre[r]))
         seg = np.array([np.median(m) if len(m) >= MIN_MEASUREMENTS else np.nan for m in found[lo:hi]])

@@ -29,8 +29,8 @@
   half-width (c the human's offset from the centre line), or its heading error passes 30 degrees.
   The road reaches at least as far as the human drove: where the estimate puts the human past
   an edge (`human_past_edge_pct` of the rows; on the real jungle logs' tight bends), that edge
-  is moved out to the human, so the recorded path itself is never charged;
-  the car is then put back on the recorded path, keeping its speed, and the human drives the
+  is moved out to the human, so the recorded path itself is never charged. At an intervention
+  the car is put back on the recorded path, keeping its speed, and the human drives the
   next 6 s (the car follows the recorded path whatever comes back, and nothing is charged):
   the takeover NVIDIA's formula charges, autonomy = (1 - interventions x 6 s / elapsed s) x
   100%, so one failure is charged once, not again at every frame while the car is still where
