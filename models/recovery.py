@@ -87,11 +87,10 @@ def synthesised_view(frame: np.ndarray, offset_m: float, heading_rad: float, row
     if offset_m == 0.0 and heading_rad == 0.0:
         return frame
     if rows is None:
-        out = warp_rgba(rgba(frame, geometry), geometry, offset_m, heading_rad)
-        return fill_unseen(np.ascontiguousarray(out[..., :3]), out[..., 3] == 255)
+        return fill_unseen(warp_rgba(rgba(frame, geometry), geometry, offset_m, heading_rad))
     lo, hi = rows
     out = warp_ground_box(rgba(np.ascontiguousarray(frame[lo:hi]), geometry, lo), geometry, (lo, hi, 0, frame.shape[1]),
                           offset_m, heading_rad, source_row0=lo)
     view = np.zeros_like(frame)
-    view[lo:hi] = fill_unseen(np.ascontiguousarray(out[..., :3]), out[..., 3] == 255)
+    view[lo:hi] = fill_unseen(out)
     return view

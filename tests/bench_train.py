@@ -115,27 +115,33 @@ def time_ltc(ours: DriveNet, ref: NcpsDriveNet, dt, repeats: int) -> tuple[float
     return float(np.median(times["ncps"])), float(np.median(times["bidil"]))
 
 
-def time_loader(batches: int, seq_len: int = 16, recovery: bool = False) -> tuple[float, int] | None:
-    """Median seconds per batch of 40 windows of `seq_len` frames of bidil-train's loader on the
-    shared lake logs (recovery: view-synthesis samples, frame mode)."""
+def loader_dataset(seq_len: int = 16, recovery: bool = False):
+    """bidil-train's training dataset on the shared lake logs, or None where they are absent:
+    windows of `seq_len` frames, augment p 0.6 (recovery: view-synthesis samples, frame mode)."""
     logs = [SHARED_LOGS / "lake_curves", SHARED_LOGS / "lake_recover"]
     if not all(p.is_dir() for p in logs):
         return None
     from models.dataset import WindowDataset, load_recordings, nominal_dt_s, split
-    from models.train import batches as loader
 
     recs = load_recordings(logs, ("center", "left", "right"))
     train, _ = split(recs, 0.2)
-    ds = WindowDataset(train, seq_len, 1, "second" if seq_len > 1 else "frame", nominal_dt_s(recs), 0.6, 0,
-                       recovery)
-    order = np.random.default_rng(0).permutation(len(ds))
-    times, t = [], time.perf_counter()
-    for i, _ in enumerate(loader(ds, 40, order, 0)):
-        times.append(time.perf_counter() - t)
-        t = time.perf_counter()
-        if i + 1 == batches:
-            break
-    return float(np.median(times)), len(ds)
+    return WindowDataset(train, seq_len, 1, "second" if seq_len > 1 else "frame", nominal_dt_s(recs), 0.6, 0,
+                         recovery)
+
+
+def time_loaders(datasets: list, batches: int) -> list[float]:
+    """Median seconds per batch of 40 items of bidil-train's loader for each dataset, the
+    datasets taking turns batch by batch (so that a change in the machine's load hits all)."""
+    from models.train import batches as loader
+
+    iters = [iter(loader(ds, 40, np.random.default_rng(0).permutation(len(ds)), 0)) for ds in datasets]
+    times: list[list[float]] = [[] for _ in datasets]
+    for _ in range(batches):
+        for it, got in zip(iters, times):
+            t = time.perf_counter()
+            next(it)
+            got.append(time.perf_counter() - t)
+    return [float(np.median(t)) for t in times]
 
 
 def main() -> None:
@@ -186,22 +192,22 @@ def main() -> None:
 
 def print_loader(step_s: float | None) -> None:
     """The data-loader table; `step_s`, bidil's float32 step, adds the in-series row."""
-    loader = time_loader(8)
-    if loader is None:
+    windows = loader_dataset()
+    if windows is None:
         print(f"\n(no {SHARED_LOGS}: data-loader table skipped)")
         return
-    t_load, windows = loader
+    t_load, = time_loaders([windows], 8)
     frames = 40 * 16
-    print(f"\nbidil-train's data loader on the shared lake logs ({windows} training windows, augment p 0.6)")
+    print(f"\nbidil-train's data loader on the shared lake logs ({len(windows)} training windows, augment p 0.6)")
     print("| | s/batch | frames/s |")
     print("|---|---|---|")
     print(f"| loading one 40 x 16 batch | {t_load:.3f} | {frames / t_load:.0f} |")
     if step_s is not None:
         print(f"| loading + float32 step, in series (bidil-train, --workers 0) | {t_load + step_s:.3f} | "
               f"{frames / (t_load + step_s):.0f} |")
-    plain, views = time_loader(16, 1)[0], time_loader(16, 1, recovery=True)[0]
+    plain, views = time_loaders([loader_dataset(1), loader_dataset(1, recovery=True)], 20)
     print("\nframe mode, batches of 40 frames, augment p 0.6: the side cameras and pixel shift against "
-          "view-synthesis recovery (bidil-train --recovery)")
+          "view-synthesis recovery (bidil-train --recovery), taking turns batch by batch, medians of 20")
     print("| augmentation | s/batch | frames/s | vs side cameras + shift |")
     print("|---|---|---|---|")
     print(f"| side cameras +-0.2, shift 0.002/px | {plain:.4f} | {40 / plain:.0f} | 1.00x |")

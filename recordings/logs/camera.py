@@ -19,6 +19,7 @@ recorded world and the recovery augmentation of training (models.recovery) warp 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass
 
@@ -54,19 +55,23 @@ class CameraGeometry:
         c, s = math.cos(self.pitch_rad), math.sin(self.pitch_rad)
         return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
 
+    @functools.cached_property
+    def _fixed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(pitch, K, K^-1, the ground normal in camera coordinates): what every homography shares."""
+        p, K = self._pitch(), self.K()
+        return p, K, np.linalg.inv(K), p @ np.array([0.0, 1.0, 0.0])
+
     def homographies(self, offset_m: float = 0.0, heading_rad: float = 0.0,
                      forward_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """(ground, sky) homographies from the recorded camera's pixels to those of a camera
         moved offset_m to the left and forward_m ahead, turned heading_rad to the left."""
-        p = self._pitch()
+        p, K, K_inv, n = self._fixed
         c, s = math.cos(heading_rad), math.sin(heading_rad)
         turn_left = np.array([[c, 0, -s], [0, 1, 0], [s, 0, c]])  # the camera's forward axis towards -x
-        R = p @ turn_left.T @ p.T
+        KR = K @ (p @ turn_left.T @ p.T)
         t = p @ np.array([-offset_m, 0.0, forward_m])
-        n = p @ np.array([0.0, 1.0, 0.0])
-        K, K_inv = self.K(), np.linalg.inv(self.K())
-        ground = K @ R @ (np.eye(3) - np.outer(t, n) / self.height_m) @ K_inv
-        sky = K @ R @ K_inv
+        ground = KR @ (np.eye(3) - np.outer(t, n) / self.height_m) @ K_inv
+        sky = KR @ K_inv
         return ground, sky
 
     def to_dict(self) -> dict:
@@ -86,7 +91,7 @@ RENDERER_CAMERA = CameraGeometry(focal_px=260.0, horizon_row=62.0, height_m=1.3,
 def rgba(image: np.ndarray, geometry: CameraGeometry | None = None, row0: int = 0) -> np.ndarray:
     """An RGB frame (or a band of one starting at frame row `row0`) with an alpha channel, for
     warp_rgba: 255 where the camera saw the scene, 0 on the car's hood (geometry.hood_row on)."""
-    out = cv2.merge([*cv2.split(image), np.full(image.shape[:2], 255, np.uint8)])
+    out = cv2.cvtColor(image, cv2.COLOR_RGB2RGBA)
     if geometry is not None and geometry.hood_row < row0 + len(image):
         out[max(0, int(geometry.hood_row) - row0):, :, 3] = 0
     return out
@@ -132,26 +137,20 @@ def warp(image: np.ndarray, geometry: CameraGeometry, offset_m: float = 0.0, hea
     return view, valid
 
 
-def fill_unseen(image: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """The one fill for pixels no camera saw (RGB uint8; returns the filled image): the mean
-    colour of the seen pixels of the same image row (of the whole image where a row has none),
-    a flat band instead of the streaks of repeated edge pixels. OpenCV's masked operations,
-    not numpy's broadcasting: this runs once per recovery sample and per recorded-world frame."""
-    if valid.all():
-        return image
-    seen = valid.view(np.uint8)
-    image = cv2.bitwise_and(image, image, mask=seen)  # unseen pixels 0
-    counts = cv2.reduce(seen, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0]
+def fill_unseen(image_rgba: np.ndarray) -> np.ndarray:
+    """The one fill for pixels no camera saw: the RGB image of an RGBA warp (alpha 255 where
+    seen), each unseen pixel the mean colour of the seen pixels of its row (of the whole image
+    where a row has none), a flat band instead of the streaks of repeated edge pixels.
+    In four channels, with OpenCV's masked operations: this runs once per recovery sample and
+    per recorded-world frame, and numpy's strided three-channel copies cost more than the warp."""
+    seen = cv2.compare(cv2.extractChannel(image_rgba, 3), 255, cv2.CMP_EQ)
+    if cv2.countNonZero(seen) == seen.size:
+        return cv2.cvtColor(image_rgba, cv2.COLOR_RGBA2RGB)
+    image = cv2.bitwise_and(image_rgba, image_rgba, mask=seen)  # unseen pixels 0
+    counts = cv2.reduce(seen, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0] // 255
     sums = cv2.reduce(image, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0]
     overall = sums.sum(axis=0) / max(1, counts.sum())
     means = np.where(counts[:, None] > 0, sums / np.maximum(counts, 1)[:, None], overall).astype(np.uint8)
-    cv2.copyTo(np.ascontiguousarray(np.broadcast_to(means[:, None, :], image.shape)), 1 - seen, image)
-    return image
-    seen = valid.view(np.uint8)
-    image *= seen[..., None]
-    counts = cv2.reduce(seen, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0]
-    sums = cv2.reduce(image, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0]
-    overall = sums.sum(axis=0) / max(1, counts.sum())
-    means = np.where(counts[:, None] > 0, sums / np.maximum(counts, 1)[:, None], overall).astype(np.uint8)
-    image += (1 - seen)[..., None] * means[:, None, :]
-    return image
+    rows = np.broadcast_to(means.view(np.uint32), image.shape[:2]).copy().view(np.uint8).reshape(image.shape)
+    cv2.copyTo(rows, cv2.bitwise_not(seen), image)
+    return cv2.cvtColor(image, cv2.COLOR_RGBA2RGB)

@@ -236,7 +236,7 @@ class RecordedWorld:
             sub_valid |= new
         filled = float((valid & ~primary)[:bottom].mean())
         unseen = float(1.0 - valid[:bottom].mean())
-        out = fill_unseen(np.ascontiguousarray(out[..., :3]), valid)
+        out = fill_unseen(out)
         if bottom < out.shape[0]:
             hood = self.image(i, "center" if self.todo[i].center is not None else cams[0][0])
             out[bottom:] = hood[bottom:, :, :3]
