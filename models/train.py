@@ -256,10 +256,11 @@ def main(argv=None) -> None:
     p.add_argument("--recovery", action="store_true",
                    help="frame mode: augment with views synthesised at random offsets (+-1.5 m) and headings "
                         "(+-10 degrees), labelled with the steering back to the recorded path (models/recovery.py), "
-                        "instead of the side cameras' fixed correction and the pixel shift")
+                        "instead of the side cameras' fixed correction and the pixel shift; with --freeze-trunk: "
+                        "runs from the centre camera only, no fixed side-camera correction")
     p.add_argument("--on-policy", nargs="+", default=[], metavar="DIR",
-                   help="frame mode: also train on these logs of frames a model reached closed loop, as labelled "
-                        "(the DAgger rounds of bidil-dagger), in full: no split, no augmentation")
+                   help="frame mode or --freeze-trunk: also train on these logs of frames a model reached closed "
+                        "loop, as labelled (the DAgger rounds of bidil-dagger), in full: no split, no augmentation")
     p.add_argument("--init", default="", metavar="MODEL.pt",
                    help="start from this model file's weights (same architecture); a frame-mode model that starts "
                         "--mode sequence keeps its per-frame behaviour at the nominal frame rate")

@@ -14,6 +14,12 @@ windows (truncated back-propagation through time) and the real dt in seconds. A 
 (``RATE_P``) takes every 2nd frame, so the LTCs also learn at half the frame rate, as a slow
 simulator sends frames. The best epoch is chosen the way the model drives: the state kept
 through each whole validation segment, scored against the raw labels.
+
+``--on-policy`` adds drives a model made closed loop (bidil-dagger's logs: the centre camera,
+return-to-path labels, the simulated time) to the training runs, in full and as labelled, so
+the NCPs learn on the views and the dt they meet when driving. With ``--recovery`` (the recipe
+of a trunk trained on synthesised views) the side cameras' fixed correction is left out: runs
+come from the centre camera and the drives.
 """
 
 from __future__ import annotations
@@ -29,7 +35,7 @@ from tqdm import tqdm
 
 from models.augment import Augmentation
 from models.checkpoint import read_record, save_model
-from models.dataset import Recording, Segment, elapsed_dt, load_recordings, nominal_dt_s, smoothed, split
+from models.dataset import Recording, Segment, elapsed_dt, load_recordings, nominal_dt_s, segments, smoothed, split
 from models.nets import DriveNet
 from models.preprocess import preprocess
 from models.training_run import initial_net, paths_for, plot_losses, write_metrics
@@ -76,8 +82,10 @@ def features(net: DriveNet, h: torch.Tensor, dropout: float = 0.0) -> torch.Tens
 class FeatureRuns:
     """Random runs of `length` steps through the training segments' features, a fresh draw each time."""
 
-    def __init__(self, segs: list[tuple[Segment, dict]], length: int, nominal_dt: float, seed: int) -> None:
+    def __init__(self, segs: list[tuple[Segment, dict]], length: int, nominal_dt: float, seed: int,
+                 side_cameras: bool = True) -> None:
         self.segs = [(s, bank) for s, bank in segs if len(s) >= length]
+        self.side_cameras = side_cameras
         if not self.segs:
             raise ValueError(f"no training segment holds {length} frames; lower --seq-len or --carry")
         self.length, self.nominal_dt = length, nominal_dt
@@ -93,7 +101,9 @@ class FeatureRuns:
             every = 2 if self.rng.random() < RATE_P and len(seg) >= 2 * self.length else 1
             start = int(self.rng.integers(seg.lo, seg.hi - self.length * every + 1))
             rows = np.arange(start, start + self.length * every, every)
-            camera = str(self.rng.choice(list(CAMERA_P), p=list(CAMERA_P.values())))
+            cameras = [c for c in CAMERA_P if (c, False) in bank and (self.side_cameras or c == "center")]
+            p = np.array([CAMERA_P[c] for c in cameras])
+            camera = str(self.rng.choice(cameras, p=p / p.sum()))
             mirrored = bool(self.rng.random() < MIRROR_P)
             xs.append(bank[(camera, mirrored)][rows])
             steering = Augmentation(camera=camera, flip=mirrored).steering(seg.recording.steering[rows])
@@ -134,25 +144,32 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     if out.exists() and not cfg.force:
         raise FileExistsError(f"{out} exists; pass --force to replace it")
     torch.manual_seed(cfg.seed)
-    recordings = load_recordings(cfg.logs, ("center", "left", "right"), cfg.comma_scale_deg)
+    cameras = ("center",) if cfg.recovery else ("center", "left", "right")
+    recordings = load_recordings(cfg.logs, cameras, cfg.comma_scale_deg)
     spec, dt0 = recordings[0].spec, nominal_dt_s(recordings)
+    drives = load_recordings(cfg.on_policy, ("center",)) if cfg.on_policy else []
+    if any(r.spec["name"] != spec["name"] for r in drives):
+        raise ValueError("--on-policy drives need the recordings' preprocessing")
     net = initial_net(cfg.init, cfg.arch, spec, time_unit, dt0)
     if not net.ncps:
         raise ValueError("--freeze-trunk trains NCPs; the cnn architecture has none")
     t0 = time.perf_counter()
     cache = {} if feature_cache is None else feature_cache
     banks = []
-    for path, r in zip(tqdm(cfg.logs, desc="trunk features", unit="recording", file=sys.stderr), recordings):
+    for path, r in zip(tqdm([*cfg.logs, *cfg.on_policy], desc="trunk features", unit="recording", file=sys.stderr),
+                       [*recordings, *drives]):
         key = (str(Path(cfg.init).resolve()), str(path))
         if key not in cache:
             cache[key] = feature_bank(net, r)
         banks.append(cache[key])
     feature_s = time.perf_counter() - t0
+    banks, drive_banks = banks[:len(recordings)], banks[len(recordings):]
     train_segs = [(s, bank) for r, bank in zip(recordings, banks)
                   for s in split([smoothed(r, cfg.smooth_s)], cfg.val_frac)[0]]
+    train_segs += [(s, bank) for r, bank in zip(drives, drive_banks) for s in segments(r, 0, len(r))]  # as labelled
     val_segs = [(s, bank) for r, bank in zip(recordings, banks) for s in split([r], cfg.val_frac)[1]]  # raw labels
     run_len = cfg.seq_len * cfg.carry
-    runs = FeatureRuns(train_segs, run_len, dt0, cfg.seed)
+    runs = FeatureRuns(train_segs, run_len, dt0, cfg.seed, side_cameras=not cfg.recovery)
     train_frames = sum(len(s) for s, _ in train_segs)
     per_epoch = cfg.max_items or max(1, train_frames // run_len)
     params = [p for cell in net.ncps for p in cell.parameters()]
@@ -168,7 +185,9 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
                             "init": {"file": str(cfg.init), "provenance": init_rec.get("provenance", {})},
                             "mode": cfg.mode, "seq_len": cfg.seq_len, "carry": cfg.carry, "epochs": cfg.epochs,
                             "batch": cfg.batch, "lr": cfg.lr, "seed": cfg.seed, "runs_per_epoch": per_epoch,
-                            "camera_p": CAMERA_P, "mirror_p": MIRROR_P, "rate_p": RATE_P,
+                            "camera_p": CAMERA_P if not cfg.recovery else {"center": 1.0}, "mirror_p": MIRROR_P,
+                            "rate_p": RATE_P, "recovery": cfg.recovery,
+                            **({"on_policy": [str(p) for p in cfg.on_policy]} if cfg.on_policy else {}),
                             "feature_dropout": dropout,
                             "val_frac": cfg.val_frac, "smooth_s": cfg.smooth_s, "torch": str(torch.__version__),
                             **cfg.extra})

@@ -33,6 +33,7 @@ class Observation:
     throttle: float
     speed_mph: float
     info: dict[str, Any] = field(default_factory=dict)
+    sim_time_s: float | None = None  # the simulated clock, sent only to a bidil-drive --sim-clock
 
 
 class World(Protocol):
@@ -71,7 +72,7 @@ def server_control(client, strict: bool = False) -> Control:
     from server import protocol
 
     def control(obs: Observation) -> tuple[float, float]:
-        client.send_telemetry(obs.steering_deg, obs.throttle, obs.speed_mph, obs.jpeg)
+        client.send_telemetry(obs.steering_deg, obs.throttle, obs.speed_mph, obs.jpeg, sim_time_s=obs.sim_time_s)
         kind, payload = client.recv_reply()
         if kind != "steer":
             if strict:

@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from models.defaults import BACKENDS, DEFAULT_MODEL
+from models.perturb import parse_perturbation
 from models.threads import add_threads_argument
 from recordings.logs.camera import RENDERER_CAMERA, UDACITY_CAMERA
 from recordings.logs.driving_log import DrivingLogError, read_driving_log
@@ -305,6 +306,14 @@ def main(argv=None) -> None:
                    help="with --closed-loop: the road's centre line from the recorded path's low-pass (path, the "
                         "default) or measured in the images (images: exact on clean roads, unreliable on the real "
                         "jungle track)")
+    p.add_argument("--gaps", type=int, nargs=2, metavar=("LO", "HI"),
+                   help="with --closed-loop: irregular frames, each a random LO to HI frame periods after the last "
+                        "(a slow or stalling simulator); the telemetry then carries the simulated clock, and the "
+                        "bidil-drive that --model starts reads it (--sim-clock)")
+    p.add_argument("--perturb", metavar="KIND:X",
+                   help="with --closed-loop: camera noise on every frame sent, as bidil-eval --perturb "
+                        "(gaussian:VAR, brightness:DELTA, blur:SIGMA)")
+    p.add_argument("--seed", type=int, default=0, help="with --gaps or --perturb: their random seed (default 0)")
     p.add_argument("--part", choices=("all", "val"), default="all",
                    help="with --closed-loop, val: only the held-out last --val-frac of the log, as bidil-train splits it")
     p.add_argument("--val-frac", type=float, default=0.2)
@@ -312,6 +321,14 @@ def main(argv=None) -> None:
     a = p.parse_args(argv)
     if a.part == "val" and not a.closed_loop:
         p.error("--part val goes with --closed-loop")
+    if (a.gaps or a.perturb) and not a.closed_loop:
+        p.error("--gaps and --perturb go with --closed-loop")
+    if a.gaps and a.realtime:
+        p.error("--gaps is simulated time; it does not go with --realtime")
+    try:
+        perturbation = parse_perturbation(a.perturb) if a.perturb else None
+    except ValueError as e:
+        p.error(str(e))
     set_speed = speed_option(p, a.speed)
     if a.fps is not None and not FPS_RANGE[0] <= a.fps <= FPS_RANGE[1]:
         p.error(f"--fps must be between {FPS_RANGE[0]:g} and {FPS_RANGE[1]:g}")
@@ -327,7 +344,8 @@ def main(argv=None) -> None:
             road = dataclasses.replace(road, centre=a.centre)
             geometry = RENDERER_CAMERA if a.camera == "renderer" else UDACITY_CAMERA
             world = recorded_world(a.log_dir, a.frames, a.val_frac if a.part == "val" else None, road=road, geometry=geometry,
-                                   speed_mode="recorded" if a.speed == "recorded" else "server", fps=a.fps)
+                                   speed_mode="recorded" if a.speed == "recorded" else "server", fps=a.fps,
+                                   gaps=tuple(a.gaps) if a.gaps else None, perturbation=perturbation, seed=a.seed)
             fps = world.fps
             run = lambda url: closed_loop_replay(world, url, a.timeout, realtime=a.realtime)  # noqa: E731
         else:
@@ -336,7 +354,7 @@ def main(argv=None) -> None:
         if a.model is not None:
             if not a.model.exists():
                 raise ReplayInputError(f"{a.model}: no such model file")
-            clock = [] if a.realtime else ["--fixed-dt", f"{1 / fps:.6f}"]  # simulated, not wall, time
+            clock = [] if a.realtime else ["--sim-clock"] if a.gaps else ["--fixed-dt", f"{1 / fps:.6f}"]  # simulated time
             speed = [] if set_speed is None else ["--speed", f"{set_speed:g}"]
             with drive_server([str(a.model), *clock, *speed, *server_options(a)]) as server:
                 print("bidil-drive:", next(line for line in server.lines if "serving" in line).split(": ", 1)[-1],

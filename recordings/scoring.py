@@ -12,25 +12,32 @@ from recordings.worlds.recorded.world import INTERVENTION_S
 
 def by_frame_period(model: Path, worlds: list):
     """Yield (world, server) for each recorded world in `worlds`, through one bidil-drive serving
-    `model` per frame period, told that simulated period (--fixed-dt), as a stateful model must be."""
+    `model` per frame period, told that simulated period (--fixed-dt), as a stateful model must be;
+    worlds with irregular frames (gaps) share one server that reads the simulated clock from the
+    telemetry (--sim-clock)."""
     from recordings.replay import drive_server
 
-    for rate in sorted({round(w.fps, 3) for w in worlds}):
-        with drive_server([str(model), "--fixed-dt", f"{1 / rate:.6f}", "--threads", "1"]) as server:
+    def clock(world) -> tuple:
+        return (0.0, "--sim-clock") if world.gaps is not None else (round(world.fps, 3), "--fixed-dt")
+
+    for rate, how in sorted({clock(w) for w in worlds}):
+        args = [how] if how == "--sim-clock" else [how, f"{1 / rate:.6f}"]
+        with drive_server([str(model), *args, "--threads", "1"]) as server:
             for world in worlds:
-                if round(world.fps, 3) == rate:
+                if clock(world) == (rate, how):
                     yield world, server
 
 
 def drive_logs(model: Path, logs: list[Path], part: str, frames: int | None, speed_modes=("server", "recorded"),
-               val_frac: float = 0.2, track: str = "lake") -> dict[str, list[dict]]:
-    """speed mode -> the summaries of `model` driving each log's recorded world (`track`'s road)."""
+               val_frac: float = 0.2, track: str = "lake", **world_kw) -> dict[str, list[dict]]:
+    """speed mode -> the summaries of `model` driving each log's recorded world (`track`'s road;
+    world_kw: RecordedWorld's fps, gaps, perturbation, seed)."""
     from recordings.replay import closed_loop_replay, recorded_world
     from recordings.worlds.recorded.road import ROADS
 
     out: dict[str, list[dict]] = {m: [] for m in speed_modes}
-    worlds = [recorded_world(log, frames, val_frac if part == "val" else None, speed_mode=m, road=ROADS[track])
-              for m in speed_modes for log in logs]
+    worlds = [recorded_world(log, frames, val_frac if part == "val" else None, speed_mode=m, road=ROADS[track],
+                             **world_kw) for m in speed_modes for log in logs]
     for world, server in by_frame_period(model, worlds):
         world, _ = closed_loop_replay(world, server.url, progress=False)
         out[world.speed_mode].append(world.summary())
@@ -45,4 +52,6 @@ def pooled(runs: list[dict]) -> dict:
     return {"autonomy_pct": round((1 - n * INTERVENTION_S / elapsed) * 100, 1), "interventions": n,
             "interventions_path": n_path, "elapsed_s": round(elapsed, 1), "frames": frames,
             "mean_abs_centre_offset_m": round(sum(r["mean_abs_centre_offset_m"] * r["frames"] for r in runs) / frames, 2),
-            "mean_speed_mph": round(sum(r["mean_speed_mph"] * r["frames"] for r in runs) / frames, 1)}
+            "mean_speed_mph": round(sum(r["mean_speed_mph"] * r["frames"] for r in runs) / frames, 1),
+            "steering_change_per_s": round(sum(r["steering_change_per_s"] * r["elapsed_s"] for r in runs) / elapsed, 3),
+            "sign_flip_pct": round(sum(r["sign_flip_pct"] * r["frames"] for r in runs) / frames, 2)}

@@ -72,12 +72,13 @@ class SimulatorClient:
             raise ProtocolError(f"send failed: {e}") from None
 
     def send_telemetry(self, steering_angle_deg: float, throttle: float, speed_mph: float, jpeg: bytes,
-                       mark: str = ".") -> None:
-        """One telemetry as the simulator sends it: degrees, accelerator, mph, base64 JPEG."""
+                       mark: str = ".", sim_time_s: float | None = None) -> None:
+        """One telemetry as the simulator sends it: degrees, accelerator, mph, base64 JPEG (and,
+        given `sim_time_s`, the simulated clock the simulator does not send: bidil-drive --sim-clock)."""
         if time.monotonic() - self._last_ping > self.ping_every_s:
             self.ping()
         b64 = base64.b64encode(jpeg).decode("ascii")
-        self.send_text(protocol.telemetry_message(steering_angle_deg, throttle, speed_mph, b64, mark))
+        self.send_text(protocol.telemetry_message(steering_angle_deg, throttle, speed_mph, b64, mark, sim_time_s))
 
     def send_manual(self, empty_object: bool = False) -> None:
         """``42["telemetry",null]`` (the simulator in manual mode), or ``{}`` as other clients send."""

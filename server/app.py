@@ -50,6 +50,7 @@ class DriveConfig:
     max_image_chars: int = protocol.MAX_IMAGE_CHARS
     allowed_origins: tuple[str, ...] = ()  # browser origins admitted besides the server's own
     fixed_dt_s: float | None = None  # feed this elapsed time instead of the wall clock (fast simulators)
+    sim_clock: bool = False  # the time from the telemetry's "sim_time" field (mock simulators)
 
 
 class DriveServer:
@@ -94,7 +95,8 @@ class DriveServer:
         session = DriveSession(sid, DrivePolicy(self.net, self.record, self.config.state_mode, self.config.device),
                                PIController(self.config.set_speed_mph, self.config.kp, self.config.ki,
                                             self.config.slowdown),
-                               self.recorder, self.config.report_every_s, self.metrics, fixed_dt_s=self.config.fixed_dt_s)
+                               self.recorder, self.config.report_every_s, self.metrics, fixed_dt_s=self.config.fixed_dt_s,
+                               sim_clock=self.config.sim_clock)
         self.sessions[sid] = session
         self.metrics.connects += 1
         log.info("%s: connected from %s (%d sessions)", sid, environ.get("REMOTE_ADDR", "?"), len(self.sessions))

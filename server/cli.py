@@ -39,6 +39,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--fixed-dt", type=float, metavar="SECONDS",
                    help="feed the model this time between frames instead of the wall clock: for simulators that "
                         "run faster than real time (bidil-sim passes 1/15)")
+    p.add_argument("--sim-clock", action="store_true",
+                   help="take the time between frames from the telemetry's sim_time field (seconds), which "
+                        "bidil-replay sends for irregular frames; the Udacity simulator sends none")
     p.add_argument("--stats-every", type=float, default=10.0, metavar="SECONDS",
                    help="period of the per-session frames/s and latency log line (default 10)")
     p.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
@@ -63,6 +66,8 @@ def main(argv=None) -> None:
         fail("--slowdown must be in [0, 1]")
     if a.fixed_dt is not None and not 0 < a.fixed_dt <= 1:
         fail("--fixed-dt must be in (0, 1] seconds")
+    if a.fixed_dt is not None and a.sim_clock:
+        fail("--fixed-dt and --sim-clock both set the time between frames: give one")
     if not 0 <= a.port < 65536:
         fail("--port must be in 0..65535 (0: any free port)")
     try:
@@ -71,7 +76,8 @@ def main(argv=None) -> None:
         net, record, backend = load_backend(model, a.backend, device, threads)
         config = DriveConfig(set_speed_mph=a.speed, slowdown=a.slowdown, state_mode=a.state,
                              record_dir=a.record, device=device, report_every_s=a.stats_every,
-                             allowed_origins=tuple(a.allow_origin), fixed_dt_s=a.fixed_dt)
+                             allowed_origins=tuple(a.allow_origin), fixed_dt_s=a.fixed_dt,
+                             sim_clock=a.sim_clock)
         server = DriveServer(net, record, model.name, config)
     except (ModelFileError, DrivingLogError, ValueError) as e:
         fail(str(e))
@@ -88,7 +94,7 @@ def main(argv=None) -> None:
              "set speed %.1f mph, %s", model, net.arch, record["time_unit"], a.host, listener.getsockname()[1], device,
              backend, threads, "" if threads == 1 else "s",
              default_state_mode(record) if a.state == "auto" else a.state, a.speed,
-             "wall-clock dt" if a.fixed_dt is None else f"fixed dt {a.fixed_dt:g} s")
+             "sim-clock dt" if a.sim_clock else "wall-clock dt" if a.fixed_dt is None else f"fixed dt {a.fixed_dt:g} s")
     try:
         server.serve(listener=listener)
     except KeyboardInterrupt:

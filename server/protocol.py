@@ -43,6 +43,7 @@ class Telemetry:
     speed_mph: float
     image_b64: str
     decimal_mark: str = "."
+    sim_time_s: float | None = None  # "sim_time": sent by bidil-replay for bidil-drive --sim-clock, never by the simulator
 
 
 def parse_number(text: str) -> tuple[float, str]:
@@ -101,8 +102,14 @@ def decode_telemetry(data) -> Telemetry | None:
             raise TelemetryError(f"field {key!r}: {e}") from None
         if "," in str(data[key]) or "." in str(data[key]):
             marks.add(mark)
+    sim_time = None
+    if "sim_time" in data:
+        try:
+            sim_time, _ = parse_number(data["sim_time"])
+        except TelemetryError as e:
+            raise TelemetryError(f"field 'sim_time': {e}") from None
     return Telemetry(values["steering_angle"], values["throttle"], values["speed"], image,
-                     "," if marks == {","} else ".")
+                     "," if marks == {","} else ".", sim_time)
 
 
 def steer_payload(steering: float, throttle: float, mark: str = ".") -> dict:
@@ -116,14 +123,19 @@ def encode_event(name: str, payload) -> str:
 
 
 def telemetry_message(steering_angle_deg: float, throttle: float, speed_mph: float, image_b64: str,
-                      mark: str = ".") -> str:
-    """The simulator's exact telemetry text, with ``N4`` strings in the given decimal mark."""
+                      mark: str = ".", sim_time_s: float | None = None) -> str:
+    """The simulator's exact telemetry text, with ``N4`` strings in the given decimal mark.
+    `sim_time_s` adds a "sim_time" field (seconds, 6 decimals), which the simulator never sends:
+    the mock simulator's simulated clock, for bidil-drive --sim-clock."""
     def n4(x: float) -> str:
         s = f"{x:,.4f}"  # N4 groups thousands
         return s.translate(str.maketrans({",": ".", ".": ","})) if mark == "," else s
 
-    return encode_event("telemetry", {"steering_angle": n4(steering_angle_deg), "throttle": n4(throttle),
-                                      "speed": n4(speed_mph), "image": image_b64})
+    fields = {"steering_angle": n4(steering_angle_deg), "throttle": n4(throttle), "speed": n4(speed_mph),
+              "image": image_b64}
+    if sim_time_s is not None:
+        fields["sim_time"] = f"{sim_time_s:.6f}"
+    return encode_event("telemetry", fields)
 
 
 def decode_server_message(text: str) -> tuple[str, object]:

@@ -35,13 +35,18 @@ class DriveSession:
     between frames (a pause, a stall), the next frame starts from the zero state again, with the
     controller's integral cleared, and one log line says why. Shorter gaps age the state by the
     elapsed time, clamped to models.policy.DT_RANGE_S.
+
+    Time is the wall clock, or `fixed_dt_s` between frames, or with `sim_clock` the telemetry's
+    "sim_time" field (a mock simulator's simulated seconds: gaps, pauses and stalls in simulated
+    time count as they would in real time).
     """
 
     def __init__(self, sid: str, policy: DrivePolicy, controller: PIController, recorder=None,
                  report_every_s: float = 10.0, metrics: Metrics | None = None, clock=time.monotonic,
-                 fixed_dt_s: float | None = None) -> None:
+                 fixed_dt_s: float | None = None, sim_clock: bool = False) -> None:
         self.sid = sid
         self.fixed_dt_s = fixed_dt_s
+        self.sim_clock = sim_clock
         self.metrics = metrics or Metrics()
         self.policy = policy
         self.controller = controller
@@ -104,7 +109,10 @@ class DriveSession:
             return self.safe("field 'image' is not a decodable JPEG")
         if frame.shape[:2] != frame_hw:
             return self.safe(f"image decodes to {frame.shape[1]}x{frame.shape[0]}, expected {frame_hw[1]}x{frame_hw[0]}")
-        now = self.clock()
+        if self.sim_clock and telemetry.sim_time_s is None:
+            return self.safe("no field 'sim_time': --sim-clock takes the time from a mock simulator's telemetry "
+                             "(bidil-replay); the Udacity simulator sends none")
+        now = telemetry.sim_time_s if self.sim_clock else self.clock()
         if self._last_frame_t is not None and (self._paused or now - self._last_frame_t > STALE_AFTER_S):
             why = "after manual mode" if self._paused else f"after a {now - self._last_frame_t:.1f} s gap"
             log.info("%s: state reset %s", self.sid, why)

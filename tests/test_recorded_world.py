@@ -128,6 +128,40 @@ def test_fps_sets_the_simulated_frame_period():
         sample_world(fps=5)
 
 
+def test_irregular_frames_come_whole_frame_periods_apart_and_carry_the_simulated_clock():
+    def pi(obs):
+        return obs.info["recorded_steering"], max(-1.0, min(1.0, 0.3 * (9.0 - obs.speed_mph)))
+
+    sent = []
+
+    def recording_pi(obs):
+        sent.append(obs.sim_time_s)
+        return pi(obs)
+
+    world = drive(sample_world(fps=15, gaps=(2, 8), seed=3, frames=120), recording_pi)
+    periods = np.diff([0.0] + [r.time_s for r in world.rows]) * 15
+    whole = np.round(periods)
+    assert np.allclose(periods, whole, atol=1e-2) and whole.min() >= 2 and whole.max() <= 8
+    assert len(set(whole.astype(int))) >= 5  # the gaps vary
+    assert sent == pytest.approx([0.0] + [r.time_s for r in world.rows][:-1], abs=1e-3)
+    assert world.summary()["gaps"] == (2, 8)
+    assert drive(sample_world(fps=15, frames=5), recording_pi) and sent[-1] is None  # regular frames: no clock sent
+    with pytest.raises(ValueError, match="gaps"):
+        sample_world(gaps=(3, 2))
+
+
+def test_camera_noise_is_applied_to_every_frame_sent_seeded():
+    from models.perturb import parse_perturbation
+    from models.preprocess import decode_jpeg
+
+    clean = sample_world(frames=3).observe()
+    noisy = [sample_world(frames=3, perturbation=parse_perturbation("gaussian:0.1"), seed=s).observe() for s in (0, 0, 1)]
+    assert noisy[0].jpeg == noisy[1].jpeg != noisy[2].jpeg  # seeded
+    diff = np.abs(decode_jpeg(noisy[0].jpeg).astype(float) - decode_jpeg(clean.jpeg).astype(float)).mean()
+    assert diff > 20  # N(0, 0.1) on [0, 1] is a standard deviation of 80 grey levels, before clipping
+    assert sample_world(frames=3, perturbation=parse_perturbation("blur:2")).summary()["perturbation"] == "blur:2"
+
+
 @pytest.mark.parametrize("source", ["sample", "lake_curves"])
 def test_a_constant_zero_policy_leaves_the_road_on_curves(source):
     log, kw = (SAMPLE, {"geometry": RENDERER, "road": SAMPLE_ROAD}) if source == "sample" else (need(UDACITY / source), {})

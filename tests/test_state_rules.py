@@ -48,3 +48,55 @@ def test_reconnect_manual_mode_and_a_long_gap_start_afresh():
             assert steer(c, jpegs[0]) == fresh[0]
             server.wait_for_lines("s gap", since=mark)
             assert steer(c, jpegs[1]) == fresh[1]  # and from there it carries the state again
+
+
+def seconds_model(tmp_path):
+    """The shipped weights as a model that counts time in seconds (its LTCs age by the real dt)."""
+    from models.checkpoint import load_model, save_model
+
+    net, rec = load_model(ROOT / "models" / "pretrained" / "cnn_dncp_v2.pt")
+    return save_model(tmp_path / "seconds.pt", net, preprocess=rec["preprocess"], time_unit="second",
+                      nominal_dt_s=1 / 15, provenance={"source": "test"})
+
+
+def timed_steer(client: SimulatorClient, jpeg: bytes, sim_time_s: float | None) -> tuple[str, float]:
+    client.send_telemetry(0.0, 0.0, 9.0, jpeg, sim_time_s=sim_time_s)
+    kind, payload = client.recv_reply()
+    return kind, protocol.parse_number(payload["steering_angle"])[0]
+
+
+def test_the_sim_clock_ages_the_state_by_the_telemetry_time(tmp_path):
+    """--sim-clock: dt is the difference of the telemetry's sim_time; a gap in simulated time
+    ages the state, a gap over STALE_AFTER_S resets it, and a frame without the field is
+    answered with the safe control."""
+    jpegs = [f.read_bytes() for f in FRAMES[:3]]
+
+    def drive(server, times):
+        with SimulatorClient(server.url) as c:
+            c.recv_reply()
+            return [timed_steer(c, j, t)[1] for j, t in zip(jpegs, times)]
+
+    with start_server(str(seconds_model(tmp_path)), "--sim-clock") as server:
+        assert any("state keep" in line and "sim-clock dt" in line for line in server.lines)
+        regular = drive(server, [0.0, 1 / 15, 2 / 15])
+        assert drive(server, [100.0, 100.0 + 1 / 15, 100.0 + 2 / 15]) == regular  # only the differences count
+        late = drive(server, [0.0, 1 / 15, 1 / 15 + 0.4])                        # the third frame 0.4 s late
+        assert late[:2] == regular[:2] and late[2] != regular[2]
+        with SimulatorClient(server.url) as c:
+            c.recv_reply()
+            fresh = timed_steer(c, jpegs[2], 0.0)[1]                               # frame 2 from the zero state
+        mark = len(server.lines)
+        stalled = drive(server, [0.0, 1 / 15, 1 / 15 + STALE_AFTER_S + 0.5])
+        assert stalled[2] == fresh
+        server.wait_for_lines("s gap", since=mark)
+        with SimulatorClient(server.url) as c:
+            c.recv_reply()
+            assert timed_steer(c, jpegs[0], None) == ("steer", 0.0)
+        server.wait_for_lines("no field 'sim_time'", since=mark)
+
+
+def test_sim_clock_and_fixed_dt_are_refused_together():
+    from tests.conftest import run_cli
+
+    r = run_cli("bidil-drive", "--sim-clock", "--fixed-dt", "0.05", "--port", "0")
+    assert r.returncode == 2 and "give one" in r.stderr

@@ -1,5 +1,7 @@
 """The stateful stage: a frame model's trunk frozen, its NCPs retrained over runs with the state carried."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -128,3 +130,35 @@ def test_in_seconds_the_ltc_is_a_continuous_time_model(frame_model):
         y = [float(net.decide(f.expand(1, n, 100), None, 0.14 / n)[0][0, -1]) for n in (2, 4, 8, 16)]
     steps = [abs(b - a) for a, b in zip(y, y[1:])]
     assert steps[0] > 1.5 * steps[1] > 2.25 * steps[2] and steps[2] < 0.01, y
+
+
+def test_runs_from_the_centre_camera_only_without_side_cameras():
+    (rec,) = load_recordings([SAMPLE], ("center", "left", "right"))
+    n, codes = len(rec), {"center": 0, "left": 1, "right": 2}
+    bank = {(c, m): np.full((n, 1), codes[c], np.float32) for c in codes for m in (False, True)}
+    x, _, _ = FeatureRuns([(s, bank) for s in segments(rec, 0, n)], 20, 1 / 15, seed=1, side_cameras=False).draw(200)
+    assert (x == 0).all()
+    centre_only = {k: v for k, v in bank.items() if k[0] == "center"}  # a drive's log: the centre camera only
+    x, _, _ = FeatureRuns([(s, centre_only) for s in segments(rec, 0, n)], 20, 1 / 15, seed=1).draw(50)
+    assert (x == 0).all()
+
+
+def test_the_ncps_train_on_drives_made_closed_loop(tmp_path, frame_model):
+    """--on-policy with --freeze-trunk: a drive's frames (centre camera, its labels, its simulated
+    time) join the runs in full; --recovery leaves the side cameras out."""
+    from recordings.dagger import Source, collect
+
+    runs = collect(frame_model, [Source(SAMPLE)], tmp_path / "round-1", 40, seed=0, speed_modes=("server",),
+                   progress=False)
+    drive = runs[0]["dir"]
+    features: dict = {}
+    out = tmp_path / "stateful.pt"
+    train_ncps(TrainConfig([str(SAMPLE)], "cnn_dncp_v2", str(out), mode="sequence", seq_len=8, carry=2, epochs=1,
+                           batch=4, lr=3e-3, init=str(frame_model), freeze_trunk=True, recovery=True,
+                           on_policy=[drive], progress=False), features)
+    prov = load_model(out)[1]["provenance"]
+    assert prov["on_policy"] == [drive] and prov["camera_p"] == {"center": 1.0} and prov["recovery"]
+    banks = {Path(key[1]).name: bank for key, bank in features.items()}
+    assert set(banks) == {SAMPLE.name, Path(drive).name}
+    assert all(set(b) == {("center", False), ("center", True)} for b in banks.values())
+    assert len(banks[Path(drive).name][("center", False)]) == runs[0]["written"]

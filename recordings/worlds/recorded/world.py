@@ -17,6 +17,13 @@
   rate); the telemetry carries the car's speed, steering and throttle. With the recorded speed
   and no fps given, each frame instead advances to the next recorded row's time and place at the
   speed the path was built with, so the human's own steering retraces the recording exactly.
+  With ``gaps=(lo, hi)`` the time between frames is instead a random whole number of frame
+  periods from lo to hi (seeded by ``seed``): a slow or stalling simulator, where the car drives
+  on with the last control until the next frame. Each telemetry carries the simulated clock,
+  for a server that takes its dt from it (bidil-drive --sim-clock).
+- **Camera noise.** With ``perturbation`` (models.perturb, bidil-eval --perturb's kinds) every
+  frame is perturbed before it is encoded and sent, seeded by ``seed``: Lechner et al.'s noise
+  test, closed loop.
 - **The views.** Each frame is synthesised from the recorded row at or just behind the car's
   position: from the nearest of its three cameras, warped (recordings.logs.camera) forward for
   the rest of the way, sideways for the offset and turned for the heading. Ground that camera
@@ -50,6 +57,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from models.perturb import Perturbation
 from models.preprocess import read_image
 from recordings.driver import Observation, encode_jpeg
 from recordings.logs.camera import UDACITY_CAMERA, CameraGeometry, fill_unseen, rgba, warp_ground_box, warp_rgba
@@ -105,6 +113,9 @@ class RecordedWorld:
     frames: int | None = None         # frames to drive at most
     val_frac: float | None = None     # drive only the held-out part: the last val_frac of the rows
     max_heading_deg: float = MAX_HEADING_DEG
+    gaps: tuple[int, int] | None = None  # frame periods between frames, drawn from lo..hi (irregular frames)
+    perturbation: Perturbation | None = None  # camera noise on every frame sent
+    seed: int = 0                     # for the gaps and the noise
     rows: list[FrameRecord] = field(default_factory=list)
 
     @classmethod
@@ -128,6 +139,11 @@ class RecordedWorld:
         self.fps = float(self.fps or np.clip(frame_rate(self.path.t), *FPS_RANGE))
         if not FPS_RANGE[0] <= self.fps <= FPS_RANGE[1]:
             raise ValueError(f"fps must be in {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g}, got {self.fps:g}")
+        if self.gaps is not None and not 1 <= self.gaps[0] <= self.gaps[1]:
+            raise ValueError(f"gaps must be 1 <= lo <= hi frame periods, got {self.gaps}")
+        if self.gaps is not None and self.row_locked:
+            raise ValueError("gaps need a frame rate: give fps, or the server's speed")
+        self._rng = np.random.default_rng(self.seed)
         self.segment = 0
         lo, _ = self.path.segments[0]
         self.s = float(self.path.s[lo])
@@ -248,9 +264,13 @@ class RecordedWorld:
         image, camera, filled, fill = self.view_at(i, *pose)
         self._view = (i, pose, camera, filled, fill, image)
         f = self.todo[i]
+        if self.perturbation is not None:
+            image = self.perturbation.apply(cv2.cvtColor(self.image(i, "center"), cv2.COLOR_RGBA2RGB)
+                                            if image is None else image, self._rng)
         jpeg = f.center.read_bytes() if image is None else encode_jpeg(image)
         return Observation(jpeg, self._steering * STEER_LIMIT_DEG, self._throttle, self.v / MPH,
-                           {"frame": len(self.rows), "row": i, "recorded_steering": f.steering, "image": image})
+                           {"frame": len(self.rows), "row": i, "recorded_steering": f.steering, "image": image},
+                           self.sim_time_s if self.gaps is not None else None)
 
     def advance(self, steering: float, throttle: float) -> None:
         """Drive 1/fps s with `steering` (normalised, + right) and `throttle` (-1..1, negative
@@ -264,7 +284,7 @@ class RecordedWorld:
         if self.row_locked and i + 1 < hi:  # to the next row's time and place, as NVIDIA replays
             dt = float(path.t[i + 1] - path.t[i])
         else:
-            dt = 1.0 / self.fps
+            dt = (1 if self.gaps is None else int(self._rng.integers(self.gaps[0], self.gaps[1] + 1))) / self.fps
         n = max(1, round(dt / PHYSICS_DT_S))
         human = self.human_driving
         self._human_s += dt if human else 0.0
@@ -328,6 +348,7 @@ class RecordedWorld:
         n = sum(r.intervention for r in rows)
         elapsed = max(self.sim_time_s, 1e-9)
         steer = np.array([r.steering for r in rows]) if rows else np.zeros(1)
+        change = float(np.abs(np.diff(steer)).sum())
         beyond = np.abs(self.centre) > self.road.free_half_width_m
         return {"log": str(self.log.root), "frames": len(rows), "elapsed_s": round(self.sim_time_s, 2),
                 "distance_m": round(self.driven_m(), 1),
@@ -338,10 +359,13 @@ class RecordedWorld:
                 "mean_abs_centre_offset_m": round(float(centre.mean()), 4),
                 "mean_speed_mph": round(float(np.mean([r.speed_mph for r in rows])) if rows else 0.0, 2),
                 "human_s": round(self._human_s, 2),
-                "mean_abs_steering_change": round(float(np.abs(np.diff(steer)).mean()) if len(steer) > 1 else 0.0, 4),
+                "mean_abs_steering_change": round(change / (len(steer) - 1) if len(steer) > 1 else 0.0, 4),
+                "steering_change_per_s": round(change / elapsed, 4),
+                "sign_flip_pct": round(100.0 * float((steer[1:] * steer[:-1] < 0).mean()) if len(steer) > 1 else 0.0, 2),
                 "filled_pct": round(float(np.mean([r.filled_pct for r in rows])) if rows else 0.0, 3),
                 "fill_pct": round(float(np.mean([r.fill_pct for r in rows])) if rows else 0.0, 3),
-                "speed_mode": self.speed_mode, "fps": round(self.fps, 3),
+                "speed_mode": self.speed_mode, "fps": round(self.fps, 3), "gaps": self.gaps,
+                "perturbation": None if self.perturbation is None else self.perturbation.name,
                 "road_half_width_m": self.road.half_width_m, "free_half_width_m": self.road.free_half_width_m,
                 "centre_line": self.road.centre, "human_past_edge_pct": round(100.0 * float(beyond.mean()), 2),
                 "geometry": self.geometry.to_dict()}

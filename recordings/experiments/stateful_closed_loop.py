@@ -1,0 +1,166 @@
+"""The stateful CNN-DNCP against its frame twin, closed loop: trained on its own drives, scored
+at other frame rates, with irregular frames and under camera noise.
+
+    python -m recordings.experiments.stateful_closed_loop --work DIR [--twin models/pretrained/cnn_dncp_v2.pt]
+        [--seeds 0 1] [--rounds 1] [--drive-frames 400] [--eval-frames 400] [--epochs 20]
+
+Three models share one CNN trunk, the frame twin's (by default the shipped model):
+
+- ``twin``: the frame twin itself, every frame from the zero state;
+- ``stateful``: its NCPs retrained over the frozen trunk as recurrent networks (models.train_ncps:
+  runs of --seq-len x --carry frames, the state carried, the real dt), on the recordings' centre
+  camera and on drives made closed loop in the recorded world (recordings.dagger: the views the
+  model meets, the simulated dt, return-to-path labels). Round 0 trains on the twin's drives;
+  each later round adds the stateful model's own drives (its state kept) and fine-tunes;
+- ``control``: the same training, the same runs and steps, every frame from the zero state
+  (and, in later rounds, its own drives).
+
+Each is scored on the held-out parts (the last 20% of rows) of every recording, --eval-frames
+each, closed loop in its recorded world, road-relative: at the server's set speed and at the
+recorded speed, at 10, 15, 30 and 60 fps, with irregular frames (2 to 8 frame periods apart, at
+15 fps, the server reading the simulated clock), and under camera noise on the frames the
+server receives (Gaussian noise of variance 0.1 on [0, 1], Lechner et al.'s lowest; a blur of 2
+px). Besides autonomy: the mean |steering change| per second and the share of frames whose
+steering flips sign. Results go to WORK/results.json as they come (a stopped run resumes) and
+print as Markdown tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from models.defaults import DEFAULT_MODEL
+
+CONDITIONS = {  # name -> (speed mode, RecordedWorld keywords)
+    "set speed": ("server", {}),
+    "recorded speed": ("recorded", {}),
+    "10 fps": ("server", {"fps": 10.0}),
+    "15 fps": ("server", {"fps": 15.0}),
+    "30 fps": ("server", {"fps": 30.0}),
+    "60 fps": ("server", {"fps": 60.0}),
+    "gaps 2-8": ("server", {"fps": 15.0, "gaps": (2, 8)}),
+    "gaussian:0.1": ("server", {"perturbation": "gaussian:0.1"}),
+    "blur:2": ("server", {"perturbation": "blur:2"}),
+}
+
+
+def sources():
+    """Every training recording found, as recordings.dagger Sources (the shipped model's data)."""
+    from recordings.dagger import Source
+    from recordings.experiments.closed_loop_lodo import recordings
+
+    return [Source(p, t) for p, t in recordings().values()]
+
+
+def drives(model: Path, out: Path, frames: int, seed: int) -> list[Path]:
+    """`model`'s closed-loop drives over every source's training part, at both speeds (cached)."""
+    from recordings.dagger import collect
+
+    done = out / "drives.json"
+    if not done.exists():
+        runs = collect(model, sources(), out, frames, seed)
+        done.write_text(json.dumps(runs, indent=1))
+    return [Path(r["dir"]) for r in json.loads(done.read_text()) if r["written"]]
+
+
+def train_stage(init: Path, on_policy: list[Path], out: Path, stateful: bool, a, seed: int, epochs: int,
+                features: dict) -> Path:
+    """The NCPs of `init` retrained over its frozen trunk on the recordings and `on_policy` drives
+    (`features`: the trunk's outputs, kept between the trainings that start from one model file)."""
+    from models.train_ncps import train_ncps
+    from models.training_run import TrainConfig
+
+    if out.exists():
+        return out
+    cfg = TrainConfig([str(s.log) for s in sources()], "cnn_dncp_v2", str(out), mode="sequence" if stateful else "frame",
+                      seq_len=a.seq_len, carry=a.carry, epochs=epochs, batch=32, lr=a.lr, seed=seed, smooth_s=1.5,
+                      init=str(init), freeze_trunk=True, recovery=True, on_policy=[str(p) for p in on_policy],
+                      progress=False, extra={"source": "recordings.experiments.stateful_closed_loop"})
+    return train_ncps(cfg, features)
+
+
+def evaluate(model: Path, condition: str, frames: int) -> dict:
+    """Pooled closed-loop figures of `model` over every recording's held-out part, per track."""
+    from models.perturb import parse_perturbation
+    from recordings.scoring import drive_logs, pooled
+
+    mode, kw = CONDITIONS[condition]
+    kw = {**kw, **({"perturbation": parse_perturbation(kw["perturbation"])} if "perturbation" in kw else {})}
+    out = {}
+    for track in ("lake", "jungle"):
+        logs = [s.log for s in sources() if s.track == track]
+        out[track] = pooled(drive_logs(model, logs, "val", frames, speed_modes=(mode,), track=track, **kw)[mode])
+    return out
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(prog="python -m recordings.experiments.stateful_closed_loop",
+                                description=__doc__.splitlines()[0])
+    p.add_argument("--work", type=Path, required=True)
+    p.add_argument("--twin", type=Path, default=DEFAULT_MODEL, help="the frame twin (default: the shipped model)")
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
+    p.add_argument("--rounds", type=int, default=1, help="on-policy rounds after round 0 (default 1)")
+    p.add_argument("--drive-frames", type=int, default=400)
+    p.add_argument("--eval-frames", type=int, default=400)
+    p.add_argument("--epochs", type=int, default=20, help="NCP epochs in round 0 (later rounds: half)")
+    p.add_argument("--seq-len", type=int, default=16)
+    p.add_argument("--carry", type=int, default=8)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--conditions", nargs="+", choices=list(CONDITIONS), default=list(CONDITIONS))
+    p.add_argument("--table", action="store_true", help="only print the tables of WORK/results.json")
+    a = p.parse_args(argv)
+    a.work.mkdir(parents=True, exist_ok=True)
+    results_path = a.work / "results.json"
+    results = json.loads(results_path.read_text()) if results_path.exists() else {}
+    if a.table:
+        print(markdown(results, a.conditions))
+        return
+    twin_drives = drives(a.twin, a.work / "drives-twin", a.drive_frames, 0)
+    models, features = {"twin": a.twin}, {}
+    for seed in a.seeds:
+        for kind in ("stateful", "control"):
+            model = train_stage(a.twin, twin_drives, a.work / f"{kind}_s{seed}_r0.pt", kind == "stateful", a, seed,
+                                a.epochs, features)
+            own = []
+            for r in range(1, a.rounds + 1):
+                own += drives(model, a.work / f"drives-{kind}_s{seed}_r{r}", a.drive_frames, seed * 100 + r)
+                model = train_stage(model, twin_drives + own, a.work / f"{kind}_s{seed}_r{r}.pt", kind == "stateful", a,
+                                    seed, max(1, a.epochs // 2), features)
+            models[f"{kind} s{seed}"] = model
+    for condition in a.conditions:
+        for name, model in models.items():
+            key = f"{name}|{condition}"
+            if key in results:
+                continue
+            print(f"{name}: {condition}", file=sys.stderr)
+            results[key] = {"model": name, "file": str(model), "condition": condition,
+                            **evaluate(model, condition, a.eval_frames)}
+            results_path.write_text(json.dumps(results, indent=1))
+    print(markdown(results, a.conditions))
+
+
+def markdown(results: dict, conditions: list[str]) -> str:
+    """Autonomy per model and condition, each track; then the smoothness at the set speed."""
+    names = list(dict.fromkeys(v["model"] for v in results.values()))
+    out = []
+    for track in ("lake", "jungle"):
+        out += [f"\n{track}: autonomy, %", "| model | " + " | ".join(conditions) + " |",
+                "|---|" + "---|" * len(conditions)]
+        for name in names:
+            cells = [results.get(f"{name}|{c}", {}).get(track, {}).get("autonomy_pct") for c in conditions]
+            out.append(f"| {name} | " + " | ".join("-" if v is None else f"{v:.1f}" for v in cells) + " |")
+    out += ["\nsmoothness at the set speed (lake / jungle)", "| model | |steering change| per s | sign flips, % of frames |",
+            "|---|---|---|"]
+    for name in names:
+        r = results.get(f"{name}|set speed")
+        if r:
+            out.append(f"| {name} | {r['lake']['steering_change_per_s']:.3f} / {r['jungle']['steering_change_per_s']:.3f} "
+                       f"| {r['lake']['sign_flip_pct']:.1f} / {r['jungle']['sign_flip_pct']:.1f} |")
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    main()
