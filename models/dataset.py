@@ -166,13 +166,18 @@ class Segment:
         return self.hi - self.lo
 
 
-def segments(rec: Recording, lo: int, hi: int) -> list[Segment]:
-    """Rows [lo, hi) of `rec` cut at every gap (a pause of the recording)."""
+def spans(t: np.ndarray, lo: int, hi: int) -> list[tuple[int, int]]:
+    """Rows [lo, hi) of a recording with row times `t` (seconds), cut at every gap (a pause)."""
     if hi <= lo:
         return []
-    limit = gap_threshold_s(rec.t)
-    cuts = [lo] + [i + 1 for i in range(lo, hi - 1) if rec.t[i + 1] - rec.t[i] > limit] + [hi]
-    return [Segment(rec, a, b) for a, b in zip(cuts, cuts[1:]) if b > a]
+    limit = gap_threshold_s(t)
+    cuts = [lo] + [i + 1 for i in range(lo, hi - 1) if t[i + 1] - t[i] > limit] + [hi]
+    return [(a, b) for a, b in zip(cuts, cuts[1:]) if b > a]
+
+
+def segments(rec: Recording, lo: int, hi: int) -> list[Segment]:
+    """Rows [lo, hi) of `rec` cut at every gap (a pause of the recording)."""
+    return [Segment(rec, a, b) for a, b in spans(rec.t, lo, hi)]
 
 
 def split(recordings: list[Recording], val_frac: float) -> tuple[list[Segment], list[Segment]]:
@@ -185,23 +190,30 @@ def split(recordings: list[Recording], val_frac: float) -> tuple[list[Segment], 
     return train, val
 
 
-def smoothed(rec: Recording, seconds: float) -> Recording:
-    """A copy of `rec` whose steering labels are a centred moving average over `seconds`, within
-    each gap-free segment (keyboard labels are pulses; the car's path is their integral). The
-    window shrinks at a segment's ends. Training targets only: scoring stays on raw labels."""
-
-    if seconds <= 0 or len(rec) < 2:
-        return rec
-    out = rec.steering.astype(np.float64).copy()
-    for seg in segments(rec, 0, len(rec)):
-        y = rec.steering[seg.lo:seg.hi].astype(np.float64)
-        dt = float(np.median(np.diff(rec.t[seg.lo:seg.hi]))) if len(seg) > 1 else 0.1
+def smooth_steering(steering: np.ndarray, t: np.ndarray, seconds: float) -> np.ndarray:
+    """Steering labels (normalised) as a centred moving average over `seconds`, within each
+    gap-free span of the row times `t` (keyboard labels are pulses; the car's path is their
+    integral). The window shrinks at a span's ends. float32."""
+    out = np.asarray(steering, np.float64).copy()
+    if seconds <= 0 or len(out) < 2:
+        return out.astype(np.float32)
+    for a, b in spans(t, 0, len(out)):
+        y = out[a:b].copy()
+        dt = float(np.median(np.diff(t[a:b]))) if b - a > 1 else 0.1
         half = int(round(seconds / max(dt, 1e-3) / 2))
         c = np.concatenate([[0.0], np.cumsum(y)])
         i = np.arange(len(y))
         lo, hi = np.maximum(i - half, 0), np.minimum(i + half + 1, len(y))
-        out[seg.lo:seg.hi] = (c[hi] - c[lo]) / (hi - lo)
-    return dataclasses.replace(rec, steering=out.astype(np.float32))
+        out[a:b] = (c[hi] - c[lo]) / (hi - lo)
+    return out.astype(np.float32)
+
+
+def smoothed(rec: Recording, seconds: float) -> Recording:
+    """A copy of `rec` with its steering labels smoothed over `seconds` (smooth_steering).
+    Training targets only: scoring stays on raw labels."""
+    if seconds <= 0 or len(rec) < 2:
+        return rec
+    return dataclasses.replace(rec, steering=smooth_steering(rec.steering, rec.t, seconds))
 
 
 def nominal_dt_s(recordings: list[Recording]) -> float:

@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from recordings.logs.camera import UDACITY_CAMERA, CameraGeometry, fill_unseen, rgba, warp_ground_box, warp_rgba
-from recordings.logs.path import RecordedPath, steering_for
+from recordings.logs.path import RecordedPath, pursuit_curvature, steering_for
 
 OFFSET_M = 1.5
 HEADING_DEG = 10.0
@@ -47,15 +47,6 @@ def path_point(path: RecordedPath, i: int, ahead_m: float) -> tuple[float, float
     c, s = math.cos(path.heading[i]), math.sin(path.heading[i])
     dx, dy = x - path.x[i], y - path.y[i]
     return c * dx + s * dy, -s * dx + c * dy
-
-
-def pursuit_curvature(target: tuple[float, float], offset_m: float = 0.0, heading_rad: float = 0.0,
-                      forward_m: float = 0.0) -> float:
-    """Pure pursuit: the curvature (1/m, + left) of the arc from a pose forward_m ahead of the
-    origin and offset_m left of it, turned heading_rad left, through `target` (forward, left m)."""
-    dx, dy = target[0] - forward_m, target[1] - offset_m
-    lateral = -dx * math.sin(heading_rad) + dy * math.cos(heading_rad)
-    return 2.0 * lateral / max(dx * dx + dy * dy, 1e-6)
 
 
 def return_steering(path: RecordedPath, steering: float, i: int, offset_m: float, heading_rad: float,

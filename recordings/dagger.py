@@ -64,14 +64,11 @@ def nearest_row(path, lo: int, hi: int, s: float) -> int:
 
 def smoothed_steering(frames, seconds: float = SMOOTH_S) -> np.ndarray:
     """The rows' steering averaged over a centred `seconds` window within each gap-free segment,
-    as bidil-train smooths its labels (models.dataset.smoothed)."""
-    from models.dataset import Recording, smoothed
-    from models.preprocess import UDACITY_YUV
+    as bidil-train smooths its labels (models.dataset.smooth_steering)."""
+    from models.dataset import smooth_steering
 
     t = np.array([f.timestamp_s if f.timestamp_s is not None else i * 0.1 for i, f in enumerate(frames)])
-    rec = Recording("rows", UDACITY_YUV, {}, np.arange(len(frames)), np.array([f.steering for f in frames], np.float32),
-                    np.zeros(len(frames), np.float32), t)
-    return smoothed(rec, seconds).steering.astype(float)
+    return smooth_steering(np.array([f.steering for f in frames], np.float32), t, seconds).astype(float)
 
 
 def drive_and_label(world, url: str, out: Path, timeout_s: float = 10.0) -> dict:

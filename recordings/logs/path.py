@@ -32,6 +32,15 @@ def steering_for(curvature_per_m):
     return -np.degrees(np.arctan(np.asarray(curvature_per_m) * WHEELBASE_M)) / STEER_LIMIT_DEG
 
 
+def pursuit_curvature(target: tuple[float, float], offset_m: float = 0.0, heading_rad: float = 0.0,
+                      forward_m: float = 0.0) -> float:
+    """Pure pursuit: the curvature (1/m, + left) of the arc from a pose forward_m ahead of the
+    origin and offset_m left of it, turned heading_rad left, through `target` (forward, left m)."""
+    dx, dy = target[0] - forward_m, target[1] - offset_m
+    lateral = -dx * math.sin(heading_rad) + dy * math.cos(heading_rad)
+    return 2.0 * lateral / max(dx * dx + dy * dy, 1e-6)
+
+
 @dataclass
 class RecordedPath:
     """The recorded drive as a path, one entry per row: distance along its segment s (m), the

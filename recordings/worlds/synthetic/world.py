@@ -17,7 +17,7 @@ from datetime import datetime, timedelta
 import numpy as np
 
 from recordings.driver import Observation, drive, encode_jpeg
-from recordings.logs.path import MPH, STEER_LIMIT_DEG, WHEELBASE_M
+from recordings.logs.path import MPH, pursuit_curvature, steering_for
 from recordings.worlds.car import Car
 from recordings.worlds.synthetic.render import render
 from recordings.worlds.synthetic.track import Track
@@ -31,11 +31,7 @@ def pure_pursuit(track: Track, car: Car, index: int, lookahead_m: float = 8.0, o
     h = float(track.heading(j))
     tx = track.centre[j, 0] - offset_m * math.sin(h)
     ty = track.centre[j, 1] + offset_m * math.cos(h)
-    dx, dy = tx - car.x, ty - car.y
-    lat = -dx * math.sin(car.yaw) + dy * math.cos(car.yaw)  # + left
-    dist2 = max(dx * dx + dy * dy, 1e-6)
-    delta = math.atan(2.0 * lat * WHEELBASE_M / dist2)
-    return max(-1.0, min(1.0, -math.degrees(delta) / STEER_LIMIT_DEG))
+    return max(-1.0, min(1.0, float(steering_for(pursuit_curvature((tx - car.x, ty - car.y), heading_rad=car.yaw)))))
 
 
 @dataclass
