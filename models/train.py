@@ -11,6 +11,7 @@ each rank trains on its share of the windows and only rank 0 writes files.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import sys
@@ -28,8 +29,8 @@ from models.dataset import (DEFAULT_COMMA_SCALE_DEG, Joined, WindowDataset, load
 from models.nets import ARCHITECTURES, DriveNet
 from models.policy import resolve_device
 from models.train_ncps import train_ncps
-from models.training_run import (COLLAPSED, MODES, TrainConfig, init_provenance, initial_net, paths_for, plot_losses,
-                                 write_metrics, zero_mse)
+from models.training_run import (COLLAPSED, MODES, PRECISIONS, TrainConfig, init_provenance, initial_net, paths_for,
+                                 plot_losses, resolve_precision, write_metrics, zero_mse)
 
 class Ddp:
     """torchrun's environment, or a single process."""
@@ -99,6 +100,7 @@ def train(cfg: TrainConfig) -> Path:
     if cfg.resume and not files["resume"].exists():
         raise FileNotFoundError(f"--resume: no {files['resume']} to resume from")
     ddp = Ddp(cfg.device)
+    cfg = dataclasses.replace(cfg, precision=resolve_precision(cfg.precision, ddp.device.type))
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
 
@@ -245,9 +247,10 @@ def main(argv=None) -> None:
     p.add_argument("--workers", type=int, default=0, help="data-loader worker processes")
     p.add_argument("--comma-scale-deg", type=float, default=DEFAULT_COMMA_SCALE_DEG,
                    help="comma.ai steering-wheel degrees that map to steering 1.0")
-    p.add_argument("--precision", choices=("fp32", "bf16"), default="fp32",
+    p.add_argument("--precision", choices=PRECISIONS, default="fp32",
                    help="bf16: the CNN trunk under bfloat16 autocast (the LTC stays float32); "
-                        "about 1.8x faster on CPUs with AMX, and on recent GPUs")
+                        "about 1.8x faster on CPUs with AMX, and on recent GPUs, but emulated and several times "
+                        "slower on CPUs without AMX or AVX512-BF16; auto: bf16 where it is native, else fp32")
     p.add_argument("--max-items", type=int, default=0, metavar="N",
                    help="train on a fresh random subset of N items (frames, or windows) each epoch (default: all)")
     p.add_argument("--smooth-s", type=float, default=0.0, metavar="SECONDS",

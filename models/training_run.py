@@ -5,6 +5,7 @@ model it starts from, the collapse check and the loss plot. bidil-train's end-to
 from __future__ import annotations
 
 import csv
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,6 +17,7 @@ from models.dataset import DEFAULT_COMMA_SCALE_DEG
 from models.nets import DriveNet
 
 MODES = ("frame", "sequence")
+PRECISIONS = ("fp32", "bf16", "auto")
 COLLAPSED = 0.95  # a run whose best validation MSE is above this share of always-0's learned nothing
 
 
@@ -51,6 +53,33 @@ class TrainConfig:
     feature_dropout: float | None = None  # --freeze-trunk: dropout on the trunk output (None: the trunk's own)
     progress: bool = True
     extra: dict = field(default_factory=dict)  # more provenance for the model file (e.g. the data's origin)
+
+
+def native_bf16(device_type: str) -> bool:
+    """Whether `device_type` computes bfloat16 natively: a GPU that supports it, or a CPU with
+    AMX or AVX512-BF16 (elsewhere torch emulates it on the CPU, 6 to 15 times slower than fp32
+    on this project's AMD machine)."""
+    if device_type == "cuda":
+        return torch.cuda.is_bf16_supported()
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    return "amx_bf16" in flags or "avx512_bf16" in flags
+
+
+def resolve_precision(precision: str, device_type: str) -> str:
+    """--precision auto -> bf16 where it is native, else fp32; bf16 asked where it is emulated
+    is kept, with a warning."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"--precision must be one of {PRECISIONS}")
+    native = native_bf16(device_type)
+    if precision == "auto":
+        return "bf16" if native else "fp32"
+    if precision == "bf16" and not native:
+        print(f"warning: bfloat16 is emulated on this {device_type} (no AMX or AVX512-BF16): training will be several "
+              "times slower than fp32; --precision auto picks fp32 here", file=sys.stderr)
+    return precision
 
 
 def paths_for(out: Path) -> dict[str, Path]:

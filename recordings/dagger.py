@@ -153,17 +153,18 @@ def score(model: Path, sources: list[Source], frames: int | None, part: str) -> 
 
 def fine_tune(init: Path, logs: list[Path], on_policy: list[Path], out: Path, epochs: int, max_items: int,
               seed: int) -> Path:
-    """bidil-train from `init` with the recipe its provenance names, plus the on-policy drives."""
+    """bidil-train from `init` with the recipe its provenance names, plus the on-policy drives
+    (the precision is this machine's fastest, --precision auto: how fast, not what is learned)."""
     from models.checkpoint import read_record
     from models.train import train
     from models.training_run import TrainConfig
 
     record = read_record(init)
     prov = record["provenance"]
-    recipe = {k: prov[k] for k in ("augment_p", "smooth_s", "lr", "precision", "batch", "recovery", "val_frac")
-              if k in prov}
+    recipe = {k: prov[k] for k in ("augment_p", "smooth_s", "lr", "batch", "recovery", "val_frac") if k in prov}
     cfg = TrainConfig(logs=[str(p) for p in logs], arch=record["arch"], out=str(out), init=str(init),
                       epochs=epochs, max_items=max_items, seed=seed, on_policy=[str(p) for p in on_policy],
+                      precision="auto",
                       extra={"source": "bidil-dagger"}, **recipe)
     return train(cfg)
 

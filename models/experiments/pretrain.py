@@ -86,7 +86,7 @@ def main(argv=None) -> None:
             frame = a.work / f"{arch}_frame{f'_s{seed}' if seed else ''}.pt"
             # an interrupted run continues from its last epoch (bidil-train --resume)
             train(TrainConfig(logs, arch, str(frame), mode="frame", epochs=a.epochs, batch=40, lr=a.lr,
-                              precision="bf16", smooth_s=1.5, seed=seed, progress=False, extra=origin,
+                              precision="auto", smooth_s=1.5, seed=seed, progress=False, extra=origin,
                               recovery=a.recovery, max_items=a.max_items,
                               resume=paths_for(frame)["resume"].exists()))
             if not collapsed(frame, val_zero_mse):

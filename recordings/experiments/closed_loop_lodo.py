@@ -7,8 +7,8 @@
 Recordings: the public lake and jungle recordings (recordings.logs.public) and the two shared
 lake logs (always in training). For each held-out recording (default: 2 lake drivers and both
 jungle recordings), every recipe trains cnn_dncp_v2 in frame mode on all the others, lake and
-jungle, with the same budget (--epochs of --max-items frames, Adam at 3e-4, bf16 trunk, labels
-smoothed over 1.5 s, augmentation p 0.6):
+jungle, with the same budget (--epochs of --max-items frames, Adam at 3e-4, the trunk in bf16
+where the machine computes it natively, labels smoothed over 1.5 s, augmentation p 0.6):
 
 - ``sidecam``: the side cameras' fixed correction and the pixel shift (the shipped recipe);
 - ``recovery``: views synthesised at random offsets and headings, with return-to-path labels
@@ -51,7 +51,7 @@ def train_recipe(recipe: str, logs: list[Path], out: Path, seed: int, epochs: in
     if out.exists():
         return out
     cfg = TrainConfig(logs=[str(p) for p in logs], arch="cnn_dncp_v2", out=str(out), epochs=epochs,
-                      max_items=max_items, lr=3e-4, precision="bf16", smooth_s=1.5, seed=seed,
+                      max_items=max_items, lr=3e-4, precision="auto", smooth_s=1.5, seed=seed,
                       recovery=recipe == "recovery", progress=False)
     return train(cfg)
 
