@@ -177,3 +177,17 @@ def test_a_run_that_learned_nothing_is_called_collapsed(tmp_path):
     dead = save_model(tmp_path / "dead.pt", net, metrics={"val_mse": 0.0290, "val_mse_zero": 0.0295, "epoch": 1})
     alive = save_model(tmp_path / "alive.pt", net, metrics={"val_mse": 0.0200, "val_mse_zero": 0.0295, "epoch": 1})
     assert collapsed(dead) and not collapsed(alive)
+
+
+def test_precision_auto_takes_bf16_only_where_it_is_native(capsys, monkeypatch):
+    from models import training_run
+
+    for native in (True, False):
+        monkeypatch.setattr(training_run, "native_bf16", lambda device_type, native=native: native)
+        assert training_run.resolve_precision("auto", "cpu") == ("bf16" if native else "fp32")
+        assert training_run.resolve_precision("fp32", "cpu") == "fp32"
+        assert training_run.resolve_precision("bf16", "cpu") == "bf16"  # asked for: kept
+        warned = "emulated" in capsys.readouterr().err
+        assert warned == (not native)
+    with pytest.raises(ValueError, match="precision"):
+        training_run.resolve_precision("fp16", "cpu")
