@@ -1,7 +1,7 @@
 """Leave one driver out, closed loop: which recipe drives other drivers' roads?
 
     python -m recordings.experiments.closed_loop_lodo --work DIR [--hold-out NAME...] [--seeds 0]
-        [--recipes sidecam recovery dagger] [--epochs 2] [--max-items 10000]
+        [--recipes sidecam recovery dagger stateful control] [--epochs 2] [--max-items 10000]
         [--dagger-rounds 2] [--dagger-frames 300] [--eval-frames 2000]
 
 Recordings: the public lake and jungle recordings (recordings.logs.public) and the two shared
@@ -15,7 +15,11 @@ where the machine computes it natively, labels smoothed over 1.5 s, augmentation
   (bidil-train --recovery, models/recovery.py);
 - ``dagger``: the recovery model, then --dagger-rounds on-policy rounds over the training
   recordings (recordings/dagger.py; stopped on their held-out frames, never on the held-out
-  driver).
+  driver);
+- ``stateful`` and its ``control``: the dagger model's NCPs retrained over its frozen trunk on
+  the training recordings and its rounds' drives, the state carried (or, the control, every
+  frame from zero), then one round of their own drives
+  (recordings/experiments/stateful_closed_loop.py); the stateful one keeps its state.
 
 Each is scored on the held-out recording's first --eval-frames rows: closed-loop autonomy in
 its recorded world at the server's set speed (road-relative, its track's road) and open-loop
@@ -32,7 +36,7 @@ from pathlib import Path
 
 from recordings.logs.public import JUNGLE_RECORDINGS, PUBLIC_RECORDINGS, found, shared_lake_logs
 
-RECIPES = ("sidecam", "recovery", "dagger")
+RECIPES = ("sidecam", "recovery", "dagger", "stateful", "control")
 DEFAULT_HOLD_OUT = ("2002Esala+Track2", "Chengal14+Track", "rmunoz78+Self_Driving_Car_Data", "7558422012+track3")
 
 
@@ -57,12 +61,15 @@ def train_recipe(recipe: str, logs: list[Path], out: Path, seed: int, epochs: in
 
 
 def evaluate(model: Path, log: Path, track: str, frames: int) -> dict:
-    """Closed-loop autonomy at the set speed and open-loop skill on a held-out recording."""
+    """Closed-loop autonomy at the set speed and open-loop skill on a held-out recording, each
+    with the state mode the model is served with (--state auto)."""
+    from models.checkpoint import read_record
     from models.experiments.lodo import held_out, score
+    from models.policy import default_state_mode
     from recordings.scoring import drive_logs, pooled
 
     closed = pooled(drive_logs(model, [log], "all", frames, speed_modes=("server",), track=track)["server"])
-    skill = score(model, held_out(log, frames), "reset")["skill"]
+    skill = score(model, held_out(log, frames), default_state_mode(read_record(model)))["skill"]
     return {**closed, "skill_pct": round(100 * skill, 1)}
 
 
@@ -98,7 +105,17 @@ def main(argv=None) -> None:
                     continue
                 fold = a.work / held / f"seed{seed}"
                 print(f"{held} ({track}), {recipe}, seed {seed}", file=sys.stderr)
-                if recipe == "dagger":
+                if recipe in ("stateful", "control"):
+                    from recordings.experiments.stateful_closed_loop import own_rounds
+
+                    twin = fold / "dagger" / "model.pt"
+                    if not twin.exists():
+                        p.error(f"{held}: the {recipe} recipe starts from the dagger recipe's model: run it first")
+                    twin_drives = sorted(d.parent for d in (fold / "dagger").glob("round-*/*/driving_log.csv"))
+                    model = own_rounds(twin, [Source(q, t) for q, t in train_logs], twin_drives, fold, recipe,
+                                       recipe == "stateful", seed, 1, a.dagger_frames, 20, {})
+                    extra = {}
+                elif recipe == "dagger":
                     base = train_recipe("recovery", [q for q, _ in train_logs], fold / "recovery.pt", seed, a.epochs,
                                         a.max_items)
                     model = fold / "dagger" / "model.pt"

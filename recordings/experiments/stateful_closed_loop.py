@@ -55,31 +55,48 @@ def sources():
     return [Source(p, t) for p, t in recordings().values()]
 
 
-def drives(model: Path, out: Path, frames: int, seed: int) -> list[Path]:
-    """`model`'s closed-loop drives over every source's training part, at both speeds (cached)."""
+def drives(model: Path, srcs: list, out: Path, frames: int, seed: int) -> list[Path]:
+    """`model`'s closed-loop drives over the training part of every source in `srcs`, at both
+    speeds (recordings.dagger.collect; cached in `out`)."""
     from recordings.dagger import collect
 
     done = out / "drives.json"
     if not done.exists():
-        runs = collect(model, sources(), out, frames, seed)
+        runs = collect(model, srcs, out, frames, seed, progress=False)
         done.write_text(json.dumps(runs, indent=1))
     return [Path(r["dir"]) for r in json.loads(done.read_text()) if r["written"]]
 
 
-def train_stage(init: Path, on_policy: list[Path], out: Path, stateful: bool, a, seed: int, epochs: int,
-                features: dict) -> Path:
-    """The NCPs of `init` retrained over its frozen trunk on the recordings and `on_policy` drives
-    (`features`: the trunk's outputs, kept between the trainings that start from one model file)."""
+def train_stage(init: Path, logs: list[Path], on_policy: list[Path], out: Path, stateful: bool, seed: int,
+                epochs: int, features: dict, seq_len: int = 16, carry: int = 4, lr: float = 1e-3) -> Path:
+    """The NCPs of `init` retrained over its frozen trunk on `logs` (their centre camera) and the
+    `on_policy` drives, with the state carried (`stateful`) or every frame from zero (the control).
+    `features`: the trunk's outputs, kept between the trainings that start from one model file."""
     from models.train_ncps import train_ncps
     from models.training_run import TrainConfig
 
     if out.exists():
         return out
-    cfg = TrainConfig([str(s.log) for s in sources()], "cnn_dncp_v2", str(out), mode="sequence" if stateful else "frame",
-                      seq_len=a.seq_len, carry=a.carry, epochs=epochs, batch=32, lr=a.lr, seed=seed, smooth_s=1.5,
+    cfg = TrainConfig([str(p) for p in logs], "cnn_dncp_v2", str(out), mode="sequence" if stateful else "frame",
+                      seq_len=seq_len, carry=carry, epochs=epochs, batch=32, lr=lr, seed=seed, smooth_s=1.5,
                       init=str(init), freeze_trunk=True, recovery=True, on_policy=[str(p) for p in on_policy],
                       progress=False, extra={"source": "recordings.experiments.stateful_closed_loop"})
     return train_ncps(cfg, features)
+
+
+def own_rounds(twin: Path, srcs: list, twin_drives: list[Path], work: Path, name: str, stateful: bool, seed: int,
+               rounds: int, drive_frames: int, epochs: int, features: dict, **stage) -> Path:
+    """Round 0: the NCP stage over `twin` on the recordings and the twin's drives; each later
+    round drives the model it made (its state kept if `stateful`), adds those drives and
+    fine-tunes for half the epochs. Returns the last round's model."""
+    logs = [s.log for s in srcs]
+    model = train_stage(twin, logs, twin_drives, work / f"{name}_r0.pt", stateful, seed, epochs, features, **stage)
+    own: list[Path] = []
+    for r in range(1, rounds + 1):
+        own += drives(model, srcs, work / f"drives-{name}_r{r}", drive_frames, seed * 100 + r)
+        model = train_stage(model, logs, twin_drives + own, work / f"{name}_r{r}.pt", stateful, seed,
+                            max(1, epochs // 2), features, **stage)
+    return model
 
 
 def evaluate(model: Path, condition: str, frames: int) -> dict:
@@ -107,7 +124,7 @@ def main(argv=None) -> None:
     p.add_argument("--eval-frames", type=int, default=400)
     p.add_argument("--epochs", type=int, default=20, help="NCP epochs in round 0 (later rounds: half)")
     p.add_argument("--seq-len", type=int, default=16)
-    p.add_argument("--carry", type=int, default=8)
+    p.add_argument("--carry", type=int, default=4)
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--conditions", nargs="+", choices=list(CONDITIONS), default=list(CONDITIONS))
     p.add_argument("--table", action="store_true", help="only print the tables of WORK/results.json")
@@ -118,18 +135,14 @@ def main(argv=None) -> None:
     if a.table:
         print(markdown(results, a.conditions))
         return
-    twin_drives = drives(a.twin, a.work / "drives-twin", a.drive_frames, 0)
+    srcs = sources()
+    twin_drives = drives(a.twin, srcs, a.work / "drives-twin", a.drive_frames, 0)
     models, features = {"twin": a.twin}, {}
     for seed in a.seeds:
         for kind in ("stateful", "control"):
-            model = train_stage(a.twin, twin_drives, a.work / f"{kind}_s{seed}_r0.pt", kind == "stateful", a, seed,
-                                a.epochs, features)
-            own = []
-            for r in range(1, a.rounds + 1):
-                own += drives(model, a.work / f"drives-{kind}_s{seed}_r{r}", a.drive_frames, seed * 100 + r)
-                model = train_stage(model, twin_drives + own, a.work / f"{kind}_s{seed}_r{r}.pt", kind == "stateful", a,
-                                    seed, max(1, a.epochs // 2), features)
-            models[f"{kind} s{seed}"] = model
+            models[f"{kind} s{seed}"] = own_rounds(a.twin, srcs, twin_drives, a.work, f"{kind}_s{seed}", kind == "stateful",
+                                                  seed, a.rounds, a.drive_frames, a.epochs, features,
+                                                  seq_len=a.seq_len, carry=a.carry, lr=a.lr)
     for condition in a.conditions:
         for name, model in models.items():
             key = f"{name}|{condition}"
