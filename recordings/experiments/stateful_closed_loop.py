@@ -1,10 +1,11 @@
 """The stateful CNN-DNCP against its frame twin, closed loop: trained on its own drives, scored
 at other frame rates, with irregular frames and under camera noise.
 
-    python -m recordings.experiments.stateful_closed_loop --work DIR [--twin models/pretrained/cnn_dncp_v2.pt]
+    python -m recordings.experiments.stateful_closed_loop --work DIR [--twin models/pretrained/cnn_dncp_v2_frame.pt]
         [--seeds 0 1] [--rounds 1] [--drive-frames 400] [--eval-frames 400] [--epochs 20]
 
-Three models share one CNN trunk, the frame twin's (by default the shipped model):
+Three models share one CNN trunk, the frame twin's (by default models/pretrained/cnn_dncp_v2_frame.pt,
+the shipped default of issue 21):
 
 - ``twin``: the frame twin itself, every frame from the zero state;
 - ``stateful``: its NCPs retrained over the frozen trunk as recurrent networks (models.train_ncps:
@@ -17,7 +18,7 @@ Three models share one CNN trunk, the frame twin's (by default the shipped model
 
 Each is scored on the held-out parts (the last 20% of rows) of every recording, --eval-frames
 each, closed loop in its recorded world, road-relative: at the server's set speed and at the
-recorded speed, at 10, 15, 30 and 60 fps, with irregular frames (2 to 8 frame periods apart, at
+recorded speed, at 10, 15, 30 and 60 fps (the same simulated time at each), with irregular frames (2 to 8 frame periods apart, at
 15 fps, the server reading the simulated clock), and under camera noise on the frames the
 server receives (Gaussian noise of variance 0.1 on [0, 1], Lechner et al.'s lowest; a blur of 2
 px). Besides autonomy: the mean |steering change| per second and the share of frames whose
@@ -32,7 +33,7 @@ import json
 import sys
 from pathlib import Path
 
-from models.defaults import DEFAULT_MODEL
+FRAME_TWIN = Path(__file__).resolve().parents[2] / "models" / "pretrained" / "cnn_dncp_v2_frame.pt"
 
 CONDITIONS = {  # name -> (speed mode, RecordedWorld keywords)
     "set speed": ("server", {}),
@@ -100,12 +101,16 @@ def own_rounds(twin: Path, srcs: list, twin_drives: list[Path], work: Path, name
 
 
 def evaluate(model: Path, condition: str, frames: int) -> dict:
-    """Pooled closed-loop figures of `model` over every recording's held-out part, per track."""
+    """Pooled closed-loop figures of `model` over every recording's held-out part, per track:
+    `frames` frames each, or at another frame rate the frames of the same simulated time as
+    `frames` at 15 fps (so that every rate drives the same stretch of road)."""
     from models.perturb import parse_perturbation
     from recordings.scoring import drive_logs, pooled
 
     mode, kw = CONDITIONS[condition]
     kw = {**kw, **({"perturbation": parse_perturbation(kw["perturbation"])} if "perturbation" in kw else {})}
+    if "fps" in kw and "gaps" not in kw:
+        frames = round(frames * kw["fps"] / 15.0)
     out = {}
     for track in ("lake", "jungle"):
         logs = [s.log for s in sources() if s.track == track]
@@ -117,7 +122,8 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="python -m recordings.experiments.stateful_closed_loop",
                                 description=__doc__.splitlines()[0])
     p.add_argument("--work", type=Path, required=True)
-    p.add_argument("--twin", type=Path, default=DEFAULT_MODEL, help="the frame twin (default: the shipped model)")
+    p.add_argument("--twin", type=Path, default=FRAME_TWIN,
+                   help="the frame twin (default: the shipped frame-mode cnn_dncp_v2, the default's twin)")
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
     p.add_argument("--rounds", type=int, default=1, help="on-policy rounds after round 0 (default 1)")
     p.add_argument("--drive-frames", type=int, default=400)
