@@ -133,6 +133,8 @@ def main(argv=None) -> None:
     p.add_argument("--carry", type=int, default=4)
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--conditions", nargs="+", choices=list(CONDITIONS), default=list(CONDITIONS))
+    p.add_argument("--models", nargs="+", metavar="NAME",
+                   help="score only these (twin, stateful s0, control s0, ...; default all)")
     p.add_argument("--table", action="store_true", help="only print the tables of WORK/results.json")
     a = p.parse_args(argv)
     a.work.mkdir(parents=True, exist_ok=True)
@@ -151,6 +153,8 @@ def main(argv=None) -> None:
                                                   seq_len=a.seq_len, carry=a.carry, lr=a.lr)
     for condition in a.conditions:
         for name, model in models.items():
+            if a.models and name not in a.models:
+                continue
             key = f"{name}|{condition}"
             if key in results:
                 continue
