@@ -86,7 +86,8 @@ def test_bidil_drive_serves_both_backends_alike(exports, tmp_path):
     _, _, path = exports("cnn_dncp_v2")
     replies = {}
     for backend, model in (("torch", PRETRAINED / "cnn_dncp_v2.pt"), ("onnxruntime", path)):
-        with start_server(str(model), "--backend", backend, "--state", "keep") as s:
+        # the same simulated frame period for both: the default ages its state by the time between frames
+        with start_server(str(model), "--backend", backend, "--state", "keep", "--fixed-dt", "0.0667") as s:
             assert f"backend {backend}, 1 thread," in s.lines[0]
             replies[backend] = drive(s.url, FRAMES[:8])
     for (sa, ta), (sb, tb) in zip(replies["torch"], replies["onnxruntime"]):

@@ -300,5 +300,5 @@ def test_without_model_it_serves_the_shipped_default():
 
     assert DEFAULT_MODEL.name == "cnn_dncp_v2.pt" and DEFAULT_MODEL.exists()
     with start_server() as s:
-        assert "pretrained/cnn_dncp_v2.pt (cnn_dncp_v2" in s.lines[-1]
+        assert "pretrained/cnn_dncp_v2.pt (cnn_dncp_v2" in s.lines[-1] and "state keep" in s.lines[-1]
         assert drive(s.url, FRAMES[:3])
