@@ -34,18 +34,10 @@ import json
 import sys
 from pathlib import Path
 
-from recordings.logs.public import JUNGLE_RECORDINGS, PUBLIC_RECORDINGS, found, shared_lake_logs
+from recordings.logs.public import training_recordings
 
 RECIPES = ("sidecam", "recovery", "dagger", "stateful", "control")
 DEFAULT_HOLD_OUT = ("2002Esala+Track2", "Chengal14+Track", "rmunoz78+Self_Driving_Car_Data", "7558422012+track3")
-
-
-def recordings() -> dict[str, tuple[Path, str]]:
-    """name -> (folder, track) of every training recording found."""
-    out = {f"shared+{p.name}": (p, "lake") for p in shared_lake_logs() if (p / "driving_log.csv").is_file()}
-    out.update({r.name: (p, "lake") for r, p in found(recordings=PUBLIC_RECORDINGS)})
-    out.update({r.name: (p, "jungle") for r, p in found(recordings=JUNGLE_RECORDINGS)})
-    return out
 
 
 def train_recipe(recipe: str, logs: list[Path], out: Path, seed: int, epochs: int, max_items: int) -> Path:
@@ -88,7 +80,7 @@ def main(argv=None) -> None:
     p.add_argument("--dagger-frames", type=int, default=300)
     p.add_argument("--eval-frames", type=int, default=2000)
     a = p.parse_args(argv)
-    every = recordings()
+    every = training_recordings()
     missing = [h for h in a.hold_out if h not in every]
     if missing:
         p.error(f"not found: {', '.join(missing)} (have: {', '.join(every)})")

@@ -51,9 +51,9 @@ CONDITIONS = {  # name -> (speed mode, RecordedWorld keywords)
 def sources():
     """Every training recording found, as recordings.dagger Sources (the shipped model's data)."""
     from recordings.dagger import Source
-    from recordings.experiments.closed_loop_lodo import recordings
+    from recordings.logs.public import training_recordings
 
-    return [Source(p, t) for p, t in recordings().values()]
+    return [Source(p, t) for p, t in training_recordings().values()]
 
 
 def drives(model: Path, srcs: list, out: Path, frames: int, seed: int) -> list[Path]:

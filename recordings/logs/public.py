@@ -75,6 +75,15 @@ def found(root: Path | None = None, recordings=PUBLIC_RECORDINGS) -> list[tuple[
     return [(r, r.path(root)) for r in recordings if (r.path(root) / "driving_log.csv").is_file()]
 
 
+def training_recordings() -> dict[str, tuple[Path, str]]:
+    """name -> (folder, track) of every training recording found: the shared lake logs and the
+    public lake and jungle recordings (the shipped default's data)."""
+    out = {f"shared+{p.name}": (p, "lake") for p in shared_lake_logs() if (p / "driving_log.csv").is_file()}
+    out.update({r.name: (p, "lake") for r, p in found(recordings=PUBLIC_RECORDINGS)})
+    out.update({r.name: (p, "jungle") for r, p in found(recordings=JUNGLE_RECORDINGS)})
+    return out
+
+
 def main(argv=None) -> None:
     from recordings.logs.driving_log import read_driving_log
 

@@ -57,7 +57,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from models.perturb import Perturbation
 from models.preprocess import read_image
 from recordings.driver import Observation, encode_jpeg
 from recordings.logs.camera import UDACITY_CAMERA, CameraGeometry, fill_unseen, rgba, warp_ground_box, warp_rgba
@@ -114,7 +113,7 @@ class RecordedWorld:
     val_frac: float | None = None     # drive only the held-out part: the last val_frac of the rows
     max_heading_deg: float = MAX_HEADING_DEG
     gaps: tuple[int, int] | None = None  # frame periods between frames, drawn from lo..hi (irregular frames)
-    perturbation: Perturbation | None = None  # camera noise on every frame sent
+    perturbation: object | None = None  # camera noise on every frame sent: a models.perturb.Perturbation (.apply, .name)
     seed: int = 0                     # for the gaps and the noise
     rows: list[FrameRecord] = field(default_factory=list)
 
