@@ -36,9 +36,10 @@ class DriveSession:
     controller's integral cleared, and one log line says why. Shorter gaps age the state by the
     elapsed time, clamped to models.policy.DT_RANGE_S.
 
-    Time is the wall clock, or `fixed_dt_s` between frames, or with `sim_clock` the telemetry's
-    "sim_time" field (a mock simulator's simulated seconds: gaps, pauses and stalls in simulated
-    time count as they would in real time).
+    The state's time is the wall clock, or `fixed_dt_s` between frames, or with `sim_clock` the
+    telemetry's "sim_time" field (a mock simulator's simulated seconds: gaps, pauses and stalls
+    in simulated time count as they would in real time). Frames/s and the periodic report stay
+    on the wall clock.
     """
 
     def __init__(self, sid: str, policy: DrivePolicy, controller: PIController, recorder=None,
@@ -112,7 +113,8 @@ class DriveSession:
         if self.sim_clock and telemetry.sim_time_s is None:
             return self.safe("no field 'sim_time': --sim-clock takes the time from a mock simulator's telemetry "
                              "(bidil-replay); the Udacity simulator sends none")
-        now = telemetry.sim_time_s if self.sim_clock else self.clock()
+        wall = self.clock()
+        now = telemetry.sim_time_s if self.sim_clock else wall  # the time the state ages by
         if self._last_frame_t is not None and (self._paused or now - self._last_frame_t > STALE_AFTER_S):
             why = "after manual mode" if self._paused else f"after a {now - self._last_frame_t:.1f} s gap"
             log.info("%s: state reset %s", self.sid, why)
@@ -138,9 +140,9 @@ class DriveSession:
         self.last_jpeg = jpeg
         latency_s = time.perf_counter() - start
         self.latencies_ms.append(latency_s * 1e3)
-        self.frame_times.append(now)
+        self.frame_times.append(wall)
         self.metrics.observe_frame(latency_s)
-        self._maybe_report(now)
+        self._maybe_report(wall)
         return "steer", protocol.steer_payload(steering, throttle, self.decimal_mark)
 
     def latency_percentiles(self) -> tuple[float, float]:
