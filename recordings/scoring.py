@@ -17,14 +17,13 @@ def by_frame_period(model: Path, worlds: list):
     telemetry (--sim-clock)."""
     from recordings.replay import drive_server
 
-    def clock(world) -> tuple:
-        return (0.0, "--sim-clock") if world.gaps is not None else (round(world.fps, 3), "--fixed-dt")
+    def clock(world) -> tuple[str, ...]:
+        return ("--sim-clock",) if world.gaps is not None else ("--fixed-dt", f"{1 / round(world.fps, 3):.6f}")
 
-    for rate, how in sorted({clock(w) for w in worlds}):
-        args = [how] if how == "--sim-clock" else [how, f"{1 / rate:.6f}"]
+    for args in sorted({clock(w) for w in worlds}, reverse=True):  # irregular first, then the rates ascending
         with drive_server([str(model), *args, "--threads", "1"]) as server:
             for world in worlds:
-                if clock(world) == (rate, how):
+                if clock(world) == args:
                     yield world, server
 
 

@@ -100,8 +100,8 @@ def own_rounds(twin: Path, srcs: list, twin_drives: list[Path], work: Path, name
     return model
 
 
-def evaluate(model: Path, condition: str, frames: int) -> dict:
-    """Pooled closed-loop figures of `model` over every recording's held-out part, per track:
+def evaluate(model: Path, condition: str, frames: int, srcs: list) -> dict:
+    """Pooled closed-loop figures of `model` over the held-out part of every source in `srcs`, per track:
     `frames` frames each, or at another frame rate the frames of the same simulated time as
     `frames` at 15 fps (so that every rate drives the same stretch of road)."""
     from models.perturb import parse_perturbation
@@ -113,7 +113,7 @@ def evaluate(model: Path, condition: str, frames: int) -> dict:
         frames = round(frames * kw["fps"] / 15.0)
     out = {}
     for track in ("lake", "jungle"):
-        logs = [s.log for s in sources() if s.track == track]
+        logs = [s.log for s in srcs if s.track == track]
         out[track] = pooled(drive_logs(model, logs, "val", frames, speed_modes=(mode,), track=track, **kw)[mode])
     return out
 
@@ -160,7 +160,7 @@ def main(argv=None) -> None:
                 continue
             print(f"{name}: {condition}", file=sys.stderr)
             results[key] = {"model": name, "file": str(model), "condition": condition,
-                            **evaluate(model, condition, a.eval_frames)}
+                            **evaluate(model, condition, a.eval_frames, srcs)}
             results_path.write_text(json.dumps(results, indent=1))
     print(markdown(results, a.conditions))
 
