@@ -57,8 +57,8 @@ class TrainConfig:
 
 def native_bf16(device_type: str) -> bool:
     """Whether `device_type` computes bfloat16 natively: a GPU that supports it, or a CPU with
-    AMX or AVX512-BF16 (elsewhere torch emulates it on the CPU, 6 to 15 times slower than fp32
-    on this project's AMD machine)."""
+    AMX or AVX512-BF16 (elsewhere torch emulates it on the CPU: 6.6 times slower than fp32 in
+    tests/bench_train.py on this project's AMD machine)."""
     if device_type == "cuda":
         return torch.cuda.is_bf16_supported()
     try:
