@@ -43,9 +43,9 @@ import numpy as np
 
 from recordings.logs.driving_log import DrivingLogWriter, read_driving_log
 from recordings.logs.segments import val_start
+from recordings.worlds.recorded.expert import PathExpert
 
 SPEED_MODES = ("server", "recorded")
-SMOOTH_S = 1.5     # the human's steering, as the default recipe smooths its labels
 
 
 @dataclass(frozen=True)
@@ -56,40 +56,21 @@ class Source:
     track: str = "lake"
 
 
-def nearest_row(path, lo: int, hi: int, s: float) -> int:
-    """The row of segment [lo, hi) nearest distance s along the path."""
-    i = path.row_at(lo, hi, s)
-    return i + 1 if i + 1 < hi and abs(path.s[i + 1] - s) < abs(s - path.s[i]) else i
-
-
-def smoothed_steering(frames, seconds: float = SMOOTH_S) -> np.ndarray:
-    """The rows' steering averaged over a centred `seconds` window within each gap-free segment,
-    as bidil-train smooths its labels (models.dataset.smooth_steering)."""
-    from models.dataset import smooth_steering
-
-    t = np.array([f.timestamp_s if f.timestamp_s is not None else i * 0.1 for i, f in enumerate(frames)])
-    return smooth_steering(np.array([f.steering for f in frames], np.float32), t, seconds).astype(float)
-
-
 def drive_and_label(world, url: str, out: Path, timeout_s: float = 10.0) -> dict:
     """Drive `world` (a RecordedWorld) closed loop through the server at `url`, writing every
     frame the model drove (not the human's takeovers after an intervention) with its
     return-to-path label to a Udacity log in `out`. Returns the world's summary with the frames
     written."""
-    from models.recovery import return_steering
     from recordings.driver import server_control
     from recordings.sim_client import SimulatorClient
 
-    base = smoothed_steering(world.todo)
+    expert = PathExpert(world)
     start = datetime(2000, 1, 1)
     with SimulatorClient(url, timeout_s=timeout_s) as client, DrivingLogWriter(out) as writer:
         client.recv_reply()
         control = server_control(client, strict=True)
         while not world.done():
-            lo, hi = world.path.segments[world.segment]
-            j = nearest_row(world.path, lo, hi, world.s)
-            label = return_steering(world.path, float(base[j]), j, world.offset_m, world.heading_rad,
-                                    forward_m=world.s - float(world.path.s[j]))
+            label = expert.steering()
             human = world.human_driving  # after an intervention: the recorded path, not the model's states
             obs = world.observe()
             steering, throttle = control(obs)

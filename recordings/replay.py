@@ -314,6 +314,9 @@ def main(argv=None) -> None:
                    help="with --closed-loop: camera noise on every frame sent, as bidil-eval --perturb "
                         "(gaussian:VAR, brightness:DELTA, blur:SIGMA)")
     p.add_argument("--seed", type=int, default=0, help="with --gaps or --perturb: their random seed (default 0)")
+    p.add_argument("--expert", action="store_true",
+                   help="with --closed-loop: drive with the recorded path's expert (its pose known, no camera, no "
+                        "server) instead of a model: the world's ceiling")
     p.add_argument("--part", choices=("all", "val"), default="all",
                    help="with --closed-loop, val: only the held-out last --val-frac of the log, as bidil-train splits it")
     p.add_argument("--val-frac", type=float, default=0.2)
@@ -323,6 +326,8 @@ def main(argv=None) -> None:
         p.error("--part val goes with --closed-loop")
     if (a.gaps or a.perturb) and not a.closed_loop:
         p.error("--gaps and --perturb go with --closed-loop")
+    if a.expert and (not a.closed_loop or a.model is not None or a.realtime):
+        p.error("--expert goes with --closed-loop, without --model or --realtime (it needs no server)")
     if a.gaps and a.realtime:
         p.error("--gaps is simulated time; it does not go with --realtime")
     try:
@@ -351,7 +356,12 @@ def main(argv=None) -> None:
         else:
             fps = a.fps or float(np.clip(frame_rate(row_times(log.frames)), *FPS_RANGE))
             run = lambda url: replay(a.log_dir, url, a.frames, a.timeout, realtime=a.realtime)  # noqa: E731
-        if a.model is not None:
+        if a.expert:
+            from recordings.worlds.recorded.expert import expert_drive
+
+            start = time.perf_counter()
+            result = expert_drive(world, set_speed), len(world.rows) / max(time.perf_counter() - start, 1e-9)
+        elif a.model is not None:
             if not a.model.exists():
                 raise ReplayInputError(f"{a.model}: no such model file")
             clock = [] if a.realtime else ["--sim-clock"] if a.gaps else ["--fixed-dt", f"{1 / fps:.6f}"]  # simulated time
@@ -370,8 +380,8 @@ def main(argv=None) -> None:
         print(json.dumps({"log": str(a.log_dir), "protocol_errors": 1, "error": str(e)}))
         raise SystemExit(1)
     if a.closed_loop:
-        summary = write_closed_loop_report(report_dir, *result[:1], a.url if a.model is None else "bidil-drive --model",
-                                           result[1])
+        driver = "expert" if a.expert else a.url if a.model is None else "bidil-drive --model"
+        summary = write_closed_loop_report(report_dir, result[0], driver, result[1])
         print(f"closed loop: frames {summary['frames']} ({summary['frames_per_s']:.0f}/s) | {summary['speed_mode']} "
               f"speed, mean {summary['mean_speed_mph']:.1f} mph, {summary['fps']:g} fps | autonomy "
               f"{summary['autonomy_pct']:.1f}% | {summary['interventions']} interventions (road), "

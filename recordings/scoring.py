@@ -27,19 +27,40 @@ def by_frame_period(model: Path, worlds: list):
                     yield world, server
 
 
-def drive_logs(model: Path, logs: list[Path], part: str, frames: int | None, speed_modes=("server", "recorded"),
-               val_frac: float = 0.2, track: str = "lake", **world_kw) -> dict[str, list[dict]]:
-    """speed mode -> the summaries of `model` driving each log's recorded world (`track`'s road;
-    world_kw: RecordedWorld's fps, gaps, perturbation, seed)."""
-    from recordings.replay import closed_loop_replay, recorded_world
+def log_worlds(logs: list[Path], part: str, frames: int | None, speed_modes=("server", "recorded"),
+               val_frac: float = 0.2, track: str = "lake", **world_kw) -> list:
+    """The recorded world of each log at each speed mode (`track`'s road; part: val, the
+    held-out last val_frac of the rows, or all; world_kw: RecordedWorld's fps, gaps,
+    perturbation, seed)."""
+    from recordings.replay import recorded_world
     from recordings.worlds.recorded.road import ROADS
 
+    return [recorded_world(log, frames, val_frac if part == "val" else None, speed_mode=m, road=ROADS[track],
+                           **world_kw) for m in speed_modes for log in logs]
+
+
+def drive_logs(model: Path, logs: list[Path], part: str, frames: int | None, speed_modes=("server", "recorded"),
+               val_frac: float = 0.2, track: str = "lake", **world_kw) -> dict[str, list[dict]]:
+    """speed mode -> the summaries of `model` driving each log's recorded world (log_worlds)."""
+    from recordings.replay import closed_loop_replay
+
     out: dict[str, list[dict]] = {m: [] for m in speed_modes}
-    worlds = [recorded_world(log, frames, val_frac if part == "val" else None, speed_mode=m, road=ROADS[track],
-                             **world_kw) for m in speed_modes for log in logs]
+    worlds = log_worlds(logs, part, frames, speed_modes, val_frac, track, **world_kw)
     for world, server in by_frame_period(model, worlds):
         world, _ = closed_loop_replay(world, server.url, progress=False)
         out[world.speed_mode].append(world.summary())
+    return out
+
+
+def expert_logs(logs: list[Path], part: str, frames: int | None, speed_modes=("server", "recorded"),
+                val_frac: float = 0.2, track: str = "lake", **world_kw) -> dict[str, list[dict]]:
+    """drive_logs for the recorded path's expert (recordings.worlds.recorded.expert): the
+    worlds' ceiling."""
+    from recordings.worlds.recorded.expert import expert_drive
+
+    out: dict[str, list[dict]] = {m: [] for m in speed_modes}
+    for world in log_worlds(logs, part, frames, speed_modes, val_frac, track, **world_kw):
+        out[world.speed_mode].append(expert_drive(world).summary())
     return out
 
 

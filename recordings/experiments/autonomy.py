@@ -3,13 +3,15 @@ the server's set speed and at the recorded speed, with road-relative and path-re
 interventions.
 
     python -m recordings.experiments.autonomy MODEL.pt... --log DIR... [--part val] [--frames 400]
-                                              [--track lake|jungle] [--names ...] [--json OUT.json]
+                                              [--track lake|jungle] [--names ...] [--json OUT.json] [--expert]
 
 For each model, one bidil-drive (told the simulated frame period) drives every log's recorded
 world twice: speed from the server's throttle (bidil-drive's default 9 mph) and the recorded
 speed. Pooled over the logs: autonomy (NVIDIA's formula on the summed interventions and elapsed
 time), interventions charged where the car would leave the road, the 1 m-from-the-path count
-beside it, and the mean |offset from the estimated centre line|. Prints a Markdown table.
+beside it, and the mean |offset from the estimated centre line|. Prints a Markdown table; with
+--expert its first row is the recorded path's expert (recordings/worlds/recorded/expert.py: its
+pose known, no camera), the most a model can score in these worlds.
 """
 
 from __future__ import annotations
@@ -19,21 +21,24 @@ import json
 import sys
 from pathlib import Path
 
-from recordings.scoring import drive_logs, pooled
+from recordings.scoring import drive_logs, expert_logs, pooled
 
 
 def main(argv=None) -> None:
     from tqdm import tqdm
 
     p = argparse.ArgumentParser(prog="python -m recordings.experiments.autonomy", description=__doc__.splitlines()[0])
-    p.add_argument("models", nargs="+", type=Path)
+    p.add_argument("models", nargs="*", type=Path)
     p.add_argument("--log", nargs="+", type=Path, required=True)
     p.add_argument("--part", choices=("all", "val"), default="val")
     p.add_argument("--frames", type=int, help="frames driven per log and speed at most")
     p.add_argument("--track", choices=("lake", "jungle"), default="lake", help="the Udacity track the logs are of")
     p.add_argument("--names", nargs="+", help="row names (default: the model files' stems)")
     p.add_argument("--json", type=Path, help="write every run's summary here")
+    p.add_argument("--expert", action="store_true", help="a first row: the recorded path's expert, the worlds' ceiling")
     a = p.parse_args(argv)
+    if not a.models and not a.expert:
+        p.error("give a model, or --expert")
     names = a.names or [m.stem for m in a.models]
     if len(names) != len(a.models):
         p.error("--names needs one name per model")
@@ -41,8 +46,10 @@ def main(argv=None) -> None:
           "recorded speed: autonomy | interventions (road) | at 1 m from the path | mean abs centre offset m |")
     print("|---|---|---|---|---|---|---|---|---|")
     every = {}
-    for name, model in tqdm(list(zip(names, a.models)), desc="models", unit="model", file=sys.stderr):
-        runs = drive_logs(model, a.log, a.part, a.frames, track=a.track)
+    drivers = ([("the recorded path's expert", None)] if a.expert else []) + list(zip(names, a.models))
+    for name, model in tqdm(drivers, desc="models", unit="model", file=sys.stderr):
+        runs = (expert_logs(a.log, a.part, a.frames, track=a.track) if model is None
+                else drive_logs(model, a.log, a.part, a.frames, track=a.track))
         every[name] = runs
         cells = []
         for mode in ("server", "recorded"):

@@ -271,6 +271,12 @@ class RecordedWorld:
                            {"frame": len(self.rows), "row": i, "recorded_steering": f.steering, "image": image},
                            self.sim_time_s if self.gaps is not None else None)
 
+    def locate(self) -> None:
+        """Where the car is, for a driver that needs no frame (the expert: expert.py): what
+        observe() sets for advance(), without the view."""
+        i = self.row()
+        self._view = (i, self.pose_from_row(i), "center", 0.0, 0.0, None)
+
     def advance(self, steering: float, throttle: float) -> None:
         """Drive 1/fps s with `steering` (normalised, + right) and `throttle` (-1..1, negative
         brakes; used in the server speed mode)."""

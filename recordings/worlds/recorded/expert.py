@@ -1,0 +1,67 @@
+"""The recorded path's driver: DAgger's expert, and driven itself, the recorded world's ceiling.
+
+It knows where the car is (no camera) and steers back to the recorded path from there: the
+human's steering at the nearest row, smoothed as the default recipe smooths its labels, plus
+the pure-pursuit correction from the car's offset and heading (models.recovery.return_steering,
+the label of the recovery augmentation). Its speed comes from the server's PI controller at the
+set speed (or the recording's, in the recorded speed mode).
+
+A world that charges this driver charges a car that follows the human's line: what it scores
+is the most a model can score in that world, and each of its interventions is the world's,
+not a model's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from recordings.logs.path import MPH
+
+SMOOTH_S = 1.5     # seconds: the human's steering, as the default recipe smooths its labels
+
+
+def nearest_row(path, lo: int, hi: int, s: float) -> int:
+    """The row of segment [lo, hi) nearest distance s (m) along the path."""
+    i = path.row_at(lo, hi, s)
+    return i + 1 if i + 1 < hi and abs(path.s[i + 1] - s) < abs(s - path.s[i]) else i
+
+
+def smoothed_steering(frames, seconds: float = SMOOTH_S) -> np.ndarray:
+    """The rows' steering (normalised, + right) averaged over a centred `seconds` window within
+    each gap-free segment, as bidil-train smooths its labels (models.dataset.smooth_steering)."""
+    from models.dataset import smooth_steering
+
+    t = np.array([f.timestamp_s if f.timestamp_s is not None else i * 0.1 for i, f in enumerate(frames)])
+    return smooth_steering(np.array([f.steering for f in frames], np.float32), t, seconds).astype(float)
+
+
+class PathExpert:
+    """The steering (normalised, + right) that brings `world`'s car (a RecordedWorld) back to
+    its recorded path from where it is now."""
+
+    def __init__(self, world) -> None:
+        self.world = world
+        self.base = smoothed_steering(world.todo)
+
+    def steering(self) -> float:
+        from models.recovery import return_steering
+
+        w = self.world
+        lo, hi = w.path.segments[w.segment]
+        j = nearest_row(w.path, lo, hi, w.s)
+        return return_steering(w.path, float(self.base[j]), j, w.offset_m, w.heading_rad,
+                               forward_m=w.s - float(w.path.s[j]))
+
+
+def expert_drive(world, set_speed_mph: float | None = None):
+    """Drive `world` with the PathExpert (no frames are rendered) at `set_speed_mph` (default:
+    bidil-drive's) through the server's PIController; returns the world, with its rows."""
+    from server.controller import PIController
+
+    expert = PathExpert(world)
+    speed = PIController() if set_speed_mph is None else PIController(set_speed_mph)
+    while not world.done():
+        steering = expert.steering()
+        world.locate()
+        world.advance(steering, speed.update(world.v / MPH, steering))
+    return world

@@ -1,0 +1,48 @@
+"""The recorded path's expert: DAgger's labeller, driven itself as the recorded world's ceiling."""
+
+import json
+
+import pytest
+
+from recordings.scoring import expert_logs, pooled
+from recordings.worlds.recorded.expert import PathExpert, expert_drive, smoothed_steering
+from recordings.worlds.recorded.world import RecordedWorld
+from tests.conftest import SAMPLE, UDACITY, need, run_cli
+
+
+def test_the_expert_steers_back_to_the_path_and_follows_it_at_zero_deviation():
+    world = RecordedWorld.from_dir(SAMPLE, frames=40)
+    expert = PathExpert(world)
+    assert expert.steering() == pytest.approx(smoothed_steering(world.todo)[0], abs=1e-9)  # on the path: the human
+    world.offset_m = 1.0  # 1 m left of the path: steer right (+), more than the human did
+    right = expert.steering()
+    world.offset_m, world.heading_rad = -1.0, 0.0
+    left = expert.steering()
+    assert right > smoothed_steering(world.todo)[0] > left
+
+
+@pytest.mark.parametrize("speed_mode", ["server", "recorded"])
+def test_the_expert_drives_the_sample_without_an_intervention(speed_mode):
+    world = expert_drive(RecordedWorld.from_dir(SAMPLE, speed_mode=speed_mode))
+    s = world.summary()
+    assert s["frames"] >= 100 and s["interventions"] == 0 and s["autonomy_pct"] == 100.0
+    assert s["max_abs_offset_m"] < 0.5  # it follows the human's line
+    if speed_mode == "server":
+        assert 8.5 < world.rows[-1].speed_mph < 9.5  # bidil-drive's PI controller at its default 9 mph
+
+
+def test_the_expert_scores_the_real_lake_logs_at_100_percent_at_the_set_speed():
+    logs = [need(UDACITY / "lake_curves"), need(UDACITY / "lake_recover")]
+    runs = expert_logs(logs, "all", 600, speed_modes=("server",), track="lake")["server"]
+    assert pooled(runs)["autonomy_pct"] == 100.0 and len(runs) == 2
+
+
+def test_bidil_replay_expert_writes_the_report_and_needs_no_server(tmp_path):
+    out = run_cli("bidil-replay", str(SAMPLE), "--closed-loop", "--expert", "--frames", "60",
+                  "--report", str(tmp_path / "r"))
+    assert out.returncode == 0, out.stderr
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["url"] == "expert" and summary["frames"] == 60 and summary["autonomy_pct"] == 100.0
+    assert (tmp_path / "r" / "report.csv").is_file() and (tmp_path / "r" / "offset.png").is_file()
+    refused = run_cli("bidil-replay", str(SAMPLE), "--expert")
+    assert refused.returncode == 2 and "--expert goes with --closed-loop" in refused.stderr
