@@ -46,3 +46,12 @@ def test_bidil_replay_expert_writes_the_report_and_needs_no_server(tmp_path):
     assert (tmp_path / "r" / "report.csv").is_file() and (tmp_path / "r" / "offset.png").is_file()
     refused = run_cli("bidil-replay", str(SAMPLE), "--expert")
     assert refused.returncode == 2 and "--expert goes with --closed-loop" in refused.stderr
+
+
+def test_a_shorter_lookahead_follows_the_human_closer_at_the_recorded_speed():
+    log = need(UDACITY / "lake_curves")
+    tracked = {rs: expert_drive(RecordedWorld.from_dir(log, speed_mode="recorded", frames=600), return_s=rs).summary()
+               for rs in (None, 0.5)}
+    assert tracked[None]["interventions"] == tracked[0.5]["interventions"] == 0
+    # 2 s ahead at 26 mph is 23 m: it cuts the bends by up to a metre; 0.5 s ahead by under 0.7 m
+    assert tracked[0.5]["max_abs_offset_m"] < 0.7 < 1.0 < tracked[None]["max_abs_offset_m"]

@@ -37,11 +37,13 @@ def smoothed_steering(frames, seconds: float = SMOOTH_S) -> np.ndarray:
 
 class PathExpert:
     """The steering (normalised, + right) that brings `world`'s car (a RecordedWorld) back to
-    its recorded path from where it is now."""
+    its recorded path from where it is now, aiming return_s seconds ahead (None: the recovery
+    labels' models.recovery.RETURN_S)."""
 
-    def __init__(self, world) -> None:
+    def __init__(self, world, return_s: float | None = None) -> None:
         self.world = world
         self.base = smoothed_steering(world.todo)
+        self.return_s = return_s
 
     def steering(self) -> float:
         from models.recovery import return_steering
@@ -49,16 +51,17 @@ class PathExpert:
         w = self.world
         lo, hi = w.path.segments[w.segment]
         j = nearest_row(w.path, lo, hi, w.s)
+        ahead = {} if self.return_s is None else {"return_s": self.return_s}
         return return_steering(w.path, float(self.base[j]), j, w.offset_m, w.heading_rad,
-                               forward_m=w.s - float(w.path.s[j]))
+                               forward_m=w.s - float(w.path.s[j]), **ahead)
 
 
-def expert_drive(world, set_speed_mph: float | None = None):
+def expert_drive(world, set_speed_mph: float | None = None, return_s: float | None = None):
     """Drive `world` with the PathExpert (no frames are rendered) at `set_speed_mph` (default:
     bidil-drive's) through the server's PIController; returns the world, with its rows."""
     from server.controller import PIController
 
-    expert = PathExpert(world)
+    expert = PathExpert(world, return_s)
     speed = PIController() if set_speed_mph is None else PIController(set_speed_mph)
     while not world.done():
         steering = expert.steering()
