@@ -262,6 +262,10 @@ class WindowDataset(torch.utils.data.Dataset):
     def __len__(self) -> int:
         return len(self.windows)
 
+    def labels(self) -> np.ndarray:
+        """Each item's label before augmentation: the steering at its window's last frame."""
+        return np.array([self.segs[k].recording.steering[s + self.seq_len - 1] for k, s in self.windows], np.float64)
+
     def __getitem__(self, i: int):
         k, start = self.windows[i]
         rec = self.segs[k].recording
@@ -305,3 +309,19 @@ class Joined(torch.utils.data.ConcatDataset):
     def set_epoch(self, epoch: int) -> None:
         for ds in self.datasets:
             ds.set_epoch(epoch)
+
+    def labels(self) -> np.ndarray:
+        return np.concatenate([ds.labels() for ds in self.datasets])
+
+
+BALANCE_BIN = 0.1  # normalised steering: the width of the |label| bins that balance_weights counts
+
+
+def balance_weights(labels: np.ndarray, power: float) -> np.ndarray:
+    """Sampling probabilities that lift the rare large steering: each item weighted by the
+    count of items in its |label| bin (BALANCE_BIN wide) to the power -`power` (0: uniform;
+    1: every bin drawn equally often), normalised to sum to 1."""
+    bins = np.minimum((np.abs(labels) / BALANCE_BIN).astype(int), int(round(1 / BALANCE_BIN)))
+    counts = np.bincount(bins)
+    w = counts[bins].astype(np.float64) ** -power
+    return w / w.sum()

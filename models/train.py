@@ -24,8 +24,8 @@ import torch.distributed as dist
 from tqdm import tqdm
 
 from models.checkpoint import model_record, read_record, save_model
-from models.dataset import (DEFAULT_COMMA_SCALE_DEG, Joined, WindowDataset, load_recordings, nominal_dt_s, segments,
-                            smoothed, split)
+from models.dataset import (DEFAULT_COMMA_SCALE_DEG, Joined, WindowDataset, balance_weights, load_recordings,
+                            nominal_dt_s, segments, smoothed, split)
 from models.nets import ARCHITECTURES, DriveNet
 from models.policy import resolve_device
 from models.train_ncps import train_ncps
@@ -128,6 +128,7 @@ def train(cfg: TrainConfig) -> Path:
     if len(ds_train) == 0 or len(ds_val) == 0:
         raise ValueError(f"not enough frames for {run_len}-frame windows: {len(ds_train)} train, {len(ds_val)} val")
 
+    weights = balance_weights(ds_train.labels(), cfg.balance) if cfg.balance else None
     val_zero_mse = zero_mse(val_segs)
     net = (initial_net(cfg.init, cfg.arch, spec, time_unit, dt0) if cfg.init
            else DriveNet(cfg.arch, spec["size_hw"])).to(ddp.device)
@@ -145,7 +146,7 @@ def train(cfg: TrainConfig) -> Path:
                             "batch": cfg.batch, "lr": cfg.lr,
                             "seed": cfg.seed, "augment_p": cfg.augment_p, "val_frac": cfg.val_frac,
                             "precision": cfg.precision, "max_items": cfg.max_items, "smooth_s": cfg.smooth_s,
-                            "recovery": cfg.recovery, **({"on_policy": [str(p) for p in cfg.on_policy]} if cfg.on_policy else {}),
+                            "recovery": cfg.recovery, **({"balance": cfg.balance} if cfg.balance else {}), **({"on_policy": [str(p) for p in cfg.on_policy]} if cfg.on_policy else {}),
                             **({"init": init_provenance(cfg.init)} if cfg.init else {}),
                             "torch": str(torch.__version__), "world_size": ddp.world, **cfg.extra})
 
@@ -158,9 +159,12 @@ def train(cfg: TrainConfig) -> Path:
     for epoch in range(start_epoch, cfg.epochs):
         ds_train.set_epoch(epoch)
         rng = np.random.default_rng((cfg.seed, epoch))
-        order = rng.permutation(len(ds_train))
-        if cfg.max_items:
-            order = order[: cfg.max_items]  # a fresh random subset every epoch
+        if cfg.balance:  # large steering drawn more often (with replacement)
+            order = rng.choice(len(ds_train), size=cfg.max_items or len(ds_train), p=weights)
+        else:
+            order = rng.permutation(len(ds_train))
+            if cfg.max_items:
+                order = order[: cfg.max_items]  # a fresh random subset every epoch
         order = order[: len(order) // ddp.world * ddp.world][ddp.rank :: ddp.world]  # equal shares
         model.train()
         t0, seen, loss_sum = time.perf_counter(), 0, 0.0
@@ -256,6 +260,10 @@ def main(argv=None) -> None:
     p.add_argument("--smooth-s", type=float, default=0.0, metavar="SECONDS",
                    help="train on labels averaged over a centred window of this many seconds (keyboard steering "
                         "is pulses); validation and bidil-eval score the raw labels (default 0: raw)")
+    p.add_argument("--balance", type=float, default=0.0, metavar="POWER",
+                   help="draw each epoch's items weighted by their |steering| bin's count to the power -POWER "
+                        "(0.1 wide bins; 0: uniform, the default; 1: every bin equally often), so that rare "
+                        "sharp bends are learned (items drawn with replacement)")
     p.add_argument("--recovery", action="store_true",
                    help="frame mode: augment with views synthesised at random offsets (+-1.5 m) and headings "
                         "(+-10 degrees), labelled with the steering back to the recorded path (models/recovery.py), "
@@ -281,8 +289,8 @@ def main(argv=None) -> None:
             raise ValueError("--val-frac must be in (0, 1)")
         if min(a["seq_len"], a["stride"], a["carry"], a["epochs"], a["batch"]) < 1:
             raise ValueError("--seq-len, --stride, --carry, --epochs and --batch must be >= 1")
-        if a["max_items"] < 0 or a["smooth_s"] < 0:
-            raise ValueError("--max-items and --smooth-s must be >= 0")
+        if a["max_items"] < 0 or a["smooth_s"] < 0 or a["balance"] < 0:
+            raise ValueError("--max-items, --smooth-s and --balance must be >= 0")
         out = train(TrainConfig(**a))
     except (ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)

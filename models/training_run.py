@@ -45,6 +45,7 @@ class TrainConfig:
     max_items: int = 0        # training items per epoch, a fresh random subset each epoch (0: all)
     smooth_s: float = 0.0     # centred moving average of the training labels over this many seconds
     recovery: bool = False    # frame mode: view-synthesis recovery samples (models.recovery)
+    balance: float = 0.0      # draw items with weight count(|label| bin)^-balance (0: uniform; 1: a flat histogram)
     on_policy: list[str] = field(default_factory=list)  # frame mode: logs of frames a model reached closed loop, with
                                                          # their return-to-path labels (DAgger, recordings.dagger):
                                                          # trained on in full, as labelled, never validated

@@ -191,3 +191,38 @@ def test_precision_auto_takes_bf16_only_where_it_is_native(capsys, monkeypatch):
         assert warned == (not native)
     with pytest.raises(ValueError, match="precision"):
         training_run.resolve_precision("fp16", "cpu")
+
+
+def test_balance_weights_lift_the_rare_large_steering():
+    from models.dataset import balance_weights
+
+    labels = np.r_[np.zeros(900), np.full(90, 0.5), np.full(10, -0.95)]
+    uniform, half, flat = (balance_weights(labels, p) for p in (0.0, 0.5, 1.0))
+    assert np.allclose(uniform, 1 / 1000)
+    share = lambda w: (w[:900].sum(), w[900:990].sum(), w[990:].sum())  # noqa: E731
+    assert np.allclose(share(flat), 1 / 3)  # every |label| bin drawn equally often
+    assert share(uniform)[2] < share(half)[2] < share(flat)[2] and all(abs(w.sum() - 1) < 1e-9 for w in (half, flat))
+
+
+def test_train_with_balance_draws_the_large_steering_more_often(tmp_path, monkeypatch):
+    from models import train as train_module
+    from models.training_run import TrainConfig
+
+    drawn = {}
+    real_batches = train_module.batches
+
+    def spy(ds, batch, order, workers):
+        drawn.setdefault(train_module.np.asarray(order).size, []).append(np.abs(ds.labels()[order]).mean())
+        return real_batches(ds, batch, order, workers)
+
+    monkeypatch.setattr(train_module, "batches", spy)
+    means = {}
+    for power in (0.0, 1.0):
+        drawn.clear()
+        out = train_module.train(TrainConfig(logs=[str(SAMPLE)], arch="cnn", out=str(tmp_path / f"b{power:g}.pt"),
+                                             epochs=1, max_items=100, balance=power, smooth_s=1.5, progress=False))
+        (means[power],) = drawn[100]
+        assert load_model(out)[1]["provenance"].get("balance", 0.0) == power
+    assert means[1.0] > 1.25 * means[0.0]  # the sample's bends drawn more often than its straights
+    r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn", "--out", str(tmp_path / "x.pt"), "--balance", "-1")
+    assert r.returncode == 2 and "--balance" in r.stderr
