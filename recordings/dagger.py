@@ -142,7 +142,7 @@ def fine_tune(init: Path, logs: list[Path], on_policy: list[Path], out: Path, ep
 
     record = read_record(init)
     prov = record["provenance"]
-    recipe = {k: prov[k] for k in ("augment_p", "smooth_s", "lr", "batch", "recovery", "val_frac") if k in prov}
+    recipe = {k: prov[k] for k in ("augment_p", "smooth_s", "lr", "batch", "recovery", "balance", "val_frac") if k in prov}
     cfg = TrainConfig(logs=[str(p) for p in logs], arch=record["arch"], out=str(out), init=str(init),
                       epochs=epochs, max_items=max_items, seed=seed, on_policy=[str(p) for p in on_policy],
                       precision="auto",

@@ -73,3 +73,15 @@ def test_bidil_dagger_runs_rounds_and_keeps_the_best(tmp_path, model_file):
     assert best["held_out_frames"]["autonomy_pct"] == max(x["held_out_frames"]["autonomy_pct"] for x in rounds)
     again = run_cli("bidil-dagger", str(SAMPLE), "--init", str(model_file), "--out", str(out))
     assert again.returncode == 2 and "not empty" in again.stderr
+
+
+def test_a_round_fine_tunes_with_the_recipe_its_init_names(tmp_path):
+    from models.train import train
+    from models.training_run import TrainConfig
+    from recordings.dagger import fine_tune
+
+    init = train(TrainConfig(logs=[str(SAMPLE)], arch="cnn", out=str(tmp_path / "init.pt"), epochs=1, max_items=20,
+                             smooth_s=1.5, recovery=True, balance=0.5, lr=3e-4, progress=False))
+    out = fine_tune(init, [SAMPLE], [], tmp_path / "round.pt", epochs=1, max_items=20, seed=0)
+    prov = read_record(out)["provenance"]
+    assert (prov["balance"], prov["recovery"], prov["smooth_s"], prov["lr"]) == (0.5, True, 1.5, 3e-4)

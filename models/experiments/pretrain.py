@@ -67,6 +67,8 @@ def main(argv=None) -> None:
                    help="view-synthesis recovery samples instead of side cameras and pixel shifts (models/recovery.py)")
     p.add_argument("--max-items", type=int, default=0, metavar="N",
                    help="train on a fresh random subset of N frames each epoch (default 0: all), a cut budget")
+    p.add_argument("--balance", type=float, default=0.0, metavar="POWER",
+                   help="draw large steering more often (bidil-train --balance; default 0: uniform)")
     p.add_argument("--seed", type=int, default=0, help="the first seed (a collapsed run retries with the next)")
     p.add_argument("--out", type=Path, default=PRETRAINED,
                    help="where the winners go (default models/pretrained: they ship)")
@@ -87,7 +89,7 @@ def main(argv=None) -> None:
             # an interrupted run continues from its last epoch (bidil-train --resume)
             train(TrainConfig(logs, arch, str(frame), mode="frame", epochs=a.epochs, batch=40, lr=a.lr,
                               precision="auto", smooth_s=1.5, seed=seed, progress=False, extra=origin,
-                              recovery=a.recovery, max_items=a.max_items,
+                              recovery=a.recovery, max_items=a.max_items, balance=a.balance,
                               resume=paths_for(frame)["resume"].exists()))
             if not collapsed(frame, val_zero_mse):
                 break

@@ -40,7 +40,8 @@ RECIPES = ("sidecam", "recovery", "dagger", "stateful", "control")
 DEFAULT_HOLD_OUT = ("2002Esala+Track2", "Chengal14+Track", "rmunoz78+Self_Driving_Car_Data", "7558422012+track3")
 
 
-def train_recipe(recipe: str, logs: list[Path], out: Path, seed: int, epochs: int, max_items: int) -> Path:
+def train_recipe(recipe: str, logs: list[Path], out: Path, seed: int, epochs: int, max_items: int,
+                 balance: float = 0.0) -> Path:
     from models.train import train
     from models.training_run import TrainConfig
 
@@ -48,7 +49,7 @@ def train_recipe(recipe: str, logs: list[Path], out: Path, seed: int, epochs: in
         return out
     cfg = TrainConfig(logs=[str(p) for p in logs], arch="cnn_dncp_v2", out=str(out), epochs=epochs,
                       max_items=max_items, lr=3e-4, precision="auto", smooth_s=1.5, seed=seed,
-                      recovery=recipe == "recovery", progress=False)
+                      recovery=recipe == "recovery", balance=balance, progress=False)
     return train(cfg)
 
 
@@ -79,6 +80,8 @@ def main(argv=None) -> None:
     p.add_argument("--dagger-rounds", type=int, default=2)
     p.add_argument("--dagger-frames", type=int, default=300)
     p.add_argument("--eval-frames", type=int, default=2000)
+    p.add_argument("--balance", type=float, default=0.0, metavar="POWER",
+                   help="every recipe draws large steering more often (bidil-train --balance; default 0)")
     a = p.parse_args(argv)
     every = training_recordings()
     missing = [h for h in a.hold_out if h not in every]
@@ -109,7 +112,7 @@ def main(argv=None) -> None:
                     extra = {}
                 elif recipe == "dagger":
                     base = train_recipe("recovery", [q for q, _ in train_logs], fold / "recovery.pt", seed, a.epochs,
-                                        a.max_items)
+                                        a.max_items, a.balance)
                     model = fold / "dagger" / "model.pt"
                     if model.exists():  # a finished run's rounds (a resumed experiment)
                         rounds = json.loads((fold / "dagger" / "rounds.json").read_text())["rounds"]
@@ -121,7 +124,7 @@ def main(argv=None) -> None:
                                          "held_out_driver": r["other_drivers"]["autonomy_pct"]} for r in rounds]}
                 else:
                     model = train_recipe(recipe, [q for q, _ in train_logs], fold / f"{recipe}.pt", seed, a.epochs,
-                                         a.max_items)
+                                         a.max_items, a.balance)
                     extra = {}
                 results[key] = {"held_out": held, "track": track, "recipe": recipe, "seed": seed,
                                 **evaluate(model, log, track, a.eval_frames), **extra}
