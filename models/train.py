@@ -91,6 +91,8 @@ def train(cfg: TrainConfig) -> Path:
         raise ValueError(f"unknown architecture {cfg.arch!r}; choose from {', '.join(ARCHITECTURES)}")
     if cfg.mode not in MODES:
         raise ValueError(f"--mode must be one of {MODES}")
+    if cfg.camera_noise and not cfg.freeze_trunk:
+        raise ValueError("--camera-noise goes with --freeze-trunk")
     if cfg.freeze_trunk:
         return train_ncps(cfg)
     out = Path(cfg.out)
@@ -281,6 +283,9 @@ def main(argv=None) -> None:
     p.add_argument("--feature-dropout", type=float, default=None, metavar="P",
                    help="--freeze-trunk: dropout on the frozen trunk's output while the NCPs train "
                         "(default: the trunk's own rate, 0.5, as stage one trained)")
+    p.add_argument("--camera-noise", default="", metavar="KIND:X",
+                   help="--freeze-trunk: a share (30%%) of the training runs read the centre camera perturbed by "
+                        "KIND:X (gaussian:0.1, blur:2, brightness:0.2; models/perturb.py), with clean labels")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--force", action="store_true", help="replace an existing --out")
     a = vars(p.parse_args(argv))

@@ -20,6 +20,11 @@ return-to-path labels, the simulated time) to the training runs, in full and as 
 the NCPs learn on the views and the dt they meet when driving. With ``--recovery`` (the recipe
 of a trunk trained on synthesised views) the side cameras' fixed correction is left out: runs
 come from the centre camera and the drives.
+
+``--camera-noise KIND:X`` (models/perturb.py) computes the trunk's output a second time for the
+centre camera of every frame, perturbed (seeded), and a share of runs (``NOISE_P``) reads
+those: the NCPs learn what a noisy camera does to the features they integrate, with the clean
+labels.
 """
 
 from __future__ import annotations
@@ -37,25 +42,35 @@ from models.augment import Augmentation
 from models.checkpoint import read_record, save_model
 from models.dataset import Recording, Segment, elapsed_dt, load_recordings, nominal_dt_s, segments, smoothed, split
 from models.nets import DriveNet
+from models.perturb import Perturbation, parse_perturbation
 from models.preprocess import preprocess
 from models.training_run import initial_net, paths_for, plot_losses, write_metrics
 
 CAMERA_P = {"center": 0.6, "left": 0.2, "right": 0.2}  # as frame-mode augmentation draws them
 MIRROR_P = 0.3
 RATE_P = 0.25  # share of runs at every 2nd frame (dt doubled)
+NOISE_P = 0.3  # with --camera-noise: share of runs read from the perturbed centre camera
+NOISY = "center+noise"  # the bank's camera name for those
 
 
 @torch.no_grad()
-def feature_bank(net: DriveNet, rec: Recording, batch: int = 256) -> dict[tuple[str, bool], np.ndarray]:
+def feature_bank(net: DriveNet, rec: Recording, batch: int = 256, noise: Perturbation | None = None,
+                 seed: int = 0) -> dict[tuple[str, bool], np.ndarray]:
     """The frozen trunk's output (N, flat) float16 for every row, per (camera, mirrored), in eval
     mode (before the trunk's closing dropout and the dense features layer), so that training can
-    drop out as stage one did (`features`)."""
+    drop out as stage one did (`features`). With `noise`, also the centre camera's frames
+    perturbed by it (camera NOISY), the noise drawn from `seed`."""
     net.eval()
     out = {}
-    for camera, frames in rec.cameras.items():
+    rng = np.random.default_rng(seed)
+    views = [(c, frames, None) for c, frames in rec.cameras.items()]
+    views += [(NOISY, rec.cameras["center"], noise)] if noise is not None and "center" in rec.cameras else []
+    for camera, frames, perturb in views:
         parts = {False: [], True: []}
         for lo in range(0, len(rec), batch):
-            x = np.stack([preprocess(frames[int(i)], rec.spec, np.uint8) for i in rec.frame_index[lo:lo + batch]])
+            raw = [frames[int(i)] for i in rec.frame_index[lo:lo + batch]]
+            raw = [perturb.apply(np.asarray(f), rng) for f in raw] if perturb is not None else raw
+            x = np.stack([preprocess(f, rec.spec, np.uint8) for f in raw])
             x = torch.from_numpy(x)
             for mirrored, view in ((False, x), (True, x.flip(2))):  # mirrored: the crop and resize are symmetric
                 parts[mirrored].append(net.trunk_output(view).to(torch.float16).numpy())
@@ -105,7 +120,8 @@ class FeatureRuns:
             p = np.array([CAMERA_P[c] for c in cameras])
             camera = str(self.rng.choice(cameras, p=p / p.sum()))
             mirrored = bool(self.rng.random() < MIRROR_P)
-            xs.append(bank[(camera, mirrored)][rows])
+            noisy = camera == "center" and (NOISY, False) in bank and self.rng.random() < NOISE_P
+            xs.append(bank[(NOISY if noisy else camera, mirrored)][rows])
             steering = Augmentation(camera=camera, flip=mirrored).steering(seg.recording.steering[rows])
             ys.append(np.clip(steering, -1.0, 1.0).astype(np.float32))  # as WindowDataset labels
             dts.append(elapsed_dt(seg.recording.t[rows], self.nominal_dt))
@@ -143,6 +159,7 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     out = Path(cfg.out)
     if out.exists() and not cfg.force:
         raise FileExistsError(f"{out} exists; pass --force to replace it")
+    noise = parse_perturbation(cfg.camera_noise) if cfg.camera_noise else None
     torch.manual_seed(cfg.seed)
     cameras = ("center",) if cfg.recovery else ("center", "left", "right")
     recordings = load_recordings(cfg.logs, cameras, cfg.comma_scale_deg)
@@ -156,11 +173,11 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     t0 = time.perf_counter()
     cache = {} if feature_cache is None else feature_cache
     banks = []
-    for path, r in zip(tqdm([*cfg.logs, *cfg.on_policy], desc="trunk features", unit="recording", file=sys.stderr),
-                       [*recordings, *drives]):
-        key = (str(Path(cfg.init).resolve()), str(path))
+    for k, (path, r) in enumerate(zip(tqdm([*cfg.logs, *cfg.on_policy], desc="trunk features", unit="recording",
+                                           file=sys.stderr), [*recordings, *drives])):
+        key = (str(Path(cfg.init).resolve()), str(path), cfg.camera_noise)
         if key not in cache:
-            cache[key] = feature_bank(net, r)
+            cache[key] = feature_bank(net, r, noise=noise, seed=(cfg.seed * 1000 + k) if noise else 0)
         banks.append(cache[key])
     feature_s = time.perf_counter() - t0
     banks, drive_banks = banks[:len(recordings)], banks[len(recordings):]
@@ -189,6 +206,7 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
                             "rate_p": RATE_P, "recovery": cfg.recovery,
                             **({"on_policy": [str(p) for p in cfg.on_policy]} if cfg.on_policy else {}),
                             "feature_dropout": dropout,
+                            **({"camera_noise": cfg.camera_noise, "noise_p": NOISE_P} if noise else {}),
                             "val_frac": cfg.val_frac, "smooth_s": cfg.smooth_s, "torch": str(torch.__version__),
                             **cfg.extra})
     best = whole_segment_mse(net, val_segs, dt0, stateful)

@@ -52,6 +52,7 @@ class TrainConfig:
     init: str = ""            # a model file to start from (same architecture), e.g. a frame-mode twin
     freeze_trunk: bool = False  # with --init and sequence mode: train only the NCPs (models.train_ncps)
     feature_dropout: float | None = None  # --freeze-trunk: dropout on the trunk output (None: the trunk's own)
+    camera_noise: str = ""    # --freeze-trunk: a share of the runs read frames perturbed so (models.perturb, e.g. gaussian:0.1)
     progress: bool = True
     extra: dict = field(default_factory=dict)  # more provenance for the model file (e.g. the data's origin)
 

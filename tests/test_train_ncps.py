@@ -162,3 +162,33 @@ def test_the_ncps_train_on_drives_made_closed_loop(tmp_path, frame_model):
     assert set(banks) == {SAMPLE.name, Path(drive).name}
     assert all(set(b) == {("center", False), ("center", True)} for b in banks.values())
     assert len(banks[Path(drive).name][("center", False)]) == runs[0]["written"]
+
+
+def test_camera_noise_adds_the_perturbed_centre_view_and_a_share_of_runs_reads_it(tmp_path, frame_model):
+    from models.perturb import parse_perturbation
+    from models.train_ncps import NOISE_P, NOISY
+
+    net, _ = load_model(frame_model)
+    (rec,) = load_recordings([SAMPLE], ("center",))
+    noise = parse_perturbation("gaussian:0.1")
+    bank = feature_bank(net, rec, batch=64, noise=noise, seed=5)
+    assert set(bank) == {("center", False), ("center", True), (NOISY, False), (NOISY, True)}
+    assert not np.allclose(bank[(NOISY, False)], bank[("center", False)])
+    np.testing.assert_array_equal(feature_bank(net, rec, batch=64, noise=noise, seed=5)[(NOISY, False)],
+                                  bank[(NOISY, False)])  # seeded
+    n, codes = len(rec), {"center": 0, NOISY: 1}
+    coded = {(c, m): np.full((n, 1), codes[c], np.float32) for c in codes for m in (False, True)}
+    x, y, _ = FeatureRuns([(s, coded) for s in segments(rec, 0, n)], 20, 1 / 15, seed=1, side_cameras=False).draw(400)
+    share = float((x[:, 0, 0] == 1).float().mean())
+    assert abs(share - NOISE_P) < 0.07  # the noisy runs keep the centre camera's clean labels
+    out = tmp_path / "noisy.pt"
+    r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(out), "--mode", "sequence",
+                "--init", str(frame_model), "--freeze-trunk", "--recovery", "--seq-len", "8", "--epochs", "1",
+                "--max-items", "8", "--camera-noise", "gaussian:0.1", timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    prov = load_model(out)[1]["provenance"]
+    assert prov["camera_noise"] == "gaussian:0.1" and prov["noise_p"] == NOISE_P
+    for bad in (["--camera-noise", "fog:1", "--freeze-trunk", "--init", str(frame_model), "--mode", "sequence"],
+                ["--camera-noise", "gaussian:0.1"]):
+        r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(tmp_path / "bad.pt"), *bad)
+        assert r.returncode == 2 and "error:" in r.stderr

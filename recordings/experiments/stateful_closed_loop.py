@@ -3,6 +3,7 @@ at other frame rates, with irregular frames and under camera noise.
 
     python -m recordings.experiments.stateful_closed_loop --work DIR [--twin models/pretrained/cnn_dncp_v2_frame.pt]
         [--seeds 0 1] [--rounds 1] [--drive-frames 400] [--eval-frames 400] [--epochs 20]
+        [--kinds stateful control] [--camera-noise KIND:X] [--conditions ...] [--models ...]
 
 Three models share one CNN trunk, the frame twin's (by default models/pretrained/cnn_dncp_v2_frame.pt,
 the shipped default of issue 21):
@@ -15,6 +16,9 @@ the shipped default of issue 21):
   each later round adds the stateful model's own drives (its state kept) and fine-tunes;
 - ``control``: the same training, the same runs and steps, every frame from the zero state
   (and, in later rounds, its own drives).
+
+With --camera-noise the NCP stage also trains on the centre camera perturbed so (a share of its
+runs; bidil-train --camera-noise), clean labels.
 
 Each is scored on the held-out parts (the last 20% of rows) of every recording, --eval-frames
 each, closed loop in its recorded world, road-relative: at the server's set speed and at the
@@ -69,7 +73,8 @@ def drives(model: Path, srcs: list, out: Path, frames: int, seed: int) -> list[P
 
 
 def train_stage(init: Path, logs: list[Path], on_policy: list[Path], out: Path, stateful: bool, seed: int,
-                epochs: int, features: dict, seq_len: int = 16, carry: int = 4, lr: float = 1e-3) -> Path:
+                epochs: int, features: dict, seq_len: int = 16, carry: int = 4, lr: float = 1e-3,
+                camera_noise: str = "") -> Path:
     """The NCPs of `init` retrained over its frozen trunk on `logs` (their centre camera) and the
     `on_policy` drives, with the state carried (`stateful`) or every frame from zero (the control).
     `features`: the trunk's outputs, kept between the trainings that start from one model file."""
@@ -81,7 +86,8 @@ def train_stage(init: Path, logs: list[Path], on_policy: list[Path], out: Path, 
     cfg = TrainConfig([str(p) for p in logs], "cnn_dncp_v2", str(out), mode="sequence" if stateful else "frame",
                       seq_len=seq_len, carry=carry, epochs=epochs, batch=32, lr=lr, seed=seed, smooth_s=1.5,
                       init=str(init), freeze_trunk=True, recovery=True, on_policy=[str(p) for p in on_policy],
-                      progress=False, extra={"source": "recordings.experiments.stateful_closed_loop"})
+                      camera_noise=camera_noise, progress=False,
+                      extra={"source": "recordings.experiments.stateful_closed_loop"})
     return train_ncps(cfg, features)
 
 
@@ -132,6 +138,9 @@ def main(argv=None) -> None:
     p.add_argument("--seq-len", type=int, default=16)
     p.add_argument("--carry", type=int, default=4)
     p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--camera-noise", default="", metavar="KIND:X",
+                   help="the NCP stage also trains on the centre camera perturbed so (bidil-train --camera-noise)")
+    p.add_argument("--kinds", nargs="+", choices=("stateful", "control"), default=["stateful", "control"])
     p.add_argument("--conditions", nargs="+", choices=list(CONDITIONS), default=list(CONDITIONS))
     p.add_argument("--models", nargs="+", metavar="NAME",
                    help="score only these (twin, stateful s0, control s0, ...; default all)")
@@ -147,10 +156,10 @@ def main(argv=None) -> None:
     twin_drives = drives(a.twin, srcs, a.work / "drives-twin", a.drive_frames, 0)
     models, features = {"twin": a.twin}, {}
     for seed in a.seeds:
-        for kind in ("stateful", "control"):
+        for kind in a.kinds:
             models[f"{kind} s{seed}"] = own_rounds(a.twin, srcs, twin_drives, a.work, f"{kind}_s{seed}", kind == "stateful",
                                                   seed, a.rounds, a.drive_frames, a.epochs, features,
-                                                  seq_len=a.seq_len, carry=a.carry, lr=a.lr)
+                                                  seq_len=a.seq_len, carry=a.carry, lr=a.lr, camera_noise=a.camera_noise)
     for condition in a.conditions:
         for name, model in models.items():
             if a.models and name not in a.models:
