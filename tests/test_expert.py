@@ -55,3 +55,13 @@ def test_a_shorter_lookahead_follows_the_human_closer_at_the_recorded_speed():
     assert tracked[None]["interventions"] == tracked[0.5]["interventions"] == 0
     # 2 s ahead at 26 mph is 23 m: it cuts the bends by up to a metre; 0.5 s ahead by under 0.7 m
     assert tracked[0.5]["max_abs_offset_m"] < 0.7 < 1.0 < tracked[None]["max_abs_offset_m"]
+
+
+def test_the_autonomy_table_has_the_expert_as_its_first_row(capsys):
+    from recordings.experiments.autonomy import main
+
+    main(["--expert", "--log", str(SAMPLE), "--part", "all"])
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| the recorded path's expert")]
+    assert len(rows) == 1 and rows[0].split(" | ")[1].startswith("100.0%")
+    with pytest.raises(SystemExit):
+        main(["--log", str(SAMPLE)])  # neither a model nor --expert
