@@ -8,7 +8,9 @@ With --closed-loop the recording becomes a world the model drives (recordings.wo
 the car drives along the recorded path at the speed the server's throttle gives it (or the
 recorded speed), each frame is warped to where it is, and the report is the autonomy with the
 road-relative and path-relative interventions, the offsets along the drive and a strip of
-synthesised frames.
+synthesised frames. --expert drives it with the recorded path's expert instead
+(recordings/worlds/recorded/expert.py), no server: what the world charges a car that follows
+the human's line.
 
 Time: a server that --model starts is told the simulated frame period (bidil-drive --fixed-dt
 1/fps; fps: --fps, default the recording's median rate), in plain replay too, so a stateful model
@@ -315,8 +317,8 @@ def main(argv=None) -> None:
                         "(gaussian:VAR, brightness:DELTA, blur:SIGMA)")
     p.add_argument("--seed", type=int, default=0, help="with --gaps or --perturb: their random seed (default 0)")
     p.add_argument("--expert", action="store_true",
-                   help="with --closed-loop: drive with the recorded path's expert (its pose known, no camera, no "
-                        "server) instead of a model: the world's ceiling")
+                   help="with --closed-loop: drive with the recorded path's expert instead of a model (DAgger's "
+                        "labeller: its pose known, no camera, no server): what a model that learned its labels scores")
     p.add_argument("--part", choices=("all", "val"), default="all",
                    help="with --closed-loop, val: only the held-out last --val-frac of the log, as bidil-train splits it")
     p.add_argument("--val-frac", type=float, default=0.2)
