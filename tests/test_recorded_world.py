@@ -4,6 +4,7 @@ real camera logs, the warp's signs and the calibrated geometry."""
 import csv
 import json
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -243,20 +244,22 @@ def test_warp_at_a_large_offset_reproduces_the_opposite_side_camera():
     assert warped <= 1.5 * SIDE_ERROR_LIMIT and warped < 0.5 * unwarped, (warped, unwarped)
 
 
-@pytest.fixture(scope="module")
-def wrong_way_model(tmp_path_factory):
-    """The shipped cnn with its output negated: it steers the wrong way."""
-    net, rec = load_model(ROOT / "models" / "pretrained" / "cnn.pt")
+def wrong_way(name: str, out: Path) -> Path:
+    """A shipped model with its output negated (the NCPs' output mapping): it steers the wrong way."""
+    net, rec = load_model(ROOT / "models" / "pretrained" / f"{name}.pt")
     with torch.no_grad():
-        net.head[-1].weight.neg_()
-        net.head[-1].bias.neg_()
-    return save_model(tmp_path_factory.mktemp("wrong") / "wrong.pt", net, preprocess=rec["preprocess"],
-                      time_unit=rec["time_unit"], nominal_dt_s=rec["nominal_dt_s"])
+        for cell in net.ncps:
+            cell.output_w.neg_()
+            cell.output_b.neg_()
+    return save_model(out, net, preprocess=rec["preprocess"], time_unit=rec["time_unit"],
+                      nominal_dt_s=rec["nominal_dt_s"])
 
 
 @pytest.mark.parametrize("source", ["sample", "lake_curves"])
-def test_bidil_replay_closed_loop_through_the_server(tmp_path, wrong_way_model, source):
+def test_bidil_replay_closed_loop_through_the_server(tmp_path, source):
     log = SAMPLE if source == "sample" else need(UDACITY / source)
+    # the sample is bidil-sim's: the model trained there; on real frames, the frame default
+    wrong_way_model = wrong_way("sim_cnn_dncp_v2" if source == "sample" else "cnn_dncp_v2_frame", tmp_path / "wrong.pt")
     kw, opts = ({"geometry": RENDERER, "road": SAMPLE_ROAD}, ["--camera", "renderer", "--half-width", "3.8"]) \
         if source == "sample" else ({}, [])
     zero_world = drive(RecordedWorld.from_dir(log, speed_mode="recorded", **kw), zero)
