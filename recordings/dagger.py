@@ -43,7 +43,7 @@ import numpy as np
 
 from recordings.logs.driving_log import DrivingLogWriter, read_driving_log
 from recordings.logs.segments import val_start
-from recordings.worlds.recorded.expert import PathExpert
+from recordings.expert import PathExpert
 
 SPEED_MODES = ("server", "recorded")
 

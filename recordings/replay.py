@@ -9,7 +9,7 @@ the car drives along the recorded path at the speed the server's throttle gives 
 recorded speed), each frame is warped to where it is, and the report is the autonomy with the
 road-relative and path-relative interventions, the offsets along the drive and a strip of
 synthesised frames. --expert drives it with the recorded path's expert instead
-(recordings/worlds/recorded/expert.py), no server: what the world charges a car that follows
+(recordings/expert.py), no server: what the world charges a car that follows
 the human's line.
 
 Time: a server that --model starts is told the simulated frame period (bidil-drive --fixed-dt
@@ -359,7 +359,7 @@ def main(argv=None) -> None:
             fps = a.fps or float(np.clip(frame_rate(row_times(log.frames)), *FPS_RANGE))
             run = lambda url: replay(a.log_dir, url, a.frames, a.timeout, realtime=a.realtime)  # noqa: E731
         if a.expert:
-            from recordings.worlds.recorded.expert import expert_drive
+            from recordings.expert import expert_drive
 
             start = time.perf_counter()
             result = expert_drive(world, set_speed), len(world.rows) / max(time.perf_counter() - start, 1e-9)

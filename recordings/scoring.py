@@ -55,9 +55,9 @@ def drive_logs(model: Path, logs: list[Path], part: str, frames: int | None, spe
 def expert_logs(logs: list[Path], part: str, frames: int | None, speed_modes=("server", "recorded"),
                 val_frac: float = 0.2, track: str = "lake", return_s: float | None = None,
                 **world_kw) -> dict[str, list[dict]]:
-    """drive_logs for the recorded path's expert (recordings.worlds.recorded.expert, aiming
+    """drive_logs for the recorded path's expert (recordings.expert, aiming
     return_s seconds ahead): the most a model that learned its labels scores."""
-    from recordings.worlds.recorded.expert import expert_drive
+    from recordings.expert import expert_drive
 
     out: dict[str, list[dict]] = {m: [] for m in speed_modes}
     for world in log_worlds(logs, part, frames, speed_modes, val_frac, track, **world_kw):

@@ -8,9 +8,9 @@ import pytest
 
 from models.checkpoint import read_record
 from recordings.dagger import Source, collect, drive_and_label, training_world
+from recordings.expert import smoothed_steering
 from recordings.logs.driving_log import read_driving_log
 from recordings.replay import drive_server
-from recordings.worlds.recorded.expert import smoothed_steering
 from tests.conftest import SAMPLE, run_cli
 
 

@@ -4,8 +4,8 @@ import json
 
 import pytest
 
+from recordings.expert import PathExpert, expert_drive, smoothed_steering
 from recordings.scoring import expert_logs, pooled
-from recordings.worlds.recorded.expert import PathExpert, expert_drive, smoothed_steering
 from recordings.worlds.recorded.world import RecordedWorld
 from tests.conftest import SAMPLE, UDACITY, need, run_cli
 

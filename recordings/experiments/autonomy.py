@@ -11,7 +11,7 @@ world twice: speed from the server's throttle (bidil-drive's default 9 mph) and 
 speed. Pooled over the logs: autonomy (NVIDIA's formula on the summed interventions and elapsed
 time), interventions charged where the car would leave the road, the 1 m-from-the-path count
 beside it, and the mean |offset from the estimated centre line|. Prints a Markdown table; with
---expert its first row is the recorded path's expert (recordings/worlds/recorded/expert.py: its
+--expert its first row is the recorded path's expert (recordings/expert.py: its
 pose known, no camera, aiming --expert-return-s ahead as the recovery labels do): what a model
 that learned DAgger's labels perfectly would score.
 """

@@ -272,8 +272,8 @@ class RecordedWorld:
                            self.sim_time_s if self.gaps is not None else None)
 
     def locate(self) -> None:
-        """Where the car is, for a driver that needs no frame (the expert: expert.py): what
-        observe() sets for advance(), without the view."""
+        """Where the car is, for a driver that needs no frame (the path's expert,
+        recordings/expert.py): what observe() sets for advance(), without the view."""
         i = self.row()
         self._view = (i, self.pose_from_row(i), "center", 0.0, 0.0, None)
 
