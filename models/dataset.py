@@ -105,6 +105,7 @@ class Recording:
     speed_mph: np.ndarray
     t: np.ndarray            # seconds
     steering_note: dict = field(default_factory=dict)
+    weight: float = 1.0      # how often training draws each of its items, relative to other recordings'
 
     def __len__(self) -> int:
         return len(self.steering)
@@ -135,21 +136,25 @@ def load_comma(camera_h5: Path, scale_deg: float = DEFAULT_COMMA_SCALE_DEG) -> R
                       "note": "steering-wheel degrees / degrees_at_1, clipped to [-1, 1]"})
 
 
-def load_recordings(paths: list[str | Path], cameras=("center",), comma_scale_deg=DEFAULT_COMMA_SCALE_DEG):
-    """Each path: a Udacity recording folder, a comma.ai camera .h5, or a comma.ai root (camera/)."""
+def load_recordings(paths: list[str | Path], cameras=("center",), comma_scale_deg=DEFAULT_COMMA_SCALE_DEG,
+                    weights: dict[str, float] | None = None):
+    """Each path: a Udacity recording folder, a comma.ai camera .h5, or a comma.ai root (camera/).
+    `weights`: path (as given) -> its recordings' draw weight (Recording.weight; default 1)."""
     out = []
-    for p in map(Path, paths):
+    for given in paths:
+        p, w = Path(given), (weights or {}).get(str(given), 1.0)
         if p.is_dir() and (p / CSV_NAME).is_file():
-            out.append(load_udacity(p, cameras))
+            got = [load_udacity(p, cameras)]
         elif p.is_file() and p.suffix == ".h5":
-            out.append(load_comma(p, comma_scale_deg))
+            got = [load_comma(p, comma_scale_deg)]
         elif p.is_dir() and (p / "camera").is_dir():
             files = sorted((p / "camera").glob("*.h5"))
             if not files:
                 raise ValueError(f"{p}: no camera/*.h5 files")
-            out.extend(load_comma(f, comma_scale_deg) for f in files)
+            got = [load_comma(f, comma_scale_deg) for f in files]
         else:
             raise ValueError(f"{p}: neither a Udacity recording (driving_log.csv) nor comma.ai data (camera/*.h5)")
+        out += [dataclasses.replace(r, weight=w) for r in got]
     specs = {r.spec["name"] for r in out}
     if len(specs) > 1:
         raise ValueError(f"recordings need different preprocessing ({', '.join(sorted(specs))}); train them apart")
@@ -266,6 +271,10 @@ class WindowDataset(torch.utils.data.Dataset):
         """Each item's label before augmentation: the steering at its window's last frame."""
         return np.array([self.segs[k].recording.steering[s + self.seq_len - 1] for k, s in self.windows], np.float64)
 
+    def weights(self) -> np.ndarray:
+        """Each item's draw weight: its recording's (Recording.weight)."""
+        return np.array([self.segs[k].recording.weight for k, _ in self.windows], np.float64)
+
     def __getitem__(self, i: int):
         k, start = self.windows[i]
         rec = self.segs[k].recording
@@ -313,15 +322,20 @@ class Joined(torch.utils.data.ConcatDataset):
     def labels(self) -> np.ndarray:
         return np.concatenate([ds.labels() for ds in self.datasets])
 
+    def weights(self) -> np.ndarray:
+        return np.concatenate([ds.weights() for ds in self.datasets])
+
 
 BALANCE_BIN = 0.1  # normalised steering: the width of the |label| bins that balance_weights counts
 
 
-def balance_weights(labels: np.ndarray, power: float) -> np.ndarray:
+def balance_weights(labels: np.ndarray, power: float, weights: np.ndarray | None = None) -> np.ndarray:
     """Sampling probabilities that lift the rare large steering: each item weighted by the
     count of items in its |label| bin (BALANCE_BIN wide) to the power -`power` (0: uniform;
-    1: every bin drawn equally often), normalised to sum to 1."""
+    1: every bin drawn equally often), times its own weight (`weights`, e.g. its recording's),
+    normalised to sum to 1. The bins count weighted items."""
+    weights = np.ones(len(labels)) if weights is None else np.asarray(weights, np.float64)
     bins = np.minimum((np.abs(labels) / BALANCE_BIN).astype(int), int(round(1 / BALANCE_BIN)))
-    counts = np.bincount(bins)
-    w = counts[bins].astype(np.float64) ** -power
+    counts = np.bincount(bins, weights=weights)
+    w = weights * counts[bins] ** -power
     return w / w.sum()

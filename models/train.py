@@ -93,6 +93,11 @@ def train(cfg: TrainConfig) -> Path:
         raise ValueError(f"--mode must be one of {MODES}")
     if cfg.camera_noise and not cfg.freeze_trunk:
         raise ValueError("--camera-noise goes with --freeze-trunk")
+    if cfg.log_weights and cfg.freeze_trunk:
+        raise ValueError("--log-weight is for the frame-mode and sequence-mode trainer, not --freeze-trunk")
+    unknown = sorted(set(cfg.log_weights) - {str(p) for p in [*cfg.logs, *cfg.on_policy]})
+    if unknown or any(not w > 0 for w in cfg.log_weights.values()):
+        raise ValueError(f"--log-weight: each needs one of the recordings and a weight > 0 ({', '.join(unknown)})")
     if cfg.freeze_trunk:
         return train_ncps(cfg)
     out = Path(cfg.out)
@@ -107,7 +112,7 @@ def train(cfg: TrainConfig) -> Path:
     np.random.seed(cfg.seed)
 
     cameras = ("center", "left", "right") if cfg.augment_p > 0 else ("center",)
-    recordings = load_recordings(cfg.logs, cameras, cfg.comma_scale_deg)
+    recordings = load_recordings(cfg.logs, cameras, cfg.comma_scale_deg, cfg.log_weights)
     train_segs, _ = split([smoothed(r, cfg.smooth_s) for r in recordings], cfg.val_frac)
     _, val_segs = split(recordings, cfg.val_frac)  # validation stays on the raw labels
     spec = recordings[0].spec
@@ -122,7 +127,7 @@ def train(cfg: TrainConfig) -> Path:
     if cfg.on_policy:
         if cfg.mode != "frame":
             raise ValueError("--on-policy drives are for frame mode")
-        drives = load_recordings(cfg.on_policy, ("center",))
+        drives = load_recordings(cfg.on_policy, ("center",), weights=cfg.log_weights)
         if {r.spec["name"] for r in drives} != {spec["name"]}:
             raise ValueError("--on-policy drives need the recordings' preprocessing")
         ds_train = Joined([ds_train, WindowDataset([s for r in drives for s in segments(r, 0, len(r))], 1, 1, time_unit,
@@ -130,7 +135,8 @@ def train(cfg: TrainConfig) -> Path:
     if len(ds_train) == 0 or len(ds_val) == 0:
         raise ValueError(f"not enough frames for {run_len}-frame windows: {len(ds_train)} train, {len(ds_val)} val")
 
-    weights = balance_weights(ds_train.labels(), cfg.balance) if cfg.balance else None
+    drawn = bool(cfg.balance or cfg.log_weights)  # weighted draws, with replacement
+    weights = balance_weights(ds_train.labels(), cfg.balance, ds_train.weights()) if drawn else None
     val_zero_mse = zero_mse(val_segs)
     net = (initial_net(cfg.init, cfg.arch, spec, time_unit, dt0) if cfg.init
            else DriveNet(cfg.arch, spec["size_hw"])).to(ddp.device)
@@ -148,7 +154,9 @@ def train(cfg: TrainConfig) -> Path:
                             "batch": cfg.batch, "lr": cfg.lr,
                             "seed": cfg.seed, "augment_p": cfg.augment_p, "val_frac": cfg.val_frac,
                             "precision": cfg.precision, "max_items": cfg.max_items, "smooth_s": cfg.smooth_s,
-                            "recovery": cfg.recovery, **({"balance": cfg.balance} if cfg.balance else {}), **({"on_policy": [str(p) for p in cfg.on_policy]} if cfg.on_policy else {}),
+                            "recovery": cfg.recovery, **({"balance": cfg.balance} if cfg.balance else {}),
+                            **({"log_weights": cfg.log_weights} if cfg.log_weights else {}),
+                            **({"on_policy": [str(p) for p in cfg.on_policy]} if cfg.on_policy else {}),
                             **({"init": init_provenance(cfg.init)} if cfg.init else {}),
                             "torch": str(torch.__version__), "world_size": ddp.world, **cfg.extra})
 
@@ -161,7 +169,7 @@ def train(cfg: TrainConfig) -> Path:
     for epoch in range(start_epoch, cfg.epochs):
         ds_train.set_epoch(epoch)
         rng = np.random.default_rng((cfg.seed, epoch))
-        if cfg.balance:  # large steering drawn more often (with replacement)
+        if drawn:  # large steering, or some recordings, drawn more often (with replacement)
             order = rng.choice(len(ds_train), size=cfg.max_items or len(ds_train), p=weights)
         else:
             order = rng.permutation(len(ds_train))
@@ -229,6 +237,18 @@ def check_in_sync(net, ddp: Ddp) -> None:
         print(f"ddp: {ddp.world} ranks, parameters {'in sync' if same else 'DIFFER'}", file=sys.stderr)
 
 
+def parse_log_weight(text: str) -> tuple[str, float]:
+    """'LOG=W' -> (LOG, W), W > 0."""
+    log, sep, w = text.rpartition("=")
+    try:
+        weight = float(w)
+    except ValueError:
+        weight = 0.0
+    if not (sep and log and weight > 0):
+        raise ValueError(f"--log-weight {text!r}: expected LOG=W with W > 0")
+    return log, weight
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="bidil-train", fromfile_prefix_chars="@",
                                 description="Train a model on Udacity recordings or comma.ai files (@LIST reads paths from a file).")
@@ -266,6 +286,10 @@ def main(argv=None) -> None:
                    help="draw each epoch's items weighted by their |steering| bin's count to the power -POWER "
                         "(0.1 wide bins; 0: uniform, the default; 1: every bin equally often), so that rare "
                         "sharp bends are learned (items drawn with replacement)")
+    p.add_argument("--log-weight", action="append", default=[], metavar="LOG=W",
+                   help="draw each item of LOG (one of the recordings or --on-policy drives, as given) W times as "
+                        "often as the others' (repeatable; items drawn with replacement), e.g. to give a track "
+                        "with few recordings its share")
     p.add_argument("--recovery", action="store_true",
                    help="frame mode: augment with views synthesised at random offsets (+-1.5 m) and headings "
                         "(+-10 degrees), labelled with the steering back to the recorded path (models/recovery.py), "
@@ -296,6 +320,7 @@ def main(argv=None) -> None:
             raise ValueError("--seq-len, --stride, --carry, --epochs and --batch must be >= 1")
         if a["max_items"] < 0 or a["smooth_s"] < 0 or a["balance"] < 0:
             raise ValueError("--max-items, --smooth-s and --balance must be >= 0")
+        a["log_weights"] = dict(parse_log_weight(x) for x in a.pop("log_weight"))
         out = train(TrainConfig(**a))
     except (ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)

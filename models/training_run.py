@@ -46,6 +46,8 @@ class TrainConfig:
     smooth_s: float = 0.0     # centred moving average of the training labels over this many seconds
     recovery: bool = False    # frame mode: view-synthesis recovery samples (models.recovery)
     balance: float = 0.0      # draw items with weight count(|label| bin)^-balance (0: uniform; 1: a flat histogram)
+    log_weights: dict = field(default_factory=dict)  # a log or --on-policy drive (as given) -> how often each of its
+                                                      # items is drawn, relative to the others' 1 (with replacement)
     on_policy: list[str] = field(default_factory=list)  # frame mode: logs of frames a model reached closed loop, with
                                                          # their return-to-path labels (DAgger, recordings.dagger):
                                                          # trained on in full, as labelled, never validated

@@ -133,9 +133,11 @@ def score(model: Path, sources: list[Source], frames: int | None, part: str) -> 
 
 
 def fine_tune(init: Path, logs: list[Path], on_policy: list[Path], out: Path, epochs: int, max_items: int,
-              seed: int) -> Path:
+              seed: int, drive_sources: dict[Path, Path] | None = None) -> Path:
     """bidil-train from `init` with the recipe its provenance names, plus the on-policy drives
-    (the precision is this machine's fastest, --precision auto: how fast, not what is learned)."""
+    (the precision is this machine's fastest, --precision auto: how fast, not what is learned).
+    A recording's --log-weight there weighs it here too, and the drives of it (`drive_sources`:
+    drive folder -> the recording it drove)."""
     from models.checkpoint import read_record
     from models.train import train
     from models.training_run import TrainConfig
@@ -143,9 +145,13 @@ def fine_tune(init: Path, logs: list[Path], on_policy: list[Path], out: Path, ep
     record = read_record(init)
     prov = record["provenance"]
     recipe = {k: prov[k] for k in ("augment_p", "smooth_s", "lr", "batch", "recovery", "balance", "val_frac") if k in prov}
+    weighed = prov.get("log_weights", {})
+    weights = {str(p): weighed[str(p)] for p in logs if str(p) in weighed}
+    weights |= {str(d): weighed[str(src)] for d, src in (drive_sources or {}).items()
+                if str(d) in map(str, on_policy) and str(src) in weighed}
     cfg = TrainConfig(logs=[str(p) for p in logs], arch=record["arch"], out=str(out), init=str(init),
                       epochs=epochs, max_items=max_items, seed=seed, on_policy=[str(p) for p in on_policy],
-                      precision="auto",
+                      precision="auto", log_weights=weights,
                       extra={"source": "bidil-dagger"}, **recipe)
     return train(cfg)
 
@@ -193,13 +199,14 @@ def run_dagger(init: Path, sources: list[Source], out: Path, rounds: int = 3, fr
         return row
 
     history = [figures(0, init, {})]
-    best, current, drives = history[0], init, []
+    best, current, drives, drive_sources = history[0], init, [], {}
     log(f"round 0 (--init): autonomy {best['held_out_frames']['autonomy_pct']}% on the held-out frames")
     for r in range(1, rounds + 1):
         runs = collect(current, sources, out / f"round-{r}", frames, seed + r, progress=progress)
         drives += [Path(run["dir"]) for run in runs if run["written"] > 0]
+        drive_sources |= {Path(run["dir"]): Path(run["source"]) for run in runs}
         model = fine_tune(current, [s.log for s in sources], drives, out / f"round-{r}" / "model.pt", epochs,
-                          max_items, seed + r)
+                          max_items, seed + r, drive_sources)
         row = figures(r, model, {"drives": runs, "on_policy_frames": sum(run["written"] for run in runs),
                                  "driven_autonomy_pct": round(float(np.mean([run["autonomy_pct"] for run in runs])), 1)})
         history.append(row)

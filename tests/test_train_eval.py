@@ -204,6 +204,36 @@ def test_balance_weights_lift_the_rare_large_steering():
     assert share(uniform)[2] < share(half)[2] < share(flat)[2] and all(abs(w.sum() - 1) < 1e-9 for w in (half, flat))
 
 
+def test_log_weight_draws_a_recording_more_often(tmp_path, monkeypatch):
+    import shutil
+
+    from models import train as train_module
+    from models.training_run import TrainConfig
+    from recordings.logs.public import track_share_weights
+
+    other = tmp_path / "other"
+    shutil.copytree(SAMPLE, other)
+    weights = track_share_weights([(SAMPLE, "lake"), (other, "jungle")], "jungle", 0.75)
+    assert weights == {str(other): pytest.approx(3.0)}  # the same rows: 3 to 1 gives it 75% of the draws
+    drawn = []
+    real_batches = train_module.batches
+
+    def spy(ds, batch, order, workers):
+        if np.asarray(order).size == 400:
+            drawn.append((ds.weights()[order] == 3.0).mean())
+        return real_batches(ds, batch, order, workers)
+
+    monkeypatch.setattr(train_module, "batches", spy)
+    out = train_module.train(TrainConfig(logs=[str(SAMPLE), str(other)], arch="cnn", out=str(tmp_path / "w.pt"),
+                                         epochs=1, max_items=400, log_weights=weights, progress=False))
+    assert 0.68 < drawn[0] < 0.82  # 75% of 400 draws, where uniform draws give 50%
+    assert load_model(out)[1]["provenance"]["log_weights"] == weights
+    for bad in (f"{tmp_path / 'nowhere'}=2", f"{other}=0", f"{other}=x"):
+        r = run_cli("bidil-train", str(SAMPLE), str(other), "--arch", "cnn", "--out", str(tmp_path / "x.pt"),
+                    "--log-weight", bad)
+        assert r.returncode == 2 and "--log-weight" in r.stderr and not (tmp_path / "x.pt").exists()
+
+
 def test_train_with_balance_draws_the_large_steering_more_often(tmp_path, monkeypatch):
     from models import train as train_module
     from models.training_run import TrainConfig

@@ -35,7 +35,7 @@ from models.nets import ARCHITECTURES
 from models.train import train
 from models.training_run import TrainConfig, collapsed, paths_for, zero_mse
 from models.train_ncps import train_ncps
-from recordings.logs.public import TRACKS, found, shared_lake_logs
+from recordings.logs.public import TRACKS, found, shared_lake_logs, track_share_weights
 
 PRETRAINED = Path(__file__).resolve().parents[1] / "pretrained"
 TRIES = 3
@@ -69,11 +69,19 @@ def main(argv=None) -> None:
                    help="train on a fresh random subset of N frames each epoch (default 0: all), a cut budget")
     p.add_argument("--balance", type=float, default=0.0, metavar="POWER",
                    help="draw large steering more often (bidil-train --balance; default 0: uniform)")
+    p.add_argument("--jungle-share", type=float, default=0.0, metavar="S",
+                   help="with --tracks lake jungle: draw the jungle recordings' items S of the time "
+                        "(bidil-train --log-weight; default 0: as their rows fall)")
     p.add_argument("--seed", type=int, default=0, help="the first seed (a collapsed run retries with the next)")
     p.add_argument("--out", type=Path, default=PRETRAINED,
                    help="where the winners go (default models/pretrained: they ship)")
     a = p.parse_args(argv)
+    if a.jungle_share and not (0 < a.jungle_share < 1 and "jungle" in a.tracks and "lake" in a.tracks):
+        p.error("--jungle-share needs --tracks lake jungle and a share in (0, 1)")
     logs = training_logs(a.tracks)
+    jungle = {str(p) for r, p in found(recordings=TRACKS["jungle"])}
+    weights = (track_share_weights([(q, "jungle" if q in jungle else "lake") for q in logs], "jungle", a.jungle_share)
+               if a.jungle_share else {})
     origin = {"public_recordings": [{"repo": r.repo, "commit": r.commit, "folder": r.folder or ".",
                                      "track": t} for t in a.tracks for r in TRACKS[t]],
               "shared_logs": [p.name for p in SHARED_LOGS], "trained_by": "python -m models.experiments.pretrain"}
@@ -89,7 +97,7 @@ def main(argv=None) -> None:
             # an interrupted run continues from its last epoch (bidil-train --resume)
             train(TrainConfig(logs, arch, str(frame), mode="frame", epochs=a.epochs, batch=40, lr=a.lr,
                               precision="auto", smooth_s=1.5, seed=seed, progress=False, extra=origin,
-                              recovery=a.recovery, max_items=a.max_items, balance=a.balance,
+                              recovery=a.recovery, max_items=a.max_items, balance=a.balance, log_weights=weights,
                               resume=paths_for(frame)["resume"].exists()))
             if not collapsed(frame, val_zero_mse):
                 break

@@ -2,7 +2,7 @@
 
     python -m recordings.experiments.closed_loop_lodo --work DIR [--hold-out NAME...] [--seeds 0]
         [--recipes sidecam recovery dagger stateful control] [--epochs 2] [--max-items 10000]
-        [--dagger-rounds 2] [--dagger-frames 300] [--eval-frames 2000]
+        [--dagger-rounds 2] [--dagger-frames 300] [--eval-frames 2000] [--balance P] [--jungle-share S]
 
 Recordings: the public lake and jungle recordings (recordings.logs.public) and the two shared
 lake logs (always in training). For each held-out recording (default: 2 lake drivers and both
@@ -34,14 +34,14 @@ import json
 import sys
 from pathlib import Path
 
-from recordings.logs.public import training_recordings
+from recordings.logs.public import track_share_weights, training_recordings
 
 RECIPES = ("sidecam", "recovery", "dagger", "stateful", "control")
 DEFAULT_HOLD_OUT = ("2002Esala+Track2", "Chengal14+Track", "rmunoz78+Self_Driving_Car_Data", "7558422012+track3")
 
 
 def train_recipe(recipe: str, logs: list[Path], out: Path, seed: int, epochs: int, max_items: int,
-                 balance: float = 0.0) -> Path:
+                 balance: float = 0.0, log_weights: dict[str, float] | None = None) -> Path:
     from models.train import train
     from models.training_run import TrainConfig
 
@@ -49,7 +49,7 @@ def train_recipe(recipe: str, logs: list[Path], out: Path, seed: int, epochs: in
         return out
     cfg = TrainConfig(logs=[str(p) for p in logs], arch="cnn_dncp_v2", out=str(out), epochs=epochs,
                       max_items=max_items, lr=3e-4, precision="auto", smooth_s=1.5, seed=seed,
-                      recovery=recipe == "recovery", balance=balance, progress=False)
+                      recovery=recipe == "recovery", balance=balance, log_weights=log_weights or {}, progress=False)
     return train(cfg)
 
 
@@ -82,7 +82,12 @@ def main(argv=None) -> None:
     p.add_argument("--eval-frames", type=int, default=2000)
     p.add_argument("--balance", type=float, default=0.0, metavar="POWER",
                    help="every recipe draws large steering more often (bidil-train --balance; default 0)")
+    p.add_argument("--jungle-share", type=float, default=0.0, metavar="S",
+                   help="the sidecam, recovery and dagger recipes draw the jungle recordings' items S of the time "
+                        "(bidil-train --log-weight; default 0: as their rows fall, 7 to 11%%)")
     a = p.parse_args(argv)
+    if a.jungle_share and not 0 < a.jungle_share < 1:
+        p.error("--jungle-share must be in (0, 1)")
     every = training_recordings()
     missing = [h for h in a.hold_out if h not in every]
     if missing:
@@ -93,6 +98,7 @@ def main(argv=None) -> None:
     for held in a.hold_out:
         log, track = every[held]
         train_logs = [(q, t) for name, (q, t) in every.items() if name != held]
+        weights = track_share_weights(train_logs, "jungle", a.jungle_share) if a.jungle_share else {}
         for seed in a.seeds:
             for recipe in a.recipes:
                 key = f"{held}|{recipe}|{seed}"
@@ -112,7 +118,7 @@ def main(argv=None) -> None:
                     extra = {}
                 elif recipe == "dagger":
                     base = train_recipe("recovery", [q for q, _ in train_logs], fold / "recovery.pt", seed, a.epochs,
-                                        a.max_items, a.balance)
+                                        a.max_items, a.balance, weights)
                     model = fold / "dagger" / "model.pt"
                     if model.exists():  # a finished run's rounds (a resumed experiment)
                         rounds = json.loads((fold / "dagger" / "rounds.json").read_text())["rounds"]
@@ -124,7 +130,7 @@ def main(argv=None) -> None:
                                          "held_out_driver": r["other_drivers"]["autonomy_pct"]} for r in rounds]}
                 else:
                     model = train_recipe(recipe, [q for q, _ in train_logs], fold / f"{recipe}.pt", seed, a.epochs,
-                                         a.max_items, a.balance)
+                                         a.max_items, a.balance, weights)
                     extra = {}
                 results[key] = {"held_out": held, "track": track, "recipe": recipe, "seed": seed,
                                 **evaluate(model, log, track, a.eval_frames), **extra}

@@ -84,6 +84,22 @@ def training_recordings() -> dict[str, tuple[Path, str]]:
     return out
 
 
+def track_share_weights(logs: list[tuple[str, str]], track: str, share: float) -> dict[str, float]:
+    """bidil-train --log-weight values (log -> weight) that give the recordings of `track` a
+    `share` (0 < share < 1) of the training draws, by rows: `logs` are (path, track) pairs."""
+    from recordings.logs.driving_log import read_driving_log
+
+    if not 0 < share < 1:
+        raise ValueError(f"a track's share must be in (0, 1), not {share}")
+    rows = {str(p): len(read_driving_log(p)) for p, _ in logs}
+    on = [str(p) for p, t in logs if t == track]
+    if not on or len(on) == len(logs):
+        raise ValueError(f"a share of {track!r} needs recordings on it and off it")
+    rows_on = sum(rows[p] for p in on)
+    weight = share / (1 - share) * (sum(rows.values()) - rows_on) / rows_on
+    return {p: weight for p in on}
+
+
 def main(argv=None) -> None:
     from recordings.logs.driving_log import read_driving_log
 
