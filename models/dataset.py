@@ -136,13 +136,20 @@ def load_comma(camera_h5: Path, scale_deg: float = DEFAULT_COMMA_SCALE_DEG) -> R
                       "note": "steering-wheel degrees / degrees_at_1, clipped to [-1, 1]"})
 
 
+def resolved(weights: dict[str, float]) -> dict[str, float]:
+    """A path -> weight map keyed by absolute paths, so that a log named two ways is one log."""
+    return {str(Path(k).resolve()): w for k, w in weights.items()}
+
+
 def load_recordings(paths: list[str | Path], cameras=("center",), comma_scale_deg=DEFAULT_COMMA_SCALE_DEG,
                     weights: dict[str, float] | None = None):
     """Each path: a Udacity recording folder, a comma.ai camera .h5, or a comma.ai root (camera/).
-    `weights`: path (as given) -> its recordings' draw weight (Recording.weight; default 1)."""
+    `weights`: path -> its recordings' draw weight (Recording.weight; default 1)."""
     out = []
+    weights = resolved(weights or {})
     for given in paths:
-        p, w = Path(given), (weights or {}).get(str(given), 1.0)
+        p = Path(given)
+        w = weights.get(str(p.resolve()), 1.0)
         if p.is_dir() and (p / CSV_NAME).is_file():
             got = [load_udacity(p, cameras)]
         elif p.is_file() and p.suffix == ".h5":

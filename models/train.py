@@ -25,7 +25,7 @@ from tqdm import tqdm
 
 from models.checkpoint import model_record, read_record, save_model
 from models.dataset import (DEFAULT_COMMA_SCALE_DEG, Joined, WindowDataset, balance_weights, load_recordings,
-                            nominal_dt_s, segments, smoothed, split)
+                            nominal_dt_s, resolved, segments, smoothed, split)
 from models.nets import ARCHITECTURES, DriveNet
 from models.policy import resolve_device
 from models.train_ncps import train_ncps
@@ -95,7 +95,7 @@ def train(cfg: TrainConfig) -> Path:
         raise ValueError("--camera-noise goes with --freeze-trunk")
     if cfg.log_weights and cfg.freeze_trunk:
         raise ValueError("--log-weight is for the frame-mode and sequence-mode trainer, not --freeze-trunk")
-    unknown = sorted(set(cfg.log_weights) - {str(p) for p in [*cfg.logs, *cfg.on_policy]})
+    unknown = sorted(set(resolved(cfg.log_weights)) - {str(Path(p).resolve()) for p in [*cfg.logs, *cfg.on_policy]})
     if unknown or any(not w > 0 for w in cfg.log_weights.values()):
         raise ValueError(f"--log-weight: each needs one of the recordings and a weight > 0 ({', '.join(unknown)})")
     if cfg.freeze_trunk:

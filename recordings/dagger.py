@@ -139,16 +139,19 @@ def fine_tune(init: Path, logs: list[Path], on_policy: list[Path], out: Path, ep
     A recording's --log-weight there weighs it here too, and the drives of it (`drive_sources`:
     drive folder -> the recording it drove)."""
     from models.checkpoint import read_record
+    from models.dataset import resolved
     from models.train import train
     from models.training_run import TrainConfig
 
     record = read_record(init)
     prov = record["provenance"]
     recipe = {k: prov[k] for k in ("augment_p", "smooth_s", "lr", "batch", "recovery", "balance", "val_frac") if k in prov}
-    weighed = prov.get("log_weights", {})
-    weights = {str(p): weighed[str(p)] for p in logs if str(p) in weighed}
-    weights |= {str(d): weighed[str(src)] for d, src in (drive_sources or {}).items()
-                if str(d) in map(str, on_policy) and str(src) in weighed}
+    weighed = resolved(prov.get("log_weights", {}))
+    weight = lambda p: weighed.get(str(Path(p).resolve()))  # noqa: E731
+    weights = {str(p): weight(p) for p in logs if weight(p)}
+    driven = {Path(d).resolve() for d in on_policy}
+    weights |= {str(d): weight(src) for d, src in (drive_sources or {}).items()
+                if Path(d).resolve() in driven and weight(src)}
     cfg = TrainConfig(logs=[str(p) for p in logs], arch=record["arch"], out=str(out), init=str(init),
                       epochs=epochs, max_items=max_items, seed=seed, on_policy=[str(p) for p in on_policy],
                       precision="auto", log_weights=weights,

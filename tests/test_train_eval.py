@@ -227,6 +227,10 @@ def test_log_weight_draws_a_recording_more_often(tmp_path, monkeypatch):
     out = train_module.train(TrainConfig(logs=[str(SAMPLE), str(other)], arch="cnn", out=str(tmp_path / "w.pt"),
                                          epochs=1, max_items=400, log_weights=weights, progress=False))
     assert 0.68 < drawn[0] < 0.82  # 75% of 400 draws, where uniform draws give 50%
+    named_otherwise = {os.path.relpath(other): 3.0}  # the same log, named relative to the working directory
+    train_module.train(TrainConfig(logs=[str(SAMPLE), str(other)], arch="cnn", out=str(tmp_path / "r.pt"),
+                                   epochs=1, max_items=400, log_weights=named_otherwise, progress=False))
+    assert 0.68 < drawn[1] < 0.82
     assert load_model(out)[1]["provenance"]["log_weights"] == weights
     for bad in (f"{tmp_path / 'nowhere'}=2", f"{other}=0", f"{other}=x"):
         r = run_cli("bidil-train", str(SAMPLE), str(other), "--arch", "cnn", "--out", str(tmp_path / "x.pt"),
