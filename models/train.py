@@ -93,8 +93,6 @@ def train(cfg: TrainConfig) -> Path:
         raise ValueError(f"--mode must be one of {MODES}")
     if cfg.camera_noise and not cfg.freeze_trunk:
         raise ValueError("--camera-noise goes with --freeze-trunk")
-    if cfg.log_weights and cfg.freeze_trunk:
-        raise ValueError("--log-weight is for the frame-mode and sequence-mode trainer, not --freeze-trunk")
     unknown = sorted(set(resolved(cfg.log_weights)) - {str(Path(p).resolve()) for p in [*cfg.logs, *cfg.on_policy]})
     if unknown or any(not w > 0 for w in cfg.log_weights.values()):
         raise ValueError(f"--log-weight: each needs one of the recordings and a weight > 0 ({', '.join(unknown)})")

@@ -104,7 +104,7 @@ class FeatureRuns:
         if not self.segs:
             raise ValueError(f"no training segment holds {length} frames; lower --seq-len or --carry")
         self.length, self.nominal_dt = length, nominal_dt
-        weights = np.array([len(s) - length + 1 for s, _ in self.segs], np.float64)
+        weights = np.array([(len(s) - length + 1) * s.recording.weight for s, _ in self.segs], np.float64)
         self.weights = weights / weights.sum()
         self.rng = np.random.default_rng(seed)
 
@@ -162,9 +162,9 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     noise = parse_perturbation(cfg.camera_noise) if cfg.camera_noise else None
     torch.manual_seed(cfg.seed)
     cameras = ("center",) if cfg.recovery else ("center", "left", "right")
-    recordings = load_recordings(cfg.logs, cameras, cfg.comma_scale_deg)
+    recordings = load_recordings(cfg.logs, cameras, cfg.comma_scale_deg, cfg.log_weights)
     spec, dt0 = recordings[0].spec, nominal_dt_s(recordings)
-    drives = load_recordings(cfg.on_policy, ("center",)) if cfg.on_policy else []
+    drives = load_recordings(cfg.on_policy, ("center",), weights=cfg.log_weights) if cfg.on_policy else []
     if any(r.spec["name"] != spec["name"] for r in drives):
         raise ValueError("--on-policy drives need the recordings' preprocessing")
     net = initial_net(cfg.init, cfg.arch, spec, time_unit, dt0)
@@ -205,6 +205,7 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
                             "camera_p": CAMERA_P if not cfg.recovery else {"center": 1.0}, "mirror_p": MIRROR_P,
                             "rate_p": RATE_P, "recovery": cfg.recovery,
                             **({"on_policy": [str(p) for p in cfg.on_policy]} if cfg.on_policy else {}),
+                            **({"log_weights": cfg.log_weights} if cfg.log_weights else {}),
                             "feature_dropout": dropout,
                             **({"camera_noise": cfg.camera_noise, "noise_p": NOISE_P} if noise else {}),
                             "val_frac": cfg.val_frac, "smooth_s": cfg.smooth_s, "torch": str(torch.__version__),

@@ -132,6 +132,19 @@ def score(model: Path, sources: list[Source], frames: int | None, part: str) -> 
             **{track: pooled(track_runs) for track, track_runs in runs.items()}}
 
 
+def inherited_weights(init: Path, logs: list[Path], drive_sources: dict[Path, Path] | None = None) -> dict[str, float]:
+    """The --log-weight values of `init`'s training that a training from it keeps: those of
+    `logs`, and for each on-policy drive (`drive_sources`: drive folder -> the recording it
+    drove) its recording's."""
+    from models.checkpoint import read_record
+    from models.dataset import resolved
+
+    weighed = resolved(read_record(init)["provenance"].get("log_weights", {}))
+    weight = lambda p: weighed.get(str(Path(p).resolve()))  # noqa: E731
+    return ({str(p): weight(p) for p in logs if weight(p)}
+            | {str(d): weight(src) for d, src in (drive_sources or {}).items() if weight(src)})
+
+
 def fine_tune(init: Path, logs: list[Path], on_policy: list[Path], out: Path, epochs: int, max_items: int,
               seed: int, drive_sources: dict[Path, Path] | None = None) -> Path:
     """bidil-train from `init` with the recipe its provenance names, plus the on-policy drives
@@ -139,19 +152,14 @@ def fine_tune(init: Path, logs: list[Path], on_policy: list[Path], out: Path, ep
     A recording's --log-weight there weighs it here too, and the drives of it (`drive_sources`:
     drive folder -> the recording it drove)."""
     from models.checkpoint import read_record
-    from models.dataset import resolved
     from models.train import train
     from models.training_run import TrainConfig
 
     record = read_record(init)
     prov = record["provenance"]
     recipe = {k: prov[k] for k in ("augment_p", "smooth_s", "lr", "batch", "recovery", "balance", "val_frac") if k in prov}
-    weighed = resolved(prov.get("log_weights", {}))
-    weight = lambda p: weighed.get(str(Path(p).resolve()))  # noqa: E731
-    weights = {str(p): weight(p) for p in logs if weight(p)}
     driven = {Path(d).resolve() for d in on_policy}
-    weights |= {str(d): weight(src) for d, src in (drive_sources or {}).items()
-                if Path(d).resolve() in driven and weight(src)}
+    weights = inherited_weights(init, logs, {d: s for d, s in (drive_sources or {}).items() if Path(d).resolve() in driven})
     cfg = TrainConfig(logs=[str(p) for p in logs], arch=record["arch"], out=str(out), init=str(init),
                       epochs=epochs, max_items=max_items, seed=seed, on_policy=[str(p) for p in on_policy],
                       precision="auto", log_weights=weights,

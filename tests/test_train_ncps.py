@@ -143,6 +143,19 @@ def test_runs_from_the_centre_camera_only_without_side_cameras():
     assert (x == 0).all()
 
 
+def test_runs_come_from_a_weighted_recording_as_often_as_its_weight_says():
+    (rec,) = load_recordings([SAMPLE], ("center",))
+    heavy = load_recordings([SAMPLE], ("center",), weights={str(SAMPLE): 3.0})[0]
+    assert (rec.weight, heavy.weight) == (1.0, 3.0)
+    bank = {("center", m): np.zeros((len(rec), 1), np.float32) for m in (False, True)}
+    bank_heavy = {k: v + 1 for k, v in bank.items()}  # features that say which recording a run came from
+    runs = FeatureRuns([(s, bank) for s in segments(rec, 0, len(rec))]
+                       + [(s, bank_heavy) for s in segments(heavy, 0, len(heavy))], 8, 1 / 15, seed=0,
+                       side_cameras=False)
+    x, _, _ = runs.draw(400)
+    assert 0.68 < float(x[:, 0, 0].mean()) < 0.82  # 3 to 1: 75% of the runs
+
+
 def test_the_ncps_train_on_drives_made_closed_loop(tmp_path, frame_model):
     """--on-policy with --freeze-trunk: a drive's frames (centre camera, its labels, its simulated
     time) join the runs in full; --recovery leaves the side cameras out."""
@@ -155,9 +168,10 @@ def test_the_ncps_train_on_drives_made_closed_loop(tmp_path, frame_model):
     out = tmp_path / "stateful.pt"
     train_ncps(TrainConfig([str(SAMPLE)], "cnn_dncp_v2", str(out), mode="sequence", seq_len=8, carry=2, epochs=1,
                            batch=4, lr=3e-3, init=str(frame_model), freeze_trunk=True, recovery=True,
-                           on_policy=[drive], progress=False), features)
+                           on_policy=[drive], log_weights={drive: 2.0}, progress=False), features)
     prov = load_model(out)[1]["provenance"]
     assert prov["on_policy"] == [drive] and prov["camera_p"] == {"center": 1.0} and prov["recovery"]
+    assert prov["log_weights"] == {drive: 2.0}
     banks = {Path(key[1]).name: bank for key, bank in features.items()}
     assert set(banks) == {SAMPLE.name, Path(drive).name}
     assert all(set(b) == {("center", False), ("center", True)} for b in banks.values())

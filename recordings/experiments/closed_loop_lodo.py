@@ -112,7 +112,9 @@ def main(argv=None) -> None:
                     twin = fold / "dagger" / "model.pt"
                     if not twin.exists():
                         p.error(f"{held}: the {recipe} recipe starts from the dagger recipe's model: run it first")
-                    twin_drives = sorted(d.parent for d in (fold / "dagger").glob("round-*/*/driving_log.csv"))
+                    twin_drives = {Path(d["dir"]): Path(d["source"])  # every round's drives, kept or not
+                                   for r in json.loads((fold / "dagger" / "rounds.json").read_text())["rounds"]
+                                   for d in r.get("drives", []) if d["written"]}
                     model = own_rounds(twin, [Source(q, t) for q, t in train_logs], twin_drives, fold, recipe,
                                        recipe == "stateful", seed, 1, a.dagger_frames, 20, {})
                     extra = {}

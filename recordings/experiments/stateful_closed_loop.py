@@ -60,48 +60,51 @@ def sources():
     return [Source(p, t) for p, t in training_recordings().values()]
 
 
-def drives(model: Path, srcs: list, out: Path, frames: int, seed: int) -> list[Path]:
+def drives(model: Path, srcs: list, out: Path, frames: int, seed: int) -> dict[Path, Path]:
     """`model`'s closed-loop drives over the training part of every source in `srcs`, at both
-    speeds (recordings.dagger.collect; cached in `out`)."""
+    speeds (recordings.dagger.collect; cached in `out`): drive folder -> the recording it drove."""
     from recordings.dagger import collect
 
     done = out / "drives.json"
     if not done.exists():
         runs = collect(model, srcs, out, frames, seed, progress=False)
         done.write_text(json.dumps(runs, indent=1))
-    return [Path(r["dir"]) for r in json.loads(done.read_text()) if r["written"]]
+    return {Path(r["dir"]): Path(r["source"]) for r in json.loads(done.read_text()) if r["written"]}
 
 
-def train_stage(init: Path, logs: list[Path], on_policy: list[Path], out: Path, stateful: bool, seed: int,
+def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: Path, stateful: bool, seed: int,
                 epochs: int, features: dict, seq_len: int = 16, carry: int = 4, lr: float = 1e-3,
                 camera_noise: str = "") -> Path:
     """The NCPs of `init` retrained over its frozen trunk on `logs` (their centre camera) and the
-    `on_policy` drives, with the state carried (`stateful`) or every frame from zero (the control).
-    `features`: the trunk's outputs, kept between the trainings that start from one model file."""
+    `on_policy` drives (folder -> the recording driven), with the state carried (`stateful`) or
+    every frame from zero (the control), each recording and its drives weighed as `init` was
+    trained (--log-weight). `features`: the trunk's outputs, kept between the trainings that start
+    from one model file."""
     from models.train_ncps import train_ncps
     from models.training_run import TrainConfig
+    from recordings.dagger import inherited_weights
 
     if out.exists():
         return out
     cfg = TrainConfig([str(p) for p in logs], "cnn_dncp_v2", str(out), mode="sequence" if stateful else "frame",
                       seq_len=seq_len, carry=carry, epochs=epochs, batch=32, lr=lr, seed=seed, smooth_s=1.5,
                       init=str(init), freeze_trunk=True, recovery=True, on_policy=[str(p) for p in on_policy],
-                      camera_noise=camera_noise, progress=False,
+                      camera_noise=camera_noise, log_weights=inherited_weights(init, logs, on_policy), progress=False,
                       extra={"source": "recordings.experiments.stateful_closed_loop"})
     return train_ncps(cfg, features)
 
 
-def own_rounds(twin: Path, srcs: list, twin_drives: list[Path], work: Path, name: str, stateful: bool, seed: int,
+def own_rounds(twin: Path, srcs: list, twin_drives: dict[Path, Path], work: Path, name: str, stateful: bool, seed: int,
                rounds: int, drive_frames: int, epochs: int, features: dict, **stage) -> Path:
     """Round 0: the NCP stage over `twin` on the recordings and the twin's drives; each later
     round drives the model it made (its state kept if `stateful`), adds those drives and
     fine-tunes for half the epochs. Returns the last round's model."""
     logs = [s.log for s in srcs]
     model = train_stage(twin, logs, twin_drives, work / f"{name}_r0.pt", stateful, seed, epochs, features, **stage)
-    own: list[Path] = []
+    own: dict[Path, Path] = {}
     for r in range(1, rounds + 1):
-        own += drives(model, srcs, work / f"drives-{name}_r{r}", drive_frames, seed * 100 + r)
-        model = train_stage(model, logs, twin_drives + own, work / f"{name}_r{r}.pt", stateful, seed,
+        own |= drives(model, srcs, work / f"drives-{name}_r{r}", drive_frames, seed * 100 + r)
+        model = train_stage(model, logs, twin_drives | own, work / f"{name}_r{r}.pt", stateful, seed,
                             max(1, epochs // 2), features, **stage)
     return model
 
