@@ -158,8 +158,7 @@ def fine_tune(init: Path, logs: list[Path], on_policy: list[Path], out: Path, ep
     record = read_record(init)
     prov = record["provenance"]
     recipe = {k: prov[k] for k in ("augment_p", "smooth_s", "lr", "batch", "recovery", "balance", "val_frac") if k in prov}
-    driven = {Path(d).resolve() for d in on_policy}
-    weights = inherited_weights(init, logs, {d: s for d, s in (drive_sources or {}).items() if Path(d).resolve() in driven})
+    weights = inherited_weights(init, logs, drive_sources)
     cfg = TrainConfig(logs=[str(p) for p in logs], arch=record["arch"], out=str(out), init=str(init),
                       epochs=epochs, max_items=max_items, seed=seed, on_policy=[str(p) for p in on_policy],
                       precision="auto", log_weights=weights,
@@ -210,12 +209,12 @@ def run_dagger(init: Path, sources: list[Source], out: Path, rounds: int = 3, fr
         return row
 
     history = [figures(0, init, {})]
-    best, current, drives, drive_sources = history[0], init, [], {}
+    best, current, drive_sources = history[0], init, {}
     log(f"round 0 (--init): autonomy {best['held_out_frames']['autonomy_pct']}% on the held-out frames")
     for r in range(1, rounds + 1):
         runs = collect(current, sources, out / f"round-{r}", frames, seed + r, progress=progress)
-        drives += [Path(run["dir"]) for run in runs if run["written"] > 0]
-        drive_sources |= {Path(run["dir"]): Path(run["source"]) for run in runs}
+        drive_sources |= {Path(run["dir"]): Path(run["source"]) for run in runs if run["written"] > 0}
+        drives = list(drive_sources)
         model = fine_tune(current, [s.log for s in sources], drives, out / f"round-{r}" / "model.pt", epochs,
                           max_items, seed + r, drive_sources)
         row = figures(r, model, {"drives": runs, "on_policy_frames": sum(run["written"] for run in runs),

@@ -21,6 +21,9 @@ where the machine computes it natively, labels smoothed over 1.5 s, augmentation
   frame from zero), then one round of their own drives
   (recordings/experiments/stateful_closed_loop.py); the stateful one keeps its state.
 
+With --jungle-share S the jungle recordings are S of every recipe's draws (bidil-train
+--log-weight; the stateful and control stages weigh them as their dagger twin did).
+
 Each is scored on the held-out recording's first --eval-frames rows: closed-loop autonomy in
 its recorded world at the server's set speed (road-relative, its track's road) and open-loop
 skill (1 - MSE / MSE(always 0)). Results go to WORK/results.json as they come (a stopped run
@@ -83,8 +86,8 @@ def main(argv=None) -> None:
     p.add_argument("--balance", type=float, default=0.0, metavar="POWER",
                    help="every recipe draws large steering more often (bidil-train --balance; default 0)")
     p.add_argument("--jungle-share", type=float, default=0.0, metavar="S",
-                   help="the sidecam, recovery and dagger recipes draw the jungle recordings' items S of the time "
-                        "(bidil-train --log-weight; default 0: as their rows fall, 7 to 11%%)")
+                   help="every recipe draws the jungle recordings' items S of the time (bidil-train --log-weight; "
+                        "stateful and control as their dagger twin; default 0: as their rows fall, 7 to 10%%)")
     a = p.parse_args(argv)
     if a.jungle_share and not 0 < a.jungle_share < 1:
         p.error("--jungle-share must be in (0, 1)")
