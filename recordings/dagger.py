@@ -132,25 +132,25 @@ def score(model: Path, sources: list[Source], frames: int | None, part: str) -> 
             **{track: pooled(track_runs) for track, track_runs in runs.items()}}
 
 
-def inherited_weights(init: Path, logs: list[Path], drive_sources: dict[Path, Path] | None = None) -> dict[str, float]:
+def inherited_weights(init: Path, logs: list[Path], drives: dict[Path, Path]) -> dict[str, float]:
     """The --log-weight values of `init`'s training that a training from it keeps: those of
-    `logs`, and for each on-policy drive (`drive_sources`: drive folder -> the recording it
-    drove) its recording's."""
+    `logs`, and for each on-policy drive (`drives`: drive folder -> the recording it drove) its
+    recording's."""
     from models.checkpoint import read_record
     from models.dataset import resolved
 
     weighed = resolved(read_record(init)["provenance"].get("log_weights", {}))
     weight = lambda p: weighed.get(str(Path(p).resolve()))  # noqa: E731
     return ({str(p): weight(p) for p in logs if weight(p)}
-            | {str(d): weight(src) for d, src in (drive_sources or {}).items() if weight(src)})
+            | {str(d): weight(src) for d, src in drives.items() if weight(src)})
 
 
-def fine_tune(init: Path, logs: list[Path], on_policy: list[Path], out: Path, epochs: int, max_items: int,
-              seed: int, drive_sources: dict[Path, Path] | None = None) -> Path:
+def fine_tune(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: Path, epochs: int, max_items: int,
+              seed: int) -> Path:
     """bidil-train from `init` with the recipe its provenance names, plus the on-policy drives
-    (the precision is this machine's fastest, --precision auto: how fast, not what is learned).
-    A recording's --log-weight there weighs it here too, and the drives of it (`drive_sources`:
-    drive folder -> the recording it drove)."""
+    (`on_policy`: drive folder -> the recording it drove; the precision is this machine's
+    fastest, --precision auto: how fast, not what is learned). A recording's --log-weight there
+    weighs it here too, and the drives of it."""
     from models.checkpoint import read_record
     from models.train import train
     from models.training_run import TrainConfig
@@ -158,7 +158,7 @@ def fine_tune(init: Path, logs: list[Path], on_policy: list[Path], out: Path, ep
     record = read_record(init)
     prov = record["provenance"]
     recipe = {k: prov[k] for k in ("augment_p", "smooth_s", "lr", "batch", "recovery", "balance", "val_frac") if k in prov}
-    weights = inherited_weights(init, logs, drive_sources)
+    weights = inherited_weights(init, logs, on_policy)
     cfg = TrainConfig(logs=[str(p) for p in logs], arch=record["arch"], out=str(out), init=str(init),
                       epochs=epochs, max_items=max_items, seed=seed, on_policy=[str(p) for p in on_policy],
                       precision="auto", log_weights=weights,
@@ -209,14 +209,13 @@ def run_dagger(init: Path, sources: list[Source], out: Path, rounds: int = 3, fr
         return row
 
     history = [figures(0, init, {})]
-    best, current, drive_sources = history[0], init, {}
+    best, current, drives = history[0], init, {}
     log(f"round 0 (--init): autonomy {best['held_out_frames']['autonomy_pct']}% on the held-out frames")
     for r in range(1, rounds + 1):
         runs = collect(current, sources, out / f"round-{r}", frames, seed + r, progress=progress)
-        drive_sources |= {Path(run["dir"]): Path(run["source"]) for run in runs if run["written"] > 0}
-        drives = list(drive_sources)
+        drives |= {Path(run["dir"]): Path(run["source"]) for run in runs if run["written"] > 0}
         model = fine_tune(current, [s.log for s in sources], drives, out / f"round-{r}" / "model.pt", epochs,
-                          max_items, seed + r, drive_sources)
+                          max_items, seed + r)
         row = figures(r, model, {"drives": runs, "on_policy_frames": sum(run["written"] for run in runs),
                                  "driven_autonomy_pct": round(float(np.mean([run["autonomy_pct"] for run in runs])), 1)})
         history.append(row)

@@ -82,7 +82,7 @@ def test_a_round_fine_tunes_with_the_recipe_its_init_names(tmp_path):
 
     init = train(TrainConfig(logs=[str(SAMPLE)], arch="cnn", out=str(tmp_path / "init.pt"), epochs=1, max_items=20,
                              smooth_s=1.5, recovery=True, balance=0.5, lr=3e-4, progress=False))
-    out = fine_tune(init, [SAMPLE], [], tmp_path / "round.pt", epochs=1, max_items=20, seed=0)
+    out = fine_tune(init, [SAMPLE], {}, tmp_path / "round.pt", epochs=1, max_items=20, seed=0)
     prov = read_record(out)["provenance"]
     assert (prov["balance"], prov["recovery"], prov["smooth_s"], prov["lr"]) == (0.5, True, 1.5, 3e-4)
 
@@ -98,6 +98,5 @@ def test_a_round_weighs_a_recording_and_its_drives_as_its_init_did(tmp_path):
     shutil.copytree(SAMPLE, drive)
     init = train(TrainConfig(logs=[str(SAMPLE)], arch="cnn", out=str(tmp_path / "init.pt"), epochs=1, max_items=20,
                              log_weights={str(SAMPLE): 4.0}, progress=False))
-    out = fine_tune(init, [SAMPLE], [drive], tmp_path / "round.pt", epochs=1, max_items=20, seed=0,
-                    drive_sources={drive: SAMPLE})
+    out = fine_tune(init, [SAMPLE], {drive: SAMPLE}, tmp_path / "round.pt", epochs=1, max_items=20, seed=0)
     assert read_record(out)["provenance"]["log_weights"] == {str(SAMPLE): 4.0, str(drive): 4.0}
