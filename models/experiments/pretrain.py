@@ -42,8 +42,9 @@ TRIES = 3
 SHARED_LOGS = shared_lake_logs()
 
 
-def training_logs(tracks=("lake",)) -> list[str]:
-    """The two shared lake logs and the public recordings of `tracks`; all must be present."""
+def training_logs(tracks=("lake",)) -> list[tuple[str, str]]:
+    """(path, track) of the two shared lake logs and the public recordings of `tracks`; all must
+    be present."""
     wanted = [r for t in tracks for r in TRACKS[t]]
     public = found(recordings=tuple(wanted))
     missing = [r.repo for r in wanted if r.repo not in {d.repo for d, _ in public}]
@@ -51,7 +52,8 @@ def training_logs(tracks=("lake",)) -> list[str]:
     if missing or absent:
         raise SystemExit(f"error: training data missing: {', '.join(missing + absent)} "
                          "(see recordings/logs/public.py)")
-    return [str(p) for p in SHARED_LOGS] + [str(p) for _, p in public]
+    track = {r.repo: t for t in tracks for r in TRACKS[t]}
+    return [(str(p), "lake") for p in SHARED_LOGS] + [(str(p), track[r.repo]) for r, p in public]
 
 
 def main(argv=None) -> None:
@@ -78,10 +80,9 @@ def main(argv=None) -> None:
     a = p.parse_args(argv)
     if a.jungle_share and not (0 < a.jungle_share < 1 and "jungle" in a.tracks and "lake" in a.tracks):
         p.error("--jungle-share needs --tracks lake jungle and a share in (0, 1)")
-    logs = training_logs(a.tracks)
-    jungle = {str(p) for r, p in found(recordings=TRACKS["jungle"])}
-    weights = (track_share_weights([(q, "jungle" if q in jungle else "lake") for q in logs], "jungle", a.jungle_share)
-               if a.jungle_share else {})
+    tracked = training_logs(a.tracks)
+    logs = [q for q, _ in tracked]
+    weights = track_share_weights(tracked, "jungle", a.jungle_share) if a.jungle_share else {}
     origin = {"public_recordings": [{"repo": r.repo, "commit": r.commit, "folder": r.folder or ".",
                                      "track": t} for t in a.tracks for r in TRACKS[t]],
               "shared_logs": [p.name for p in SHARED_LOGS], "trained_by": "python -m models.experiments.pretrain"}
