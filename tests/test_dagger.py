@@ -100,3 +100,14 @@ def test_a_round_weighs_a_recording_and_its_drives_as_its_init_did(tmp_path):
                              log_weights={str(SAMPLE): 4.0}, progress=False))
     out = fine_tune(init, [SAMPLE], {drive: SAMPLE}, tmp_path / "round.pt", epochs=1, max_items=20, seed=0)
     assert read_record(out)["provenance"]["log_weights"] == {str(SAMPLE): 4.0, str(drive): 4.0}
+
+
+def test_closed_loop_lodo_refuses_bad_options_before_it_trains(tmp_path, capsys):
+    from recordings.experiments.closed_loop_lodo import main
+
+    for bad, says in ((["--carry", "0"], "--carry"), (["--seq-len", "0"], "--seq-len"),
+                      (["--jungle-share", "1"], "--jungle-share")):
+        with pytest.raises(SystemExit):
+            main(["--work", str(tmp_path / "w"), *bad])
+        assert says in capsys.readouterr().err
+    assert not (tmp_path / "w").exists()

@@ -3,6 +3,7 @@
     python -m recordings.experiments.closed_loop_lodo --work DIR [--hold-out NAME...] [--seeds 0]
         [--recipes sidecam recovery dagger stateful control] [--epochs 2] [--max-items 10000]
         [--dagger-rounds 2] [--dagger-frames 300] [--eval-frames 2000] [--balance P] [--jungle-share S]
+        [--seq-len 16] [--carry 4]
 
 Recordings: the public lake and jungle recordings (recordings.logs.public) and the two shared
 lake logs (always in training). For each held-out recording (default: 2 lake drivers and both
@@ -19,7 +20,8 @@ where the machine computes it natively, labels smoothed over 1.5 s, augmentation
 - ``stateful`` and its ``control``: the dagger model's NCPs retrained over its frozen trunk on
   the training recordings and its rounds' drives, the state carried (or, the control, every
   frame from zero), then one round of their own drives
-  (recordings/experiments/stateful_closed_loop.py); the stateful one keeps its state.
+  (recordings/experiments/stateful_closed_loop.py; runs of --seq-len x --carry frames); the
+  stateful one keeps its state.
 
 With --jungle-share S the jungle recordings are S of every recipe's draws (bidil-train
 --log-weight; the stateful and control stages weigh them as their dagger twin did).
@@ -88,7 +90,12 @@ def main(argv=None) -> None:
     p.add_argument("--jungle-share", type=float, default=0.0, metavar="S",
                    help="every recipe draws the jungle recordings' items S of the time (bidil-train --log-weight; "
                         "stateful and control as their dagger twin; default 0: as their rows fall, 7 to 10%%)")
+    p.add_argument("--seq-len", type=int, default=16, help="stateful and control: frames per step of a run")
+    p.add_argument("--carry", type=int, default=4,
+                   help="stateful and control: steps a run carries its state through (default 4: runs of 64 frames)")
     a = p.parse_args(argv)
+    if a.seq_len < 1 or a.carry < 1:
+        p.error("--seq-len and --carry must be at least 1")
     if a.jungle_share and not 0 < a.jungle_share < 1:
         p.error("--jungle-share must be in (0, 1)")
     every = training_recordings()
@@ -119,8 +126,9 @@ def main(argv=None) -> None:
                                    for r in json.loads((fold / "dagger" / "rounds.json").read_text())["rounds"]
                                    for d in r.get("drives", []) if d["written"]}
                     model = own_rounds(twin, [Source(q, t) for q, t in train_logs], twin_drives, fold, recipe,
-                                       recipe == "stateful", seed, 1, a.dagger_frames, 20, {})
-                    extra = {}
+                                       recipe == "stateful", seed, 1, a.dagger_frames, 20, {},
+                                       seq_len=a.seq_len, carry=a.carry)
+                    extra = {"seq_len": a.seq_len, "carry": a.carry}
                 elif recipe == "dagger":
                     base = train_recipe("recovery", [q for q, _ in train_logs], fold / "recovery.pt", seed, a.epochs,
                                         a.max_items, a.balance, weights)
