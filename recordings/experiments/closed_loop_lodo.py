@@ -39,6 +39,7 @@ import json
 import sys
 from pathlib import Path
 
+from recordings.experiments.stateful_closed_loop import CARRY, SEQ_LEN
 from recordings.logs.public import track_share_weights, training_recordings
 
 RECIPES = ("sidecam", "recovery", "dagger", "stateful", "control")
@@ -90,9 +91,11 @@ def main(argv=None) -> None:
     p.add_argument("--jungle-share", type=float, default=0.0, metavar="S",
                    help="every recipe draws the jungle recordings' items S of the time (bidil-train --log-weight; "
                         "stateful and control as their dagger twin; default 0: as their rows fall, 7 to 10%%)")
-    p.add_argument("--seq-len", type=int, default=16, help="stateful and control: frames per step of a run")
-    p.add_argument("--carry", type=int, default=4,
-                   help="stateful and control: steps a run carries its state through (default 4: runs of 64 frames)")
+    p.add_argument("--seq-len", type=int, default=SEQ_LEN, help=f"stateful and control: frames per step of a run "
+                                                                 f"(default {SEQ_LEN})")
+    p.add_argument("--carry", type=int, default=CARRY,
+                   help=f"stateful and control: steps a run carries its state through (default {CARRY}: runs of "
+                        f"{SEQ_LEN * CARRY} frames)")
     a = p.parse_args(argv)
     if a.seq_len < 1 or a.carry < 1:
         p.error("--seq-len and --carry must be at least 1")

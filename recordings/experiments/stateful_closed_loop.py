@@ -38,6 +38,7 @@ import sys
 from pathlib import Path
 
 FRAME_TWIN = Path(__file__).resolve().parents[2] / "models" / "pretrained" / "cnn_dncp_v2_frame.pt"
+SEQ_LEN, CARRY = 16, 4  # the NCP stage's runs: CARRY steps of SEQ_LEN frames, the state carried between them
 
 CONDITIONS = {  # name -> (speed mode, RecordedWorld keywords)
     "set speed": ("server", {}),
@@ -73,7 +74,7 @@ def drives(model: Path, srcs: list, out: Path, frames: int, seed: int) -> dict[P
 
 
 def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: Path, stateful: bool, seed: int,
-                epochs: int, features: dict, seq_len: int = 16, carry: int = 4, lr: float = 1e-3,
+                epochs: int, features: dict, seq_len: int = SEQ_LEN, carry: int = CARRY, lr: float = 1e-3,
                 camera_noise: str = "") -> Path:
     """The NCPs of `init` retrained over its frozen trunk on `logs` (their centre camera) and the
     `on_policy` drives (folder -> the recording driven), with the state carried (`stateful`) or
@@ -138,8 +139,8 @@ def main(argv=None) -> None:
     p.add_argument("--drive-frames", type=int, default=400)
     p.add_argument("--eval-frames", type=int, default=400)
     p.add_argument("--epochs", type=int, default=20, help="NCP epochs in round 0 (later rounds: half)")
-    p.add_argument("--seq-len", type=int, default=16)
-    p.add_argument("--carry", type=int, default=4)
+    p.add_argument("--seq-len", type=int, default=SEQ_LEN)
+    p.add_argument("--carry", type=int, default=CARRY)
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--camera-noise", default="", metavar="KIND:X",
                    help="the NCP stage also trains on the centre camera perturbed so (bidil-train --camera-noise)")
