@@ -89,10 +89,15 @@ class LtcCell(nn.Module):
         return torch.zeros(batch, self.state_size, device=device or self.gleak.device)
 
     @torch.no_grad()
-    def apply_weight_constraints(self) -> None:
-        """Clip gleak, cm, w and sensory_w at zero (call after each optimiser step)."""
+    def apply_weight_constraints(self, min_tau: float = 0.0) -> None:
+        """Clip gleak, cm, w and sensory_w at zero (call after each optimiser step). With
+        `min_tau` > 0, also raise cm so that every neuron's leak time constant cm / gleak (how long
+        it holds its potential while its synapses are quiet) is at least `min_tau`, in the model's
+        time unit (seconds for a model that keeps its state)."""
         for name in NON_NEGATIVE:
             getattr(self, name).clamp_(min=0.0)
+        if min_tau > 0:
+            self.cm.copy_(torch.maximum(self.cm, min_tau * self.gleak))
 
     def _synapses(self, kind: str):
         """The wired synapses of one kind ("recurrent" or "sensory") as flat tensors.

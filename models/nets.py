@@ -132,7 +132,8 @@ class DriveNet(nn.Module):
         return y[:, 0], state
 
     @torch.no_grad()
-    def apply_weight_constraints(self) -> None:
-        """Keep every LTC's gleak, cm, w and sensory_w non-negative (after each optimiser step)."""
+    def apply_weight_constraints(self, min_tau: float = 0.0) -> None:
+        """Keep every LTC's gleak, cm, w and sensory_w non-negative (after each optimiser step),
+        and its leak time constants at least `min_tau` (models.ltc.LtcCell.apply_weight_constraints)."""
         for cell in self.ncps:
-            cell.apply_weight_constraints()
+            cell.apply_weight_constraints(min_tau)

@@ -93,6 +93,10 @@ def train(cfg: TrainConfig) -> Path:
         raise ValueError(f"--mode must be one of {MODES}")
     if cfg.camera_noise and not cfg.freeze_trunk:
         raise ValueError("--camera-noise goes with --freeze-trunk")
+    if cfg.min_tau and not cfg.freeze_trunk:
+        raise ValueError("--min-tau goes with --freeze-trunk")
+    if not cfg.min_tau >= 0:
+        raise ValueError("--min-tau must be >= 0 (seconds)")
     unknown = sorted(set(resolved(cfg.log_weights)) - {str(Path(p).resolve()) for p in [*cfg.logs, *cfg.on_policy]})
     if unknown or any(not w > 0 for w in cfg.log_weights.values()):
         raise ValueError(f"--log-weight: each needs one of the recordings and a weight > 0 ({', '.join(unknown)})")
@@ -308,6 +312,9 @@ def main(argv=None) -> None:
     p.add_argument("--camera-noise", default="", metavar="KIND:X",
                    help="--freeze-trunk: a share (30%%) of the training runs read the centre camera perturbed by "
                         "KIND:X (gaussian:0.1, blur:2, brightness:0.2; models/perturb.py), with clean labels")
+    p.add_argument("--min-tau", type=float, default=0.0, metavar="S",
+                   help="--freeze-trunk: keep every LTC neuron's leak time constant (cm / gleak, how long it holds "
+                        "its potential while its synapses are quiet) at least S seconds (default 0: no floor)")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--force", action="store_true", help="replace an existing --out")
     a = vars(p.parse_args(argv))

@@ -25,6 +25,10 @@ come from the centre camera and the drives.
 centre camera of every frame, perturbed (seeded), and a share of runs (``NOISE_P``) reads
 those: the NCPs learn what a noisy camera does to the features they integrate, with the clean
 labels.
+
+``--min-tau S`` keeps every neuron's leak time constant (cm / gleak) at least S seconds, from the
+first step on: trained freely, the stage drives many neurons' cm to zero, and a neuron without
+capacitance holds nothing from one frame to the next.
 """
 
 from __future__ import annotations
@@ -170,6 +174,8 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     net = initial_net(cfg.init, cfg.arch, spec, time_unit, dt0)
     if not net.ncps:
         raise ValueError("--freeze-trunk trains NCPs; the cnn architecture has none")
+    min_tau = cfg.min_tau if stateful else cfg.min_tau / dt0  # seconds; the control counts frames
+    net.apply_weight_constraints(min_tau)  # the floor holds from the first step
     t0 = time.perf_counter()
     cache = {} if feature_cache is None else feature_cache
     banks = []
@@ -208,6 +214,7 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
                             **({"log_weights": cfg.log_weights} if cfg.log_weights else {}),
                             "feature_dropout": dropout,
                             **({"camera_noise": cfg.camera_noise, "noise_p": NOISE_P} if noise else {}),
+                            **({"min_tau_s": cfg.min_tau} if cfg.min_tau else {}),
                             "val_frac": cfg.val_frac, "smooth_s": cfg.smooth_s, "torch": str(torch.__version__),
                             **cfg.extra})
     best = whole_segment_mse(net, val_segs, dt0, stateful)
@@ -239,7 +246,7 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
-                net.apply_weight_constraints()
+                net.apply_weight_constraints(min_tau)
                 n = pred.numel()
                 seen, loss_sum = seen + n, loss_sum + loss.item() * n
                 bar.update(n)

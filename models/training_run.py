@@ -55,6 +55,8 @@ class TrainConfig:
     freeze_trunk: bool = False  # with --init and sequence mode: train only the NCPs (models.train_ncps)
     feature_dropout: float | None = None  # --freeze-trunk: dropout on the trunk output (None: the trunk's own)
     camera_noise: str = ""    # --freeze-trunk: a share of the runs read frames perturbed so (models.perturb, e.g. gaussian:0.1)
+    min_tau: float = 0.0      # --freeze-trunk: floor on every LTC neuron's leak time constant cm/gleak, seconds
+                              # (the control, which counts frames, at the nominal frame period; 0: none)
     progress: bool = True
     extra: dict = field(default_factory=dict)  # more provenance for the model file (e.g. the data's origin)
 

@@ -106,7 +106,7 @@ def test_closed_loop_lodo_refuses_bad_options_before_it_trains(tmp_path, capsys)
     from recordings.experiments.closed_loop_lodo import main
 
     for bad, says in ((["--carry", "0"], "--carry"), (["--seq-len", "0"], "--seq-len"),
-                      (["--jungle-share", "1"], "--jungle-share")):
+                      (["--jungle-share", "1"], "--jungle-share"), (["--min-tau", "-1"], "--min-tau")):
         with pytest.raises(SystemExit):
             main(["--work", str(tmp_path / "w"), *bad])
         assert says in capsys.readouterr().err

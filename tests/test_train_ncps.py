@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from models.checkpoint import load_model, save_model
-from models.dataset import load_recordings, segments
+from models.dataset import load_recordings, nominal_dt_s, segments
 from models.nets import DriveNet
 from models.training_run import TrainConfig, initial_net
 from models.train_ncps import FeatureRuns, feature_bank, features, train_ncps, trunk_dropout
@@ -206,3 +206,35 @@ def test_camera_noise_adds_the_perturbed_centre_view_and_a_share_of_runs_reads_i
                 ["--camera-noise", "gaussian:0.1"]):
         r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(tmp_path / "bad.pt"), *bad)
         assert r.returncode == 2 and "error:" in r.stderr
+
+
+def test_min_tau_floors_every_neurons_leak_time_constant_from_the_first_step(tmp_path, frame_model):
+    """--min-tau S: cm >= S * gleak in every LTC, in seconds for the stateful model and in frames
+    (S / the nominal frame period) for its control; a neuron already slower is left alone."""
+    from models.train import train
+
+    cell = load_model(frame_model)[0].ncps[0]
+    with torch.no_grad():
+        cell.cm[:3] = torch.tensor([0.0, 0.01, 5.0])
+        cell.gleak[:3] = torch.tensor([0.5, 0.5, 0.5])
+    cm_before = cell.cm.detach().clone()
+    cell.apply_weight_constraints(0.3)
+    assert cell.cm[:3].tolist() == pytest.approx([0.15, 0.15, 5.0])
+    slow = cm_before >= 0.3 * cell.gleak.detach()
+    assert torch.equal(cell.cm.detach()[slow], cm_before[slow])
+    features: dict = {}
+    (rec,) = load_recordings([SAMPLE], ("center",))
+    for mode, unit_s in (("sequence", 1.0), ("frame", nominal_dt_s([rec]))):
+        out = tmp_path / f"{mode}.pt"
+        train_ncps(TrainConfig([str(SAMPLE)], "cnn_dncp_v2", str(out), mode=mode, seq_len=8, carry=2, epochs=1,
+                               max_items=8, batch=4, lr=3e-2, init=str(frame_model), freeze_trunk=True, min_tau=0.3,
+                               progress=False), features)
+        net, rec = load_model(out)
+        assert rec["provenance"]["min_tau_s"] == 0.3
+        for c in net.ncps:
+            assert torch.all(c.cm >= 0.3 / unit_s * c.gleak - 1e-6)
+    with pytest.raises(ValueError, match="--min-tau goes with --freeze-trunk"):
+        train(TrainConfig([str(SAMPLE)], "cnn_dncp_v2", str(tmp_path / "x.pt"), min_tau=0.3))
+    with pytest.raises(ValueError, match="--min-tau must be >= 0"):
+        train(TrainConfig([str(SAMPLE)], "cnn_dncp_v2", str(tmp_path / "x.pt"), mode="sequence", init=str(frame_model),
+                          freeze_trunk=True, min_tau=-1.0))

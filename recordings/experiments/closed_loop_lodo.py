@@ -3,7 +3,7 @@
     python -m recordings.experiments.closed_loop_lodo --work DIR [--hold-out NAME...] [--seeds 0]
         [--recipes sidecam recovery dagger stateful control] [--epochs 2] [--max-items 10000]
         [--dagger-rounds 2] [--dagger-frames 300] [--eval-frames 2000] [--balance P] [--jungle-share S]
-        [--seq-len 16] [--carry 4]
+        [--seq-len 16] [--carry 4] [--min-tau 0]
 
 Recordings: the public lake and jungle recordings (recordings.logs.public) and the two shared
 lake logs (always in training). For each held-out recording (default: 2 lake drivers and both
@@ -96,9 +96,14 @@ def main(argv=None) -> None:
     p.add_argument("--carry", type=int, default=CARRY,
                    help=f"stateful and control: steps a run carries its state through (default {CARRY}: runs of "
                         f"{SEQ_LEN * CARRY} frames)")
+    p.add_argument("--min-tau", type=float, default=0.0, metavar="S",
+                   help="stateful and control: every LTC neuron's leak time constant at least S seconds "
+                        "(bidil-train --min-tau; default 0: no floor)")
     a = p.parse_args(argv)
     if a.seq_len < 1 or a.carry < 1:
         p.error("--seq-len and --carry must be at least 1")
+    if not a.min_tau >= 0:
+        p.error("--min-tau must be >= 0 (seconds)")
     if a.jungle_share and not 0 < a.jungle_share < 1:
         p.error("--jungle-share must be in (0, 1)")
     every = training_recordings()
@@ -130,8 +135,8 @@ def main(argv=None) -> None:
                                    for d in r.get("drives", []) if d["written"]}
                     model = own_rounds(twin, [Source(q, t) for q, t in train_logs], twin_drives, fold, recipe,
                                        recipe == "stateful", seed, 1, a.dagger_frames, 20, {},
-                                       seq_len=a.seq_len, carry=a.carry)
-                    extra = {"seq_len": a.seq_len, "carry": a.carry}
+                                       seq_len=a.seq_len, carry=a.carry, min_tau=a.min_tau)
+                    extra = {"seq_len": a.seq_len, "carry": a.carry, "min_tau_s": a.min_tau}
                 elif recipe == "dagger":
                     base = train_recipe("recovery", [q for q, _ in train_logs], fold / "recovery.pt", seed, a.epochs,
                                         a.max_items, a.balance, weights)

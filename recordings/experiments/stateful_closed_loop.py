@@ -3,7 +3,7 @@ at other frame rates, with irregular frames and under camera noise.
 
     python -m recordings.experiments.stateful_closed_loop --work DIR [--twin models/pretrained/cnn_dncp_v2_frame.pt]
         [--seeds 0 1] [--rounds 1] [--drive-frames 400] [--eval-frames 400] [--epochs 20]
-        [--kinds stateful control] [--camera-noise KIND:X] [--conditions ...] [--models ...]
+        [--kinds stateful control] [--camera-noise KIND:X] [--min-tau S] [--conditions ...] [--models ...]
 
 Three models share one CNN trunk, the frame twin's (by default models/pretrained/cnn_dncp_v2_frame.pt,
 the shipped default of issue 21):
@@ -18,7 +18,8 @@ the shipped default of issue 21):
   (and, in later rounds, its own drives).
 
 With --camera-noise the NCP stage also trains on the centre camera perturbed so (a share of its
-runs; bidil-train --camera-noise), clean labels.
+runs; bidil-train --camera-noise), clean labels. With --min-tau every LTC neuron keeps a leak
+time constant of at least S seconds (bidil-train --min-tau).
 
 Each is scored on the held-out parts (the last 20% of rows) of every recording, --eval-frames
 each, closed loop in its recorded world, road-relative: at the server's set speed and at the
@@ -75,7 +76,7 @@ def drives(model: Path, srcs: list, out: Path, frames: int, seed: int) -> dict[P
 
 def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: Path, stateful: bool, seed: int,
                 epochs: int, features: dict, seq_len: int = SEQ_LEN, carry: int = CARRY, lr: float = 1e-3,
-                camera_noise: str = "") -> Path:
+                camera_noise: str = "", min_tau: float = 0.0) -> Path:
     """The NCPs of `init` retrained over its frozen trunk on `logs` (their centre camera) and the
     `on_policy` drives (folder -> the recording driven), with the state carried (`stateful`) or
     every frame from zero (the control), each recording and its drives weighed as `init` was
@@ -90,7 +91,7 @@ def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: 
     cfg = TrainConfig([str(p) for p in logs], "cnn_dncp_v2", str(out), mode="sequence" if stateful else "frame",
                       seq_len=seq_len, carry=carry, epochs=epochs, batch=32, lr=lr, seed=seed, smooth_s=1.5,
                       init=str(init), freeze_trunk=True, recovery=True, on_policy=[str(p) for p in on_policy],
-                      camera_noise=camera_noise, log_weights=inherited_weights(init, logs, on_policy), progress=False,
+                      camera_noise=camera_noise, min_tau=min_tau, log_weights=inherited_weights(init, logs, on_policy), progress=False,
                       extra={"source": "recordings.experiments.stateful_closed_loop"})
     return train_ncps(cfg, features)
 
@@ -144,12 +145,18 @@ def main(argv=None) -> None:
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--camera-noise", default="", metavar="KIND:X",
                    help="the NCP stage also trains on the centre camera perturbed so (bidil-train --camera-noise)")
+    p.add_argument("--min-tau", type=float, default=0.0, metavar="S",
+                   help="the NCP stage keeps every neuron's leak time constant at least S seconds (bidil-train --min-tau)")
     p.add_argument("--kinds", nargs="+", choices=("stateful", "control"), default=["stateful", "control"])
     p.add_argument("--conditions", nargs="+", choices=list(CONDITIONS), default=list(CONDITIONS))
     p.add_argument("--models", nargs="+", metavar="NAME",
                    help="score only these (twin, stateful s0, control s0, ...; default all)")
     p.add_argument("--table", action="store_true", help="only print the tables of WORK/results.json")
     a = p.parse_args(argv)
+    if a.seq_len < 1 or a.carry < 1 or a.epochs < 1:
+        p.error("--seq-len, --carry and --epochs must be at least 1")
+    if not a.min_tau >= 0:
+        p.error("--min-tau must be >= 0 (seconds)")
     a.work.mkdir(parents=True, exist_ok=True)
     results_path = a.work / "results.json"
     results = json.loads(results_path.read_text()) if results_path.exists() else {}
@@ -163,7 +170,8 @@ def main(argv=None) -> None:
         for kind in a.kinds:
             models[f"{kind} s{seed}"] = own_rounds(a.twin, srcs, twin_drives, a.work, f"{kind}_s{seed}", kind == "stateful",
                                                   seed, a.rounds, a.drive_frames, a.epochs, features,
-                                                  seq_len=a.seq_len, carry=a.carry, lr=a.lr, camera_noise=a.camera_noise)
+                                                  seq_len=a.seq_len, carry=a.carry, lr=a.lr, camera_noise=a.camera_noise,
+                                                  min_tau=a.min_tau)
     for condition in a.conditions:
         for name, model in models.items():
             if a.models and name not in a.models:
