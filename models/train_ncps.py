@@ -27,8 +27,9 @@ those: the NCPs learn what a noisy camera does to the features they integrate, w
 labels.
 
 ``--min-tau S`` keeps every neuron's leak time constant (cm / gleak) at least S seconds, from the
-first step on: trained freely, the stage drives many neurons' cm to zero, and a neuron without
-capacitance holds nothing from one frame to the next.
+first step on. Trained freely, the stage drives 18 to 41% of the neurons' cm to zero (the shipped
+default and session 10's fold models; its control none), and a neuron without capacitance holds
+nothing from one frame to the next.
 """
 
 from __future__ import annotations
