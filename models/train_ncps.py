@@ -34,6 +34,7 @@ nothing from one frame to the next.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import sys
 import time
@@ -82,6 +83,16 @@ def feature_bank(net: DriveNet, rec: Recording, batch: int = 256, noise: Perturb
         for mirrored, chunks in parts.items():
             out[(camera, mirrored)] = np.concatenate(chunks)
     return out
+
+
+def trunk_digest(net: DriveNet) -> str:
+    """A digest of the trunk's weights: what a feature bank depends on besides the frames. A
+    stage that starts from an earlier stage's output (same frozen trunk) finds its banks."""
+    h = hashlib.sha1()
+    for name, t in net.trunk.state_dict().items():
+        h.update(name.encode())
+        h.update(t.detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()
 
 
 def trunk_dropout(net: DriveNet) -> float:
@@ -155,7 +166,8 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
 
     With ``cfg.mode == "frame"`` it is the control: the same runs, frames and optimiser steps, but
     every frame from the zero state with dt 1 frame, as frame mode trains. `feature_cache` (a dict
-    the caller keeps) holds the features between calls with the same --init and logs.
+    the caller keeps) holds the features between calls with the same trunk (an --init, or a model
+trained from it by this stage) and logs.
     """
     if not cfg.init:
         raise ValueError("--freeze-trunk needs --init MODEL.pt (a frame-mode model)")
@@ -179,12 +191,13 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     net.apply_weight_constraints(min_tau)  # the floor holds from the first step
     t0 = time.perf_counter()
     cache = {} if feature_cache is None else feature_cache
-    banks = []
+    trunk, banks = trunk_digest(net), []
     for k, (path, r) in enumerate(zip(tqdm([*cfg.logs, *cfg.on_policy], desc="trunk features", unit="recording",
                                            file=sys.stderr), [*recordings, *drives])):
-        key = (str(Path(cfg.init).resolve()), str(path), cfg.camera_noise)
+        noise_seed = (cfg.seed * 1000 + k) if noise else 0
+        key = (trunk, str(path), cfg.camera_noise, noise_seed)
         if key not in cache:
-            cache[key] = feature_bank(net, r, noise=noise, seed=(cfg.seed * 1000 + k) if noise else 0)
+            cache[key] = feature_bank(net, r, noise=noise, seed=noise_seed)
         banks.append(cache[key])
     feature_s = time.perf_counter() - t0
     banks, drive_banks = banks[:len(recordings)], banks[len(recordings):]

@@ -89,6 +89,11 @@ def test_train_ncps_keeps_the_trunk_and_learns_a_stateful_model(tmp_path, frame_
     train_ncps(TrainConfig([str(SAMPLE)], "cnn_dncp_v2", str(control), mode="frame", seq_len=8, carry=3, epochs=1,
                            batch=4, lr=3e-3, init=str(frame_model), freeze_trunk=True, progress=False), features)
     assert load_model(control)[1]["time_unit"] == "frame"
+    # a later round starts from the stage's own output: the same frozen trunk, the same banks
+    train_ncps(TrainConfig([str(SAMPLE)], "cnn_dncp_v2", str(tmp_path / "round1.pt"), mode="sequence", seq_len=8,
+                           carry=3, epochs=1, max_items=8, batch=4, lr=3e-3, init=str(out), freeze_trunk=True,
+                           progress=False), features)
+    assert list(features) == [key]
 
 
 def test_the_bank_holds_what_the_trunk_computes_for_each_view(frame_model):
