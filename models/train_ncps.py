@@ -167,7 +167,7 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     With ``cfg.mode == "frame"`` it is the control: the same runs, frames and optimiser steps, but
     every frame from the zero state with dt 1 frame, as frame mode trains. `feature_cache` (a dict
     the caller keeps) holds the features between calls with the same trunk (an --init, or a model
-trained from it by this stage) and logs.
+    trained from it by this stage) and logs.
     """
     if not cfg.init:
         raise ValueError("--freeze-trunk needs --init MODEL.pt (a frame-mode model)")

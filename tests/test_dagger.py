@@ -111,3 +111,14 @@ def test_closed_loop_lodo_refuses_bad_options_before_it_trains(tmp_path, capsys)
             main(["--work", str(tmp_path / "w"), *bad])
         assert says in capsys.readouterr().err
     assert not (tmp_path / "w").exists()
+
+
+def test_stateful_closed_loop_refuses_bad_options_before_it_trains(tmp_path, capsys):
+    from recordings.experiments.stateful_closed_loop import main
+
+    for bad, says in ((["--carry", "0"], "--carry"), (["--epochs", "0"], "--epochs"),
+                      (["--min-tau", "-0.1"], "--min-tau")):
+        with pytest.raises(SystemExit):
+            main(["--work", str(tmp_path / "w"), *bad])
+        assert says in capsys.readouterr().err
+    assert not (tmp_path / "w").exists()

@@ -91,7 +91,8 @@ def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: 
     cfg = TrainConfig([str(p) for p in logs], "cnn_dncp_v2", str(out), mode="sequence" if stateful else "frame",
                       seq_len=seq_len, carry=carry, epochs=epochs, batch=32, lr=lr, seed=seed, smooth_s=1.5,
                       init=str(init), freeze_trunk=True, recovery=True, on_policy=[str(p) for p in on_policy],
-                      camera_noise=camera_noise, min_tau=min_tau, log_weights=inherited_weights(init, logs, on_policy), progress=False,
+                      camera_noise=camera_noise, min_tau=min_tau, log_weights=inherited_weights(init, logs, on_policy),
+                      progress=False,
                       extra={"source": "recordings.experiments.stateful_closed_loop"})
     return train_ncps(cfg, features)
 
@@ -146,7 +147,8 @@ def main(argv=None) -> None:
     p.add_argument("--camera-noise", default="", metavar="KIND:X",
                    help="the NCP stage also trains on the centre camera perturbed so (bidil-train --camera-noise)")
     p.add_argument("--min-tau", type=float, default=0.0, metavar="S",
-                   help="the NCP stage keeps every neuron's leak time constant at least S seconds (bidil-train --min-tau)")
+                   help="the NCP stage keeps every neuron's leak time constant at least S seconds "
+                        "(bidil-train --min-tau)")
     p.add_argument("--kinds", nargs="+", choices=("stateful", "control"), default=["stateful", "control"])
     p.add_argument("--conditions", nargs="+", choices=list(CONDITIONS), default=list(CONDITIONS))
     p.add_argument("--models", nargs="+", metavar="NAME",
