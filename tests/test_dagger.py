@@ -102,22 +102,17 @@ def test_a_round_weighs_a_recording_and_its_drives_as_its_init_did(tmp_path):
     assert read_record(out)["provenance"]["log_weights"] == {str(SAMPLE): 4.0, str(drive): 4.0}
 
 
-def test_closed_loop_lodo_refuses_bad_options_before_it_trains(tmp_path, capsys):
-    from recordings.experiments.closed_loop_lodo import main
+@pytest.mark.parametrize("module, bad_options", [
+    ("closed_loop_lodo", ((["--carry", "0"], "--carry"), (["--seq-len", "0"], "--seq-len"),
+                          (["--jungle-share", "1"], "--jungle-share"), (["--min-tau", "-1"], "--min-tau"))),
+    ("stateful_closed_loop", ((["--carry", "0"], "--carry"), (["--epochs", "0"], "--epochs"),
+                              (["--min-tau", "-0.1"], "--min-tau"))),
+])
+def test_the_experiments_refuse_bad_options_before_they_train(tmp_path, capsys, module, bad_options):
+    import importlib
 
-    for bad, says in ((["--carry", "0"], "--carry"), (["--seq-len", "0"], "--seq-len"),
-                      (["--jungle-share", "1"], "--jungle-share"), (["--min-tau", "-1"], "--min-tau")):
-        with pytest.raises(SystemExit):
-            main(["--work", str(tmp_path / "w"), *bad])
-        assert says in capsys.readouterr().err
-    assert not (tmp_path / "w").exists()
-
-
-def test_stateful_closed_loop_refuses_bad_options_before_it_trains(tmp_path, capsys):
-    from recordings.experiments.stateful_closed_loop import main
-
-    for bad, says in ((["--carry", "0"], "--carry"), (["--epochs", "0"], "--epochs"),
-                      (["--min-tau", "-0.1"], "--min-tau")):
+    main = importlib.import_module(f"recordings.experiments.{module}").main
+    for bad, says in bad_options:
         with pytest.raises(SystemExit):
             main(["--work", str(tmp_path / "w"), *bad])
         assert says in capsys.readouterr().err
