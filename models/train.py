@@ -95,8 +95,6 @@ def train(cfg: TrainConfig) -> Path:
         raise ValueError("--camera-noise goes with --freeze-trunk")
     if cfg.min_tau and not cfg.freeze_trunk:
         raise ValueError("--min-tau goes with --freeze-trunk")
-    if not cfg.min_tau >= 0:
-        raise ValueError("--min-tau must be >= 0 (seconds)")
     unknown = sorted(set(resolved(cfg.log_weights)) - {str(Path(p).resolve()) for p in [*cfg.logs, *cfg.on_policy]})
     if unknown or any(not w > 0 for w in cfg.log_weights.values()):
         raise ValueError(f"--log-weight: each needs one of the recordings and a weight > 0 ({', '.join(unknown)})")

@@ -171,6 +171,8 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     """
     if not cfg.init:
         raise ValueError("--freeze-trunk needs --init MODEL.pt (a frame-mode model)")
+    if not cfg.min_tau >= 0:
+        raise ValueError("--min-tau must be >= 0 (seconds)")
     stateful = cfg.mode == "sequence"
     time_unit = "second" if stateful else "frame"
     out = Path(cfg.out)
