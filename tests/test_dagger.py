@@ -104,7 +104,8 @@ def test_a_round_weighs_a_recording_and_its_drives_as_its_init_did(tmp_path):
 
 @pytest.mark.parametrize("module, bad_options", [
     ("closed_loop_lodo", ((["--carry", "0"], "--carry"), (["--seq-len", "0"], "--seq-len"),
-                          (["--jungle-share", "1"], "--jungle-share"), (["--min-tau", "-1"], "--min-tau"))),
+                          (["--jungle-share", "1"], "--jungle-share"), (["--min-tau", "-1"], "--min-tau"),
+                          (["--fps", "15", "0"], "--fps"))),
     ("stateful_closed_loop", ((["--carry", "0"], "--carry"), (["--epochs", "0"], "--epochs"),
                               (["--min-tau", "-0.1"], "--min-tau"))),
 ])
@@ -117,3 +118,12 @@ def test_the_experiments_refuse_bad_options_before_they_train(tmp_path, capsys, 
             main(["--work", str(tmp_path / "w"), *bad])
         assert says in capsys.readouterr().err
     assert not (tmp_path / "w").exists()
+
+
+def test_the_lodo_frame_rates_drive_the_same_simulated_time():
+    from models.defaults import DEFAULT_MODEL
+    from recordings.experiments.closed_loop_lodo import evaluate_fps
+
+    slow, fast = (evaluate_fps(DEFAULT_MODEL, SAMPLE, "lake", 30, fps) for fps in (10, 30))
+    assert (slow["frames"], fast["frames"]) == (20, 60)  # 30 frames at 15 fps: 2 simulated seconds
+    assert slow["elapsed_s"] == fast["elapsed_s"] == 2.0

@@ -3,7 +3,7 @@
     python -m recordings.experiments.closed_loop_lodo --work DIR [--hold-out NAME...] [--seeds 0]
         [--recipes sidecam recovery dagger stateful control] [--epochs 2] [--max-items 10000]
         [--dagger-rounds 2] [--dagger-frames 300] [--eval-frames 2000] [--balance P] [--jungle-share S]
-        [--seq-len 16] [--carry 4] [--min-tau 0]
+        [--seq-len 16] [--carry 4] [--min-tau 0] [--fps 10 15 30 60]
 
 Recordings: the public lake and jungle recordings (recordings.logs.public) and the two shared
 lake logs (always in training). For each held-out recording (default: 2 lake drivers and both
@@ -28,7 +28,8 @@ With --jungle-share S the jungle recordings are S of every recipe's draws (bidil
 
 Each is scored on the held-out recording's first --eval-frames rows: closed-loop autonomy in
 its recorded world at the server's set speed (road-relative, its track's road) and open-loop
-skill (1 - MSE / MSE(always 0)). Results go to WORK/results.json as they come (a stopped run
+skill (1 - MSE / MSE(always 0)). With --fps, also the autonomy with the server told each of
+those frame periods, over the same simulated time (--eval-frames at 15 fps). Results go to WORK/results.json as they come (a stopped run
 resumes) and print as a Markdown table.
 """
 
@@ -72,6 +73,16 @@ def evaluate(model: Path, log: Path, track: str, frames: int) -> dict:
     return {**closed, "skill_pct": round(100 * skill, 1)}
 
 
+def evaluate_fps(model: Path, log: Path, track: str, frames: int, fps: float) -> dict:
+    """Closed-loop figures at the set speed at `fps` frames per simulated second (the server told
+    that period): the frames of the simulated time of `frames` at 15 fps, so that every rate
+    drives the same stretch of road."""
+    from recordings.scoring import drive_logs, pooled
+
+    return pooled(drive_logs(model, [log], "all", round(frames * fps / 15.0), speed_modes=("server",), track=track,
+                             fps=fps)["server"])
+
+
 def main(argv=None) -> None:
     from recordings.dagger import Source, run_dagger
 
@@ -99,11 +110,15 @@ def main(argv=None) -> None:
     p.add_argument("--min-tau", type=float, default=0.0, metavar="S",
                    help="stateful and control: every LTC neuron's leak time constant at least S seconds "
                         "(bidil-train --min-tau; default 0: no floor)")
+    p.add_argument("--fps", nargs="+", type=float, default=[], metavar="RATE",
+                   help="also score each model at these frame rates (frames per simulated second)")
     a = p.parse_args(argv)
     if a.seq_len < 1 or a.carry < 1:
         p.error("--seq-len and --carry must be at least 1")
     if not a.min_tau >= 0:
         p.error("--min-tau must be >= 0 (seconds)")
+    if any(not f > 0 for f in a.fps):
+        p.error("--fps rates must be > 0 (frames per simulated second)")
     if a.jungle_share and not 0 < a.jungle_share < 1:
         p.error("--jungle-share must be in (0, 1)")
     every = training_recordings()
@@ -121,6 +136,7 @@ def main(argv=None) -> None:
             for recipe in a.recipes:
                 key = f"{held}|{recipe}|{seed}"
                 if key in results:
+                    add_rates(results, key, a.fps, log, track, a.eval_frames, results_path)
                     continue
                 fold = a.work / held / f"seed{seed}"
                 print(f"{held} ({track}), {recipe}, seed {seed}", file=sys.stderr)
@@ -153,10 +169,26 @@ def main(argv=None) -> None:
                     model = train_recipe(recipe, [q for q, _ in train_logs], fold / f"{recipe}.pt", seed, a.epochs,
                                          a.max_items, a.balance, weights)
                     extra = {}
-                results[key] = {"held_out": held, "track": track, "recipe": recipe, "seed": seed,
+                results[key] = {"held_out": held, "track": track, "recipe": recipe, "seed": seed, "file": str(model),
                                 **evaluate(model, log, track, a.eval_frames), **extra}
                 results_path.write_text(json.dumps(results, indent=1))
+                add_rates(results, key, a.fps, log, track, a.eval_frames, results_path)
     print(markdown(results, a.hold_out, a.recipes))
+    if a.fps:
+        print(markdown_fps(results, a.hold_out, a.recipes, a.fps))
+
+
+def add_rates(results: dict, key: str, rates: list[float], log: Path, track: str, frames: int, path: Path) -> None:
+    """results[key]["fps"][rate]: the model's closed-loop figures at each rate not yet scored."""
+    for rate in rates:
+        done = results[key].setdefault("fps", {})
+        if f"{rate:g}" in done:
+            continue
+        if "file" not in results[key]:
+            raise SystemExit(f"{key}: scored before --fps kept the model's file; rerun it in a new --work")
+        print(f"{key}: {rate:g} fps", file=sys.stderr)
+        done[f"{rate:g}"] = evaluate_fps(Path(results[key]["file"]), log, track, frames, rate)
+        path.write_text(json.dumps(results, indent=1))
 
 
 def markdown(results: dict, held: list[str], recipes: list[str]) -> str:
@@ -172,6 +204,19 @@ def markdown(results: dict, held: list[str], recipes: list[str]) -> str:
             cells.append(" / ".join([", ".join(f"{v['autonomy_pct']:.1f}%" for v in got) or "-",
                                      ", ".join(f"{v['skill_pct']:.1f}%" for v in got) or "-"]))
         lines.append(f"| {h} | {rows[0]['track']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def markdown_fps(results: dict, held: list[str], recipes: list[str], rates: list[float]) -> str:
+    """Autonomy (departures) per model at each frame rate."""
+    names = [f"{r:g}" for r in rates]
+    lines = ["| held-out recording | recipe | seed | " + " | ".join(f"{n} fps" for n in names) + " |",
+             "|---|---|---|" + "---|" * len(names)]
+    for v in results.values():
+        if v["held_out"] in held and v["recipe"] in recipes and "fps" in v:
+            cells = [v["fps"].get(n) for n in names]
+            lines.append(f"| {v['held_out']} | {v['recipe']} | {v['seed']} | " + " | ".join(
+                "-" if c is None else f"{c['autonomy_pct']:.1f}% ({c['interventions']})" for c in cells) + " |")
     return "\n".join(lines)
 
 
