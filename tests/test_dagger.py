@@ -127,3 +127,21 @@ def test_the_lodo_frame_rates_drive_the_same_simulated_time():
     slow, fast = (evaluate_fps(DEFAULT_MODEL, SAMPLE, "lake", 30, fps) for fps in (10, 30))
     assert (slow["frames"], fast["frames"]) == (20, 60)  # 30 frames at 15 fps: 2 simulated seconds
     assert slow["elapsed_s"] == fast["elapsed_s"] == 2.0
+
+
+def test_the_lodo_scores_only_the_frame_rates_a_result_lacks(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    import recordings.experiments.closed_loop_lodo as lodo
+
+    asked = []
+    monkeypatch.setattr(lodo, "evaluate_fps", lambda model, log, track, frames, fps: asked.append((model, fps)) or
+                        {"autonomy_pct": 90.0, "interventions": 1})
+    results = {"H|stateful|0": {"file": "m.pt", "fps": {"10": {"autonomy_pct": 80.0, "interventions": 2}}},
+               "H|dagger|0": {}}  # scored before results kept the model's file
+    out = tmp_path / "results.json"
+    lodo.add_rates(results, "H|stateful|0", [10.0, 30.0], Path("log"), "jungle", 2000, out)
+    assert asked == [(Path("m.pt"), 30.0)]
+    assert results["H|stateful|0"]["fps"]["10"]["interventions"] == 2 and json.loads(out.read_text()) == results
+    with pytest.raises(SystemExit, match="new --work"):
+        lodo.add_rates(results, "H|dagger|0", [10.0], Path("log"), "jungle", 2000, out)

@@ -29,8 +29,8 @@ With --jungle-share S the jungle recordings are S of every recipe's draws (bidil
 Each is scored on the held-out recording's first --eval-frames rows: closed-loop autonomy in
 its recorded world at the server's set speed (road-relative, its track's road) and open-loop
 skill (1 - MSE / MSE(always 0)). With --fps, also the autonomy with the server told each of
-those frame periods, over the same simulated time (--eval-frames at 15 fps). Results go to WORK/results.json as they come (a stopped run
-resumes) and print as a Markdown table.
+those frame periods, over the same simulated time (--eval-frames at 15 fps). Results go to
+WORK/results.json as they come (a stopped run resumes) and print as Markdown tables.
 """
 
 from __future__ import annotations
@@ -180,8 +180,8 @@ def main(argv=None) -> None:
 
 def add_rates(results: dict, key: str, rates: list[float], log: Path, track: str, frames: int, path: Path) -> None:
     """results[key]["fps"][rate]: the model's closed-loop figures at each rate not yet scored."""
+    done = results[key].setdefault("fps", {}) if rates else {}
     for rate in rates:
-        done = results[key].setdefault("fps", {})
         if f"{rate:g}" in done:
             continue
         if "file" not in results[key]:
