@@ -40,7 +40,7 @@ import json
 import sys
 from pathlib import Path
 
-from recordings.experiments.stateful_closed_loop import CARRY, SEQ_LEN
+from recordings.experiments.stateful_closed_loop import CARRY, SEQ_LEN, frames_at
 from recordings.logs.public import track_share_weights, training_recordings
 
 RECIPES = ("sidecam", "recovery", "dagger", "stateful", "control")
@@ -79,7 +79,7 @@ def evaluate_fps(model: Path, log: Path, track: str, frames: int, fps: float) ->
     drives the same stretch of road."""
     from recordings.scoring import drive_logs, pooled
 
-    return pooled(drive_logs(model, [log], "all", round(frames * fps / 15.0), speed_modes=("server",), track=track,
+    return pooled(drive_logs(model, [log], "all", frames_at(frames, fps), speed_modes=("server",), track=track,
                              fps=fps)["server"])
 
 

@@ -40,6 +40,7 @@ from pathlib import Path
 
 FRAME_TWIN = Path(__file__).resolve().parents[2] / "models" / "pretrained" / "cnn_dncp_v2_frame.pt"
 SEQ_LEN, CARRY = 16, 4  # the NCP stage's runs: CARRY steps of SEQ_LEN frames, the state carried between them
+REFERENCE_FPS = 15.0  # another frame rate drives the simulated time of the frames asked for at this rate
 
 CONDITIONS = {  # name -> (speed mode, RecordedWorld keywords)
     "set speed": ("server", {}),
@@ -112,6 +113,12 @@ def own_rounds(twin: Path, srcs: list, twin_drives: dict[Path, Path], work: Path
     return model
 
 
+def frames_at(frames: int, fps: float) -> int:
+    """The frames at `fps` that take the simulated time of `frames` at REFERENCE_FPS (seconds
+    alike at every rate: the same stretch of road at the set speed)."""
+    return round(frames * fps / REFERENCE_FPS)
+
+
 def evaluate(model: Path, condition: str, frames: int, srcs: list) -> dict:
     """Pooled closed-loop figures of `model` over the held-out part of every source in `srcs`, per track:
     `frames` frames each, or at another frame rate the frames of the same simulated time as
@@ -122,7 +129,7 @@ def evaluate(model: Path, condition: str, frames: int, srcs: list) -> dict:
     mode, kw = CONDITIONS[condition]
     kw = {**kw, **({"perturbation": parse_perturbation(kw["perturbation"])} if "perturbation" in kw else {})}
     if "fps" in kw and "gaps" not in kw:
-        frames = round(frames * kw["fps"] / 15.0)
+        frames = frames_at(frames, kw["fps"])
     out = {}
     for track in ("lake", "jungle"):
         logs = [s.log for s in srcs if s.track == track]
