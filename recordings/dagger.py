@@ -1,7 +1,7 @@
 """bidil-dagger: on-policy rounds (DAgger, Ross, Gordon and Bagnell 2011) in the recorded world.
 
     bidil-dagger LOG... --init MODEL.pt --out DIR [--rounds 3] [--frames 400] [--epochs 1]
-                 [--jungle LOG...] [--eval-log LOG...] [--eval-jungle LOG...]
+                 [--jungle LOG...] [--eval-log LOG...] [--eval-jungle LOG...] [--keep best|last] [--resume]
 
 Behavioural cloning only ever sees where the human drove; driven closed loop, small errors
 add up to views it never saw. DAgger drives the learner, labels the states it reaches with the
@@ -24,9 +24,12 @@ expert's action, adds them and trains on. Here the expert is the recorded path: 
 4. **Score.** Autonomy (road-relative, at the server's speed) on the held-out parts of the
    recordings, and on ``--eval-log`` recordings (other drivers) when given.
 
-It stops after ``--rounds`` rounds, or after the first round whose autonomy on the held-out
-frames is not above the best so far (the other drivers are reported, never chosen on). DIR/model.pt is the best model (round 0 is --init); DIR/rounds.json holds every
-round's figures and DIR/rounds.png plots them.
+With ``--keep best`` (the default) it stops after ``--rounds`` rounds, or after the first round
+whose autonomy on the held-out frames is not above the best so far, and DIR/model.pt is the best
+model (round 0 is --init). With ``--keep last`` it drives every round and DIR/model.pt is the last.
+The other drivers are reported, never chosen on. DIR/rounds.json holds every round's figures as
+they come and DIR/rounds.png plots them; ``--resume`` goes on from the rounds a DIR holds (a stopped
+run, or more ``--rounds``): a round cut short is driven again.
 """
 
 from __future__ import annotations
@@ -190,14 +193,23 @@ def plot_rounds(rounds: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+KEEP = ("best", "last")
+
+
 def run_dagger(init: Path, sources: list[Source], out: Path, rounds: int = 3, frames: int = 400, epochs: int = 1,
                max_items: int = 0, eval_sources: list[Source] | None = None, eval_frames: int | None = 400,
-               seed: int = 0, progress: bool = True, val_frames: int | None = 400) -> list[dict]:
+               seed: int = 0, progress: bool = True, val_frames: int | None = 400, keep: str = "best",
+               resume: bool = False) -> list[dict]:
     """DAgger from `init` (see the module's docstring); returns the rounds' figures. Scored on
     `val_frames` frames of each recording's held-out part and `eval_frames` of each of
-    `eval_sources` (None: all)."""
-    if out.exists() and any(out.iterdir()):
-        raise FileExistsError(f"{out} is not empty; choose another --out")
+    `eval_sources` (None: all). `keep`: "best" (stop at the first round that does not raise the
+    held-out frames' autonomy) or "last" (every round). `resume`: go on from the rounds `out`
+    holds, which must have started from `init`."""
+    if keep not in KEEP:
+        raise ValueError(f"keep must be one of {', '.join(KEEP)}, not {keep!r}")
+    state = out / "rounds.json"
+    if out.exists() and any(out.iterdir()) and not (resume and state.exists()):
+        raise FileExistsError(f"{out} is not empty; choose another --out" + ("" if resume else ", or --resume"))
     out.mkdir(parents=True, exist_ok=True)
     log = lambda msg: print(msg, file=sys.stderr) if progress else None  # noqa: E731
 
@@ -208,10 +220,33 @@ def run_dagger(init: Path, sources: list[Source], out: Path, rounds: int = 3, fr
             row["other_drivers"] = score(model, eval_sources, eval_frames, "all")
         return row
 
-    history = [figures(0, init, {})]
-    best, current, drives = history[0], init, {}
-    log(f"round 0 (--init): autonomy {best['held_out_frames']['autonomy_pct']}% on the held-out frames")
-    for r in range(1, rounds + 1):
+    def save(final: dict | None = None) -> None:
+        state.write_text(json.dumps({"keep": keep, **(final or {}), "rounds": history}, indent=1))
+
+    history = []
+    if state.exists():
+        held = json.loads(state.read_text())
+        history = held["rounds"] if isinstance(held, dict) else held  # sessions before --keep wrote a list
+        if Path(history[0]["model"]).resolve() != init.resolve():
+            raise FileExistsError(f"{out} holds rounds from {history[0]['model']}, not from {init}")
+        log(f"resuming {out}: rounds 0 to {history[-1]['round']} done")
+    else:
+        history = [figures(0, init, {})]
+        save()
+        log(f"round 0 (--init): autonomy {history[0]['held_out_frames']['autonomy_pct']}% on the held-out frames")
+    helps = lambda row, best: (keep == "last"  # noqa: E731
+                               or row["held_out_frames"]["autonomy_pct"] > best["held_out_frames"]["autonomy_pct"])
+    best, current, stopped = history[0], init, False
+    for row in history[1:]:
+        if not helps(row, best):
+            stopped = True
+            break
+        best, current = row, Path(row["model"])
+    drives = {Path(run["dir"]): Path(run["source"]) for row in history[1:] for run in row["drives"] if run["written"] > 0}
+    for r in range(len(history), rounds + 1):
+        if stopped:
+            break
+        shutil.rmtree(out / f"round-{r}", ignore_errors=True)  # a round cut short: driven again
         runs = collect(current, sources, out / f"round-{r}", frames, seed + r, progress=progress)
         drives |= {Path(run["dir"]): Path(run["source"]) for run in runs if run["written"] > 0}
         model = fine_tune(current, [s.log for s in sources], drives, out / f"round-{r}" / "model.pt", epochs,
@@ -219,16 +254,16 @@ def run_dagger(init: Path, sources: list[Source], out: Path, rounds: int = 3, fr
         row = figures(r, model, {"drives": runs, "on_policy_frames": sum(run["written"] for run in runs),
                                  "driven_autonomy_pct": round(float(np.mean([run["autonomy_pct"] for run in runs])), 1)})
         history.append(row)
-        (out / "rounds.json").write_text(json.dumps(history, indent=1))
+        save()
         log(f"round {r}: {row['on_policy_frames']} on-policy frames, autonomy {row['held_out_frames']['autonomy_pct']}% "
             f"on the held-out frames" + (f", {row['other_drivers']['autonomy_pct']}% on other drivers"
                                          if eval_sources else ""))
-        if row["held_out_frames"]["autonomy_pct"] <= best["held_out_frames"]["autonomy_pct"]:  # never chosen on --eval-log
+        if not helps(row, best):  # never chosen on --eval-log
             log(f"round {r} did not help; stopping")
             break
         best, current = row, model
     shutil.copyfile(best["model"], out / "model.pt")
-    (out / "rounds.json").write_text(json.dumps({"best_round": best["round"], "rounds": history}, indent=1))
+    save({"best_round": best["round"]})
     plot_rounds(history, out / "rounds.png")
     return history
 
@@ -247,6 +282,10 @@ def main(argv=None) -> None:
     p.add_argument("--eval-jungle", nargs="+", type=Path, default=[], help="other drivers' jungle recordings")
     p.add_argument("--eval-frames", type=int, default=400, help="frames scored per recording (0: all)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--keep", choices=KEEP, default="best",
+                   help="best: stop at the first round that does not raise the held-out frames' autonomy, keep the "
+                        "best (default); last: drive every round, keep the last")
+    p.add_argument("--resume", action="store_true", help="go on from the rounds --out holds")
     a = p.parse_args(argv)
     sources = [Source(x, "lake") for x in a.logs] + [Source(x, "jungle") for x in a.jungle]
     evals = [Source(x, "lake") for x in a.eval_log] + [Source(x, "jungle") for x in a.eval_jungle]
@@ -260,7 +299,7 @@ def main(argv=None) -> None:
         if not a.init.is_file():
             raise ValueError(f"{a.init}: no such model file")
         rounds = run_dagger(a.init, sources, a.out, a.rounds, a.frames, a.epochs, a.max_items, evals,
-                            a.eval_frames or None, a.seed)
+                            a.eval_frames or None, a.seed, keep=a.keep, resume=a.resume)
     except (ValueError, FileExistsError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)
         raise SystemExit(2)

@@ -75,6 +75,28 @@ def test_bidil_dagger_runs_rounds_and_keeps_the_best(tmp_path, model_file):
     assert again.returncode == 2 and "not empty" in again.stderr
 
 
+def test_bidil_dagger_keeps_the_last_round_and_resumes_its_rounds(tmp_path, model_file):
+    out = tmp_path / "dagger"
+    args = [str(SAMPLE), "--init", str(model_file), "--out", str(out), "--frames", "20", "--eval-frames", "20",
+            "--max-items", "10", "--keep", "last"]
+    r = run_cli("bidil-dagger", *args, "--rounds", "1", timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    (out / "round-2").mkdir()
+    (out / "round-2" / "cut-short").write_text("")  # a round that did not finish
+    r = run_cli("bidil-dagger", *args, "--rounds", "2", "--resume", timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "resuming" in r.stderr and not (out / "round-2" / "cut-short").exists()
+    result = json.loads((out / "rounds.json").read_text())
+    assert result["keep"] == "last" and [x["round"] for x in result["rounds"]] == [0, 1, 2] and result["best_round"] == 2
+    assert (out / "model.pt").read_bytes() == (out / "round-2" / "model.pt").read_bytes()
+    trained_on = read_record(out / "round-2" / "model.pt")["provenance"]["on_policy"]
+    assert {d["dir"] for d in result["rounds"][1]["drives"] if d["written"]} <= set(trained_on)  # round 1's drives too
+    other = tmp_path / "other.pt"
+    other.write_bytes(model_file.read_bytes())
+    r = run_cli("bidil-dagger", *args[:2], str(other), *args[3:], "--rounds", "3", "--resume")
+    assert r.returncode == 2 and "holds rounds from" in r.stderr
+
+
 def test_a_round_fine_tunes_with_the_recipe_its_init_names(tmp_path):
     from models.train import train
     from models.training_run import TrainConfig

@@ -2,7 +2,7 @@
 
     python -m recordings.experiments.closed_loop_lodo --work DIR [--hold-out NAME...] [--seeds 0]
         [--recipes sidecam recovery dagger stateful control] [--epochs 2] [--max-items 10000]
-        [--dagger-rounds 2] [--dagger-frames 300] [--eval-frames 2000] [--balance P] [--jungle-share S]
+        [--dagger-rounds 2] [--dagger-keep best] [--dagger-frames 300] [--eval-frames 2000] [--balance P] [--jungle-share S]
         [--seq-len 16] [--carry 4] [--min-tau 0] [--fps 10 15 30 60]
 
 Recordings: the public lake and jungle recordings (recordings.logs.public) and the two shared
@@ -15,8 +15,8 @@ where the machine computes it natively, labels smoothed over 1.5 s, augmentation
 - ``recovery``: views synthesised at random offsets and headings, with return-to-path labels
   (bidil-train --recovery, models/recovery.py);
 - ``dagger``: the recovery model, then --dagger-rounds on-policy rounds over the training
-  recordings (recordings/dagger.py; stopped on their held-out frames, never on the held-out
-  driver);
+  recordings (recordings/dagger.py; --dagger-keep best stops on their held-out frames, never on
+  the held-out driver; last keeps every round);
 - ``stateful`` and its ``control``: the dagger model's NCPs retrained over its frozen trunk on
   the training recordings and its rounds' drives, the state carried (or, the control, every
   frame from zero), then one round of their own drives
@@ -95,6 +95,9 @@ def main(argv=None) -> None:
     p.add_argument("--epochs", type=int, default=2)
     p.add_argument("--max-items", type=int, default=10000)
     p.add_argument("--dagger-rounds", type=int, default=2)
+    p.add_argument("--dagger-keep", choices=("best", "last"), default="best",
+                   help="the dagger recipe's model: the best round on the training recordings' held-out frames, "
+                        "stopping at the first that does not help (default), or the last of --dagger-rounds")
     p.add_argument("--dagger-frames", type=int, default=300)
     p.add_argument("--eval-frames", type=int, default=2000)
     p.add_argument("--balance", type=float, default=0.0, metavar="POWER",
@@ -157,13 +160,10 @@ def main(argv=None) -> None:
                     base = train_recipe("recovery", [q for q, _ in train_logs], fold / "recovery.pt", seed, a.epochs,
                                         a.max_items, a.balance, weights)
                     model = fold / "dagger" / "model.pt"
-                    if model.exists():  # a finished run's rounds (a resumed experiment)
-                        rounds = json.loads((fold / "dagger" / "rounds.json").read_text())["rounds"]
-                    else:
-                        rounds = run_dagger(base, [Source(q, t) for q, t in train_logs], fold / "dagger",
-                                            a.dagger_rounds, a.dagger_frames, 1, a.max_items, [Source(log, track)],
-                                            a.eval_frames, seed)
-                    extra = {"rounds": [{"round": r["round"], "held_out_frames": r["held_out_frames"]["autonomy_pct"],
+                    rounds = run_dagger(base, [Source(q, t) for q, t in train_logs], fold / "dagger", a.dagger_rounds,
+                                        a.dagger_frames, 1, a.max_items, [Source(log, track)], a.eval_frames, seed,
+                                        keep=a.dagger_keep, resume=True)  # a stopped experiment's rounds go on
+                    extra = {"keep": a.dagger_keep, "rounds": [{"round": r["round"], "held_out_frames": r["held_out_frames"]["autonomy_pct"],
                                          "held_out_driver": r["other_drivers"]["autonomy_pct"]} for r in rounds]}
                 else:
                     model = train_recipe(recipe, [q for q, _ in train_logs], fold / f"{recipe}.pt", seed, a.epochs,
