@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import os
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,10 +37,49 @@ from recordings.logs.segments import gap_threshold_s, val_start
 DEFAULT_COMMA_SCALE_DEG = 100.0  # comma.ai steering-wheel degrees per unit of normalised steering
 
 
+CACHE_MAX_GB = 50.0  # the frame cache's default size cap ($BIDIL_CACHE_MAX_GB; 0: none)
+
+
 def cache_dir() -> Path:
     base = os.environ.get("BIDIL_CACHE") or os.path.join(
         os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "bidil-drive")
     return Path(base)
+
+
+def cache_cap_bytes() -> float:
+    """The frame cache's size cap in bytes, from $BIDIL_CACHE_MAX_GB (GB; 0 or less: no cap)."""
+    text = os.environ.get("BIDIL_CACHE_MAX_GB", "").strip()
+    try:
+        gb = float(text) if text else CACHE_MAX_GB
+    except ValueError:
+        raise ValueError(f"BIDIL_CACHE_MAX_GB={text!r} is not a number of GB") from None
+    return gb * 1e9 if gb > 0 else float("inf")
+
+
+def prune_cache(keep: Path, cap_bytes: float) -> list[Path]:
+    """Remove the least recently used decoded-frame files of the cache until they total at most
+    `cap_bytes`, never `keep`. A file another process has open stays readable to it (Linux
+    keeps an unlinked file's pages until it is closed); whoever needs it next decodes it again."""
+    held = []
+    for f in cache_dir().glob("frames-*.npy"):
+        try:
+            st = f.stat()
+        except FileNotFoundError:  # another process pruned it
+            continue
+        held.append((st.st_mtime, st.st_size, f))
+    total, removed = sum(size for _, size, _ in held), []
+    for _, size, f in sorted(held):
+        if total <= cap_bytes:
+            break
+        if f == keep:
+            continue
+        f.unlink(missing_ok=True)
+        total -= size
+        removed.append(f)
+    if removed:
+        print(f"frame cache: removed the {len(removed)} least recently used file(s) to stay within "
+              f"{cap_bytes / 1e9:g} GB (BIDIL_CACHE_MAX_GB)", file=sys.stderr)
+    return removed
 
 
 class BandFrames:
@@ -68,7 +108,8 @@ def band_rows(spec: dict) -> tuple[int, int]:
 
 def decode_all(paths: list[Path], desc: str, rows: tuple[int, int] | None = None) -> BandFrames:
     """Decode JPEGs into uint8 frames, keeping rows [lo, hi) (default all), cached on disk by file
-    names, sizes, mtimes and the rows. Written one frame at a time: memory stays at one frame."""
+    names, sizes, mtimes and the rows. Written one frame at a time: memory stays at one frame.
+    After a new file the cache is pruned to $BIDIL_CACHE_MAX_GB, least recently used first."""
     key = hashlib.sha1(f"rows {rows}\n".encode())
     for p in paths:
         st = p.stat()
@@ -78,6 +119,7 @@ def decode_all(paths: list[Path], desc: str, rows: tuple[int, int] | None = None
     height = first.shape[0]
     lo, hi = rows or (0, height)
     if not path.is_file():
+        cap = cache_cap_bytes()  # a bad $BIDIL_CACHE_MAX_GB fails before the decoding
         shape = (len(paths), hi - lo, *first.shape[1:])
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -90,6 +132,13 @@ def decode_all(paths: list[Path], desc: str, rows: tuple[int, int] | None = None
         except OSError:  # a read-only cache: decode into memory
             band = np.stack([read_image(p)[lo:hi] for p in tqdm(paths, desc=desc, unit="img", leave=False)])
             return BandFrames(band, lo, height)
+        frames = BandFrames(np.load(path, mmap_mode="r"), lo, height)  # open before any pruning
+        prune_cache(path, cap)
+        return frames
+    try:
+        os.utime(path)  # recently used: pruned last
+    except OSError:
+        pass
     return BandFrames(np.load(path, mmap_mode="r"), lo, height)
 
 

@@ -188,3 +188,34 @@ def test_smoothed_public_labels(capsys):
     with capsys.disabled():
         print(f"\n1.5 s-smoothed labels against the raw ones, {len(present)} public recordings: skill {skill:.1%}")
     assert 0.2 < skill < 0.7
+
+
+def test_the_frame_cache_keeps_to_its_cap_least_recently_used_first(tmp_path, monkeypatch):
+    import os
+
+    from pathlib import Path
+
+    from models.dataset import cache_cap_bytes, decode_all
+    from models.preprocess import read_image
+
+    monkeypatch.setenv("BIDIL_CACHE", str(tmp_path / "cache"))
+    jpegs = sorted((SAMPLE / "IMG").glob("center_*.jpg"))[:5]
+    one = 5 * 10 * 320 * 3 + 128  # five frames of 10 rows, and the .npy header
+    monkeypatch.setenv("BIDIL_CACHE_MAX_GB", f"{2.5 * one / 1e9}")  # room for two files
+    a = decode_all(jpegs, "a", rows=(0, 10))
+    b = decode_all(jpegs, "b", rows=(10, 20))
+    files = lambda: sorted((tmp_path / "cache").glob("frames-*.npy"))  # noqa: E731
+    assert len(files()) == 2
+    first, second = Path(a.band.filename), Path(b.band.filename)
+    os.utime(first, (1, 1)), os.utime(second, (2, 2))
+    again = decode_all(jpegs, "a", rows=(0, 10))  # a cache hit: a is now the most recently used
+    assert Path(again.band.filename) == first
+    c = decode_all(jpegs, "c", rows=(20, 30))
+    assert files() == sorted([first, Path(c.band.filename)])  # b, the least recently used, went
+    assert np.array_equal(b.band[3], read_image(jpegs[3])[10:20])  # a removed file stays readable while open
+    monkeypatch.setenv("BIDIL_CACHE_MAX_GB", "0")
+    assert cache_cap_bytes() == float("inf")
+    monkeypatch.setenv("BIDIL_CACHE_MAX_GB", "lots")
+    with pytest.raises(ValueError, match="BIDIL_CACHE_MAX_GB"):
+        decode_all(jpegs, "d", rows=(30, 40))
+    assert not list((tmp_path / "cache").glob("*.tmp"))
