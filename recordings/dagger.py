@@ -223,7 +223,6 @@ def run_dagger(init: Path, sources: list[Source], out: Path, rounds: int = 3, fr
     def save(final: dict | None = None) -> None:
         state.write_text(json.dumps({"keep": keep, **(final or {}), "rounds": history}, indent=1))
 
-    history = []
     if state.exists():
         held = json.loads(state.read_text())
         history = held["rounds"] if isinstance(held, dict) else held  # sessions before --keep wrote a list
