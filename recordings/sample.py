@@ -14,6 +14,7 @@ with relative paths.
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 from datetime import datetime, timezone
 from pathlib import Path
@@ -36,14 +37,21 @@ def make_sample(out_dir: str | Path, frames: int = 150, seed: int = 0) -> Path:
 
 def ensure_sample(out_dir: str | Path) -> Path:
     """The sample at `out_dir`, written first if it is not there. It is written beside the target
-    and renamed into place, so an interrupted run never leaves a half-written sample behind."""
+    and renamed into place, so an interrupted run never leaves a half-written sample behind, and
+    processes that write it at once (pytest's workers) each write their own copy; the first
+    rename wins (the sample is seeded, so the copies are the same)."""
     out_dir = Path(out_dir)
     if (out_dir / "driving_log.csv").is_file():
         return out_dir
-    tmp = out_dir.with_name(out_dir.name + ".partial")
+    tmp = out_dir.with_name(f"{out_dir.name}.partial-{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
     make_sample(tmp)
-    tmp.rename(out_dir)
+    try:
+        tmp.rename(out_dir)
+    except OSError:  # another process put its copy in place first
+        shutil.rmtree(tmp, ignore_errors=True)
+        if not (out_dir / "driving_log.csv").is_file():
+            raise
     return out_dir
 
 

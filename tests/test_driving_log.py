@@ -1,4 +1,6 @@
 import math
+import subprocess
+import sys
 
 import cv2
 import numpy as np
@@ -6,8 +8,7 @@ import pytest
 
 from recordings.logs.driving_log import (DrivingLogError, DrivingLogWriter, image_name, read_driving_log,
                                     timestamp_from_name)
-from recordings.sample import make_sample
-from tests.conftest import SAMPLE, UDACITY, need, synthetic_jpeg
+from tests.conftest import ROOT, SAMPLE, UDACITY, need, synthetic_jpeg
 
 NAMES = ["center_2020_05_09_22_16_18_016.jpg", "center_2020_05_09_22_16_18_100.jpg",
          "center_2020_05_09_22_16_18_187.jpg"]
@@ -92,8 +93,14 @@ def test_writer_round_trip_and_unique_names(tmp_path):
 
 
 def test_sample_recording_is_what_the_generator_makes(tmp_path):
-    shipped = read_driving_log(SAMPLE)  # the one .ci/install wrote
-    made = read_driving_log(make_sample(tmp_path / "s"))
+    """The sample .ci/install wrote is the generator's. Two processes that write it at once (as
+    pytest's workers can) leave one whole copy and no partial folder."""
+    shipped = read_driving_log(SAMPLE)
+    code = "import sys; from recordings.sample import ensure_sample; ensure_sample(sys.argv[1])"
+    writers = [subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "s")], cwd=ROOT) for _ in range(2)]
+    assert [w.wait(timeout=180) for w in writers] == [0, 0]
+    assert [p.name for p in tmp_path.iterdir()] == ["s"]
+    made = read_driving_log(tmp_path / "s")
     assert len(shipped) == len(made) == 150
     assert [f.steering for f in shipped.frames] == [f.steering for f in made.frames]
     assert [f.center.name for f in shipped.frames] == [f.center.name for f in made.frames]
