@@ -8,7 +8,6 @@ import torch
 
 from models.checkpoint import FORMAT_VERSION, ModelFileError, load_model, model_record, read_record, save_model
 from models.nets import DriveNet
-from tests.conftest import run_cli
 
 
 def test_round_trip_gives_identical_outputs(tiny_model):
@@ -77,16 +76,21 @@ def test_bad_model_files_are_refused_without_running_code(tmp_path, tiny_model):
     assert not marker.exists(), "unpickling ran code"
 
 
-def test_every_command_exits_2_with_one_line(tmp_path, tiny_model):
+def test_every_command_exits_2_with_one_line(tmp_path, tiny_model, capsys):
+    """bidil-predict's main in this process, every bad kind (the console script: test_reliability)."""
+    from models.cli import predict_main
+
     marker, files = bad_files(tmp_path, tiny_model)
     img = tmp_path / "x.jpg"
     import cv2
     cv2.imwrite(str(img), np.zeros((160, 320, 3), dtype=np.uint8))
     for name, path in files.items():
-        r = run_cli("bidil-predict", str(path), str(img))
-        assert r.returncode == 2, (name, r.stderr)
-        lines = r.stderr.strip().splitlines()
-        assert len(lines) == 1 and lines[0].startswith("error: "), (name, r.stderr)
+        with pytest.raises(SystemExit) as exited:
+            predict_main([str(path), str(img)])
+        err = capsys.readouterr().err
+        assert exited.value.code == 2, (name, err)
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: "), (name, err)
     assert not marker.exists()
 
 

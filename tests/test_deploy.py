@@ -66,7 +66,10 @@ def test_dashboard_shows_a_replay_live(server, tmp_path):
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 20
-        while not requests.get(server.http + "/api/state", timeout=5).json()["sessions"]:
+        while True:  # the replay's session with frames, read now: on a busy machine the replay can end first
+            state = requests.get(server.http + "/api/state", timeout=5).json()
+            if state["sessions"] and state["sessions"][0]["frames"] > 0:
+                break
             assert time.monotonic() < deadline, "the replay did not connect"
             time.sleep(0.1)
         time.sleep(1.0)
@@ -76,7 +79,6 @@ def test_dashboard_shows_a_replay_live(server, tmp_path):
         shot = ARTIFACTS / "dashboard.png"
         r = headless(exe, server.http + "/", tmp_path / "profile", f"--screenshot={shot}")
         assert r.returncode == 0, r.stderr[-2000:]
-        state = requests.get(server.http + "/api/state", timeout=5).json()
     finally:
         replay.wait(60)
     assert replay.returncode == 0

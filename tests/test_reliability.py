@@ -180,23 +180,38 @@ def test_sigkill_during_record_leaves_whole_rows(tmp_path, model_file):
         assert img is not None and img.shape == (160, 320, 3)
 
 
-def test_unsafe_model_files_are_refused_by_every_command(tmp_path, model_file):
+def test_unsafe_model_files_are_refused_by_every_command(tmp_path, model_file, capsys):
+    """Every command that loads a model, each bad kind: exit 2, one error line, no code run. The
+    commands' mains run in this process. bidil-replay --model starts a real bidil-drive (the
+    loader above) and passes its error line on: one kind shows that. One file also goes through
+    a console script, as a user runs it."""
+    from models.cli import predict_main
+    from models.evaluate import main as eval_main
+    from recordings.replay import main as replay_main
+    from server.cli import main as drive_main
+
     marker, files = bad_files(tmp_path, model_file)
     img = tmp_path / "x.jpg"
     img.write_bytes(FRAMES[0])
     sample = str(SAMPLE)
     commands = {
-        "bidil-drive": lambda m: ["bidil-drive", m, "--port", "0"],
-        "bidil-predict": lambda m: ["bidil-predict", m, str(img)],
-        "bidil-eval": lambda m: ["bidil-eval", m, "--log", sample],
-        "bidil-replay": lambda m: ["bidil-replay", sample, "--model", m, "--report", str(tmp_path / "r")],
+        "bidil-drive": (drive_main, lambda m: [m, "--port", "0"]),
+        "bidil-predict": (predict_main, lambda m: [m, str(img)]),
+        "bidil-eval": (eval_main, lambda m: [m, "--log", sample]),
+        "bidil-replay": (replay_main, lambda m: [sample, "--model", m, "--report", str(tmp_path / "r")]),
     }
     for name in ("pickle-with-code", "truncated", "other-arch", "other-version"):
-        for cmd, argv in commands.items():
-            r = run_cli(*argv(str(files[name])))
-            lines = r.stderr.strip().splitlines()
-            assert r.returncode == 2, (cmd, name, r.stderr[-500:])
-            assert len(lines) == 1 and "error" in lines[0], (cmd, name, r.stderr[-500:])
+        for cmd, (main, argv) in commands.items():
+            if cmd == "bidil-replay" and name != "pickle-with-code":
+                continue
+            with pytest.raises(SystemExit) as exited:
+                main(argv(str(files[name])))
+            err = capsys.readouterr().err
+            lines = err.strip().splitlines()
+            assert exited.value.code == 2, (cmd, name, err[-500:])
+            assert len(lines) == 1 and "error" in lines[0], (cmd, name, err[-500:])
+    r = run_cli("bidil-drive", str(files["pickle-with-code"]), "--port", "0")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "refused" in r.stderr, r.stderr
     assert not marker.exists(), "a model file ran code"
 
 

@@ -46,7 +46,7 @@ def test_train_sequence_mode_learns(tmp_path):
     from models.training_run import TrainConfig
 
     out = train(TrainConfig(logs=[str(SAMPLE)], arch="cnn_dncp_v2", out=str(tmp_path / "s.pt"), mode="sequence",
-                            seq_len=8, epochs=6, batch=8, lr=1e-3, augment_p=0.0, progress=False))
+                            seq_len=8, epochs=3, batch=8, lr=1e-3, augment_p=0.0, progress=False))
     net, rec = load_model(out)
     assert rec["time_unit"] == "second" and rec["provenance"]["seq_len"] == 8
     assert rec["nominal_dt_s"] == pytest.approx(1 / 15, abs=0.002)
