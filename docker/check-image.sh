@@ -3,8 +3,12 @@
 # entrypoint from its file system with chroot, and check /healthz and a replay of the sample.
 # This checks the image's CONTENTS and ENTRYPOINT, not container isolation (namespaces, cgroups,
 # the network and user mapping of a real `docker run`). See ../shared/docs/container-build.md.
+#   bash docker/check-image.sh [--build-only]     (--build-only: build the image, check nothing;
+#   .ci/run builds it so while the tests run, then calls this again: the build is then cached)
 set -euo pipefail
 cd "$(dirname "$0")/.."
+build_only=false
+case "${1:-}" in --build-only) build_only=true ;; "") ;; *) echo "usage: $0 [--build-only]" >&2; exit 2 ;; esac
 log() { echo "[check-image] $*"; }
 
 if ! command -v podman >/dev/null || ! command -v debootstrap >/dev/null; then
@@ -29,6 +33,7 @@ log "podman build docker/Dockerfile"
 podman build --isolation chroot --network host "${vols[@]}" \
   --build-arg BASE=localhost/bidil-base:bookworm --build-arg PIP_EXTRA="$extra" --build-arg TORCH_INDEX= \
   -f docker/Dockerfile -t bidil-drive:test . >/tmp/bidil-image-build.log 2>&1 || { tail -40 /tmp/bidil-image-build.log; exit 1; }
+if $build_only; then log "built bidil-drive:test"; exit 0; fi
 
 user=$(podman image inspect bidil-drive:test --format '{{.Config.User}}')
 entry=$(podman image inspect bidil-drive:test --format '{{join .Config.Entrypoint " "}}')

@@ -19,6 +19,12 @@ KERAS_REFERENCE = SHARED / "paper" / "keras_reference.npz"
 SAMPLE = ensure_sample(ROOT / "recordings" / "sample")
 
 
+def pytest_collection_modifyitems(items) -> None:
+    """The tests marked slow (tens of seconds each) run first, so that pytest-xdist's workers end
+    together instead of one finishing a long test alone. The order is otherwise kept."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+
+
 def need(path: Path) -> Path:
     """Skip the calling test when a file from ../shared is not there."""
     if not path.exists():

@@ -45,6 +45,7 @@ def test_a_drive_writes_every_frame_it_sent_with_labels_back_to_the_path(tmp_pat
     assert first.steering == pytest.approx(smoothed_steering(still.todo)[0], abs=1e-6)
 
 
+@pytest.mark.slow
 def test_bidil_train_trains_on_the_on_policy_drives_in_full(tmp_path, model_file):
     runs = collect(model_file, [Source(SAMPLE)], tmp_path / "round-1", 30, seed=0, speed_modes=("server",),
                    progress=False)
@@ -60,6 +61,7 @@ def test_bidil_train_trains_on_the_on_policy_drives_in_full(tmp_path, model_file
     assert r.returncode == 2 and "frame mode" in r.stderr
 
 
+@pytest.mark.slow
 def test_bidil_dagger_runs_rounds_and_keeps_the_best(tmp_path, model_file):
     out = tmp_path / "dagger"
     r = run_cli("bidil-dagger", str(SAMPLE), "--init", str(model_file), "--out", str(out), "--rounds", "1",
@@ -75,6 +77,7 @@ def test_bidil_dagger_runs_rounds_and_keeps_the_best(tmp_path, model_file):
     assert again.returncode == 2 and "not empty" in again.stderr
 
 
+@pytest.mark.slow
 def test_bidil_dagger_keeps_the_last_round_and_resumes_its_rounds(tmp_path, model_file):
     out = tmp_path / "dagger"
     args = [str(SAMPLE), "--init", str(model_file), "--out", str(out), "--frames", "20", "--eval-frames", "20",

@@ -63,6 +63,7 @@ def test_onnx_step_equals_torch_over_100_frames_with_state(exports, arch, source
         assert any(float(h.abs().max()) > 1e-3 for h in onnx_policy.state)  # the state did move
 
 
+@pytest.mark.slow
 def test_export_metadata_and_cli(tmp_path):
     import json
 

@@ -214,6 +214,7 @@ def test_warp_signs():
         assert (d > 5) if expect_moved else (abs(d) < 0.5)
 
 
+@pytest.mark.slow
 def test_calibration_recovers_the_renderers_geometry():
     pairs, steps = calibration_data([SAMPLE], frames=12)
     start = RENDERER.replace(horizon_row=56.0, height_m=2.0, side_offset_m=2.0)  # focal length given
@@ -256,6 +257,7 @@ def wrong_way(name: str, out: Path) -> Path:
 
 
 @pytest.mark.parametrize("source", ["sample", "lake_curves"])
+@pytest.mark.slow
 def test_bidil_replay_closed_loop_through_the_server(tmp_path, source):
     log = SAMPLE if source == "sample" else need(UDACITY / source)
     # the sample is bidil-sim's: the model trained there; on real frames, the frame default

@@ -81,6 +81,7 @@ def fuzz_message(rng: random.Random) -> bytes:
     return protocol.encode_event("telemetry", t).encode()
 
 
+@pytest.mark.slow
 def test_fuzz_10000_malformed_messages(server):
     alone = drive(server.url, FRAMES[:8])
     healthy_runs, stop = [], threading.Event()
@@ -180,6 +181,7 @@ def test_sigkill_during_record_leaves_whole_rows(tmp_path, model_file):
         assert img is not None and img.shape == (160, 320, 3)
 
 
+@pytest.mark.slow
 def test_unsafe_model_files_are_refused_by_every_command(tmp_path, model_file, capsys):
     """Every command that loads a model, each bad kind: exit 2, one error line, no code run. The
     commands' mains run in this process. bidil-replay --model starts a real bidil-drive (the

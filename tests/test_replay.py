@@ -34,6 +34,7 @@ def test_replay_the_sample_with_model(tmp_path, model_file):
 
 
 @pytest.mark.parametrize("name", ["lake_curves", "lake_recover"])
+@pytest.mark.slow
 def test_replay_real_logs(tmp_path, model_file, name):
     r = run_cli("bidil-replay", str(need(UDACITY / name)), "--model", str(model_file),
                 "--report", str(tmp_path / name), timeout=300)
@@ -78,6 +79,7 @@ def test_unusable_input_exits_2(tmp_path, model_file):
     assert r.returncode == 2 and "no such model" in r.stderr
 
 
+@pytest.mark.slow
 def test_replay_tells_the_server_the_recordings_frame_period(tmp_path):
     """Plain replay runs faster than real time: the bidil-drive it starts gets --fixed-dt 1/fps
     (the recording's rate, or --fps), so a stateful model sees the simulator's dt."""

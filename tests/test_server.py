@@ -249,6 +249,7 @@ def test_logging_lines(server):
     assert "cnn_dncp_v2" in start and "device cpu" in start and "127.0.0.1" in start
 
 
+@pytest.mark.slow
 def test_record_then_read_back(tmp_path, model_file):
     rec = tmp_path / "drive"
     with start_server(str(model_file), "--record", str(rec)) as s:

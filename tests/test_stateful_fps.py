@@ -26,6 +26,7 @@ def drive_at(model, log, fps: float):
 
 
 @pytest.mark.parametrize("log", ["lake_curves"])
+@pytest.mark.slow
 def test_the_stateful_default_steers_the_same_at_10_and_60_fps(log):
     assert read_record(DEFAULT_MODEL)["time_unit"] == "second"  # it keeps and ages its state (--state auto: keep)
     slow, fast = (drive_at(DEFAULT_MODEL, need(UDACITY / log), fps) for fps in (10, 60))

@@ -18,6 +18,7 @@ from tests.conftest import ROOT, SAMPLE, UDACITY, need, run_cli
 
 
 
+@pytest.mark.slow
 def test_train_frame_mode_then_resume(tmp_path):
     out = tmp_path / "m.pt"
     r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_ncp", "--out", str(out), "--epochs", "2", timeout=300)
@@ -41,6 +42,7 @@ def test_train_frame_mode_then_resume(tmp_path):
         assert [int(r["epoch"]) for r in csv.DictReader(f)] == [1, 2, 3]
 
 
+@pytest.mark.slow
 def test_train_sequence_mode_learns(tmp_path):
     from models.train import train
     from models.training_run import TrainConfig
@@ -78,6 +80,7 @@ def test_train_on_synthetic_comma_files(tmp_path):
     assert "sunny_a" in r.stdout and ZERO in r.stdout
 
 
+@pytest.mark.slow
 def test_eval_table_and_report(tmp_path):
     from models.checkpoint import save_model
     from models.nets import DriveNet
@@ -141,12 +144,14 @@ def test_carry_passes_the_state_from_window_to_window(tmp_path, monkeypatch):
     assert r.returncode == 2 and "--carry needs --mode sequence" in r.stderr
 
 
+@pytest.mark.slow
 def test_train_and_eval_on_the_shared_lake_logs(tmp_path):
-    """The real data (skipped without ../shared): 3 frame-mode epochs of cnn_dncp_v2 on both lake
-    logs, then the held-out parts replayed; the model must beat always predicting 0."""
+    """The real data (skipped without ../shared): 2 frame-mode epochs of cnn_dncp_v2 on both lake
+    logs, then the held-out parts replayed; the model must beat always predicting 0 (session 15,
+    2 epochs: 0.83 of its MSE)."""
     logs = [str(need(UDACITY / name)) for name in ("lake_curves", "lake_recover")]
     out = tmp_path / "lake.pt"
-    r = run_cli("bidil-train", *logs, "--arch", "cnn_dncp_v2", "--out", str(out), "--epochs", "3", timeout=600)
+    r = run_cli("bidil-train", *logs, "--arch", "cnn_dncp_v2", "--out", str(out), "--epochs", "2", timeout=600)
     assert r.returncode == 0, r.stderr
     r = run_cli("bidil-eval", str(out), "--log", *logs, "--part", "val", "--report", str(tmp_path / "rep"),
                 timeout=300)
@@ -204,6 +209,7 @@ def test_balance_weights_lift_the_rare_large_steering():
     assert share(uniform)[2] < share(half)[2] < share(flat)[2] and all(abs(w.sum() - 1) < 1e-9 for w in (half, flat))
 
 
+@pytest.mark.slow
 def test_log_weight_draws_a_recording_more_often(tmp_path, monkeypatch):
     import shutil
 

@@ -183,6 +183,7 @@ def test_the_ncps_train_on_drives_made_closed_loop(tmp_path, frame_model):
     assert len(banks[Path(drive).name][("center", False)]) == runs[0]["written"]
 
 
+@pytest.mark.slow
 def test_camera_noise_adds_the_perturbed_centre_view_and_a_share_of_runs_reads_it(tmp_path, frame_model):
     from models.perturb import parse_perturbation
     from models.train_ncps import NOISE_P, NOISY

@@ -3,6 +3,8 @@ four models (two that drive bidil-sim's lap, one that never steers, one that ste
 way), through real bidil-drive servers. The full table is
 `python -m recordings.experiments.world_validation` (docs/closed-loop.md)."""
 
+import pytest
+
 from recordings.experiments import world_validation as wv
 
 
@@ -13,6 +15,7 @@ def test_spearman_and_ranks():
     assert list(wv.ranks([(5,), (5,), (1,)])) == [1.5, 1.5, 3.0]
 
 
+@pytest.mark.slow
 def test_the_recorded_world_agrees_with_bidil_sim_on_the_lake(tmp_path):
     panel = {n: wv.PRETRAINED / f"{n}.pt" for n in ("sim_cnn_dncp_v2", "cnn_dncp_v2")}
     panel.update(wv.control_models(tmp_path))
