@@ -62,6 +62,14 @@ def run_cli(*args: str, timeout: float = 120):
     return subprocess.run([str(exe), *args[1:]], capture_output=True, text=True, timeout=timeout, cwd=ROOT)
 
 
+def run_main(main, argv: list[str], capsys) -> tuple[int, str]:
+    """Call a command's main in this process, run_cli's in-process twin, for a command that must
+    exit: its exit code and what it wrote to stderr."""
+    with pytest.raises(SystemExit) as exited:
+        main(argv)
+    return exited.value.code, capsys.readouterr().err
+
+
 class RunningServer:
     """A `bidil-drive` subprocess on a free loopback port; its log lines collect in `lines`."""
 

@@ -8,6 +8,7 @@ import torch
 
 from models.checkpoint import FORMAT_VERSION, ModelFileError, load_model, model_record, read_record, save_model
 from models.nets import DriveNet
+from tests.conftest import run_main
 
 
 def test_round_trip_gives_identical_outputs(tiny_model):
@@ -85,10 +86,8 @@ def test_every_command_exits_2_with_one_line(tmp_path, tiny_model, capsys):
     import cv2
     cv2.imwrite(str(img), np.zeros((160, 320, 3), dtype=np.uint8))
     for name, path in files.items():
-        with pytest.raises(SystemExit) as exited:
-            predict_main([str(path), str(img)])
-        err = capsys.readouterr().err
-        assert exited.value.code == 2, (name, err)
+        code, err = run_main(predict_main, [str(path), str(img)], capsys)
+        assert code == 2, (name, err)
         lines = err.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("error: "), (name, err)
     assert not marker.exists()

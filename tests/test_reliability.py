@@ -17,7 +17,7 @@ import requests
 from recordings.logs.driving_log import read_driving_log
 from recordings.sim_client import ProtocolError, SimulatorClient
 from server import protocol
-from tests.conftest import SAMPLE, run_cli, start_server, synthetic_jpeg
+from tests.conftest import SAMPLE, run_cli, run_main, start_server, synthetic_jpeg
 from tests.test_checkpoint import bad_files
 from tests.test_server import FRAMES, check_steer, drive
 
@@ -200,18 +200,16 @@ def test_unsafe_model_files_are_refused_by_every_command(tmp_path, model_file, c
         "bidil-drive": (drive_main, lambda m: [m, "--port", "0"]),
         "bidil-predict": (predict_main, lambda m: [m, str(img)]),
         "bidil-eval": (eval_main, lambda m: [m, "--log", sample]),
-        "bidil-replay": (replay_main, lambda m: [sample, "--model", m, "--report", str(tmp_path / "r")]),
     }
-    for name in ("pickle-with-code", "truncated", "other-arch", "other-version"):
-        for cmd, (main, argv) in commands.items():
-            if cmd == "bidil-replay" and name != "pickle-with-code":
-                continue
-            with pytest.raises(SystemExit) as exited:
-                main(argv(str(files[name])))
-            err = capsys.readouterr().err
-            lines = err.strip().splitlines()
-            assert exited.value.code == 2, (cmd, name, err[-500:])
-            assert len(lines) == 1 and "error" in lines[0], (cmd, name, err[-500:])
+    kinds = ("pickle-with-code", "truncated", "other-arch", "other-version")
+    runs = [(cmd, name, main, argv(str(files[name]))) for name in kinds for cmd, (main, argv) in commands.items()]
+    replay_argv = [sample, "--model", str(files["pickle-with-code"]), "--report", str(tmp_path / "r")]
+    runs.append(("bidil-replay", "pickle-with-code", replay_main, replay_argv))
+    for cmd, name, main, argv in runs:
+        code, err = run_main(main, argv, capsys)
+        lines = err.strip().splitlines()
+        assert code == 2, (cmd, name, err[-500:])
+        assert len(lines) == 1 and "error" in lines[0], (cmd, name, err[-500:])
     r = run_cli("bidil-drive", str(files["pickle-with-code"]), "--port", "0")
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "refused" in r.stderr, r.stderr
     assert not marker.exists(), "a model file ran code"
