@@ -11,7 +11,7 @@ from recordings.dagger import Source, collect, drive_and_label, training_world
 from recordings.expert import smoothed_steering
 from recordings.logs.driving_log import read_driving_log
 from recordings.replay import drive_server
-from tests.conftest import SAMPLE, run_cli
+from tests.conftest import SAMPLE, run_cli, run_main
 
 
 def test_a_drive_writes_every_frame_it_sent_with_labels_back_to_the_path(tmp_path, model_file):
@@ -62,7 +62,9 @@ def test_bidil_train_trains_on_the_on_policy_drives_in_full(tmp_path, model_file
 
 
 @pytest.mark.slow
-def test_bidil_dagger_runs_rounds_and_keeps_the_best(tmp_path, model_file):
+def test_bidil_dagger_runs_rounds_and_keeps_the_best(tmp_path, model_file, capsys):
+    from recordings.dagger import main
+
     out = tmp_path / "dagger"
     r = run_cli("bidil-dagger", str(SAMPLE), "--init", str(model_file), "--out", str(out), "--rounds", "1",
                 "--frames", "30", "--eval-frames", "30", "--max-items", "20", timeout=600)
@@ -73,22 +75,24 @@ def test_bidil_dagger_runs_rounds_and_keeps_the_best(tmp_path, model_file):
     assert (out / "model.pt").is_file() and (out / "rounds.png").is_file()
     best = rounds[result["best_round"]]
     assert best["held_out_frames"]["autonomy_pct"] == max(x["held_out_frames"]["autonomy_pct"] for x in rounds)
-    again = run_cli("bidil-dagger", str(SAMPLE), "--init", str(model_file), "--out", str(out))
-    assert again.returncode == 2 and "not empty" in again.stderr
+    code, err = run_main(main, [str(SAMPLE), "--init", str(model_file), "--out", str(out)], capsys)  # in process
+    assert code == 2 and "not empty" in err
 
 
 @pytest.mark.slow
-def test_bidil_dagger_keeps_the_last_round_and_resumes_its_rounds(tmp_path, model_file):
+def test_bidil_dagger_keeps_the_last_round_and_resumes_its_rounds(tmp_path, model_file, capsys):
+    """bidil-dagger's main in this process (the test above runs the console script)."""
+    from recordings.dagger import main
+
     out = tmp_path / "dagger"
     args = [str(SAMPLE), "--init", str(model_file), "--out", str(out), "--frames", "20", "--eval-frames", "20",
             "--max-items", "10", "--keep", "last"]
-    r = run_cli("bidil-dagger", *args, "--rounds", "1", timeout=600)
-    assert r.returncode == 0, r.stderr[-3000:]
+    main([*args, "--rounds", "1"])
     (out / "round-2").mkdir()
     (out / "round-2" / "cut-short").write_text("")  # a round that did not finish
-    r = run_cli("bidil-dagger", *args, "--rounds", "2", "--resume", timeout=600)
-    assert r.returncode == 0, r.stderr[-3000:]
-    assert "resuming" in r.stderr and not (out / "round-2" / "cut-short").exists()
+    capsys.readouterr()
+    main([*args, "--rounds", "2", "--resume"])
+    assert "resuming" in capsys.readouterr().err and not (out / "round-2" / "cut-short").exists()
     result = json.loads((out / "rounds.json").read_text())
     assert result["keep"] == "last" and [x["round"] for x in result["rounds"]] == [0, 1, 2] and result["best_round"] == 2
     assert (out / "model.pt").read_bytes() == (out / "round-2" / "model.pt").read_bytes()
@@ -96,8 +100,8 @@ def test_bidil_dagger_keeps_the_last_round_and_resumes_its_rounds(tmp_path, mode
     assert {d["dir"] for d in result["rounds"][1]["drives"] if d["written"]} <= set(trained_on)  # round 1's drives too
     other = tmp_path / "other.pt"
     other.write_bytes(model_file.read_bytes())
-    r = run_cli("bidil-dagger", *args[:2], str(other), *args[3:], "--rounds", "3", "--resume")
-    assert r.returncode == 2 and "holds rounds from" in r.stderr
+    code, err = run_main(main, [*args[:2], str(other), *args[3:], "--rounds", "3", "--resume"], capsys)
+    assert code == 2 and "holds rounds from" in err
 
 
 def test_a_round_fine_tunes_with_the_recipe_its_init_names(tmp_path):
