@@ -8,6 +8,7 @@ import pytest
 
 from models.checkpoint import read_record
 from recordings.dagger import Source, collect, drive_and_label, training_world
+from recordings.dagger import main as dagger_main  # the console script bidil-dagger, in process
 from recordings.expert import smoothed_steering
 from recordings.logs.driving_log import read_driving_log
 from recordings.replay import drive_server
@@ -63,8 +64,6 @@ def test_bidil_train_trains_on_the_on_policy_drives_in_full(tmp_path, model_file
 
 @pytest.mark.slow
 def test_bidil_dagger_runs_rounds_and_keeps_the_best(tmp_path, model_file, capsys):
-    from recordings.dagger import main
-
     out = tmp_path / "dagger"
     r = run_cli("bidil-dagger", str(SAMPLE), "--init", str(model_file), "--out", str(out), "--rounds", "1",
                 "--frames", "30", "--eval-frames", "30", "--max-items", "20", timeout=600)
@@ -75,23 +74,21 @@ def test_bidil_dagger_runs_rounds_and_keeps_the_best(tmp_path, model_file, capsy
     assert (out / "model.pt").is_file() and (out / "rounds.png").is_file()
     best = rounds[result["best_round"]]
     assert best["held_out_frames"]["autonomy_pct"] == max(x["held_out_frames"]["autonomy_pct"] for x in rounds)
-    code, err = run_main(main, [str(SAMPLE), "--init", str(model_file), "--out", str(out)], capsys)  # in process
+    code, err = run_main(dagger_main, [str(SAMPLE), "--init", str(model_file), "--out", str(out)], capsys)
     assert code == 2 and "not empty" in err
 
 
 @pytest.mark.slow
 def test_bidil_dagger_keeps_the_last_round_and_resumes_its_rounds(tmp_path, model_file, capsys):
     """bidil-dagger's main in this process (the test above runs the console script)."""
-    from recordings.dagger import main
-
     out = tmp_path / "dagger"
     args = [str(SAMPLE), "--init", str(model_file), "--out", str(out), "--frames", "20", "--eval-frames", "20",
             "--max-items", "10", "--keep", "last"]
-    main([*args, "--rounds", "1"])
+    dagger_main([*args, "--rounds", "1"])
     (out / "round-2").mkdir()
     (out / "round-2" / "cut-short").write_text("")  # a round that did not finish
     capsys.readouterr()
-    main([*args, "--rounds", "2", "--resume"])
+    dagger_main([*args, "--rounds", "2", "--resume"])
     assert "resuming" in capsys.readouterr().err and not (out / "round-2" / "cut-short").exists()
     result = json.loads((out / "rounds.json").read_text())
     assert result["keep"] == "last" and [x["round"] for x in result["rounds"]] == [0, 1, 2] and result["best_round"] == 2
@@ -100,7 +97,7 @@ def test_bidil_dagger_keeps_the_last_round_and_resumes_its_rounds(tmp_path, mode
     assert {d["dir"] for d in result["rounds"][1]["drives"] if d["written"]} <= set(trained_on)  # round 1's drives too
     other = tmp_path / "other.pt"
     other.write_bytes(model_file.read_bytes())
-    code, err = run_main(main, [*args[:2], str(other), *args[3:], "--rounds", "3", "--resume"], capsys)
+    code, err = run_main(dagger_main, [*args[:2], str(other), *args[3:], "--rounds", "3", "--resume"], capsys)
     assert code == 2 and "holds rounds from" in err
 
 
