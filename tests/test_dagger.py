@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from models.checkpoint import read_record
+from models.train import main as train_main  # bidil-train, in process, for its refusals
 from recordings.dagger import Source, collect, drive_and_label, training_world
 from recordings.dagger import main as dagger_main  # the console script bidil-dagger, in process
 from recordings.expert import smoothed_steering
@@ -47,7 +48,7 @@ def test_a_drive_writes_every_frame_it_sent_with_labels_back_to_the_path(tmp_pat
 
 
 @pytest.mark.slow
-def test_bidil_train_trains_on_the_on_policy_drives_in_full(tmp_path, model_file):
+def test_bidil_train_trains_on_the_on_policy_drives_in_full(tmp_path, model_file, capsys):
     runs = collect(model_file, [Source(SAMPLE)], tmp_path / "round-1", 30, seed=0, speed_modes=("server",),
                    progress=False)
     assert len(runs) == 1 and 0 < runs[0]["written"] <= 30
@@ -57,38 +58,32 @@ def test_bidil_train_trains_on_the_on_policy_drives_in_full(tmp_path, model_file
     assert r.returncode == 0, r.stderr[-2000:]
     assert f"{120 + runs[0]['written']} train / 30 val items" in r.stderr  # 80% of the sample's rows, plus all driven
     assert read_record(out)["provenance"]["on_policy"] == [runs[0]["dir"]]
-    r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(tmp_path / "s.pt"), "--mode",
-                "sequence", "--on-policy", runs[0]["dir"])
-    assert r.returncode == 2 and "frame mode" in r.stderr
+    code, err = run_main(train_main, [str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(tmp_path / "s.pt"), "--mode",
+                                      "sequence", "--on-policy", runs[0]["dir"]], capsys)
+    assert code == 2 and "frame mode" in err
 
 
 @pytest.mark.slow
-def test_bidil_dagger_runs_rounds_and_keeps_the_best(tmp_path, model_file, capsys):
+def test_bidil_dagger_keeps_the_best_round_then_resumes_and_keeps_the_last(tmp_path, model_file, capsys):
+    """The console script drives one round and keeps the best; its main, in this process, goes on
+    from those rounds to round 2 with --keep last."""
     out = tmp_path / "dagger"
-    r = run_cli("bidil-dagger", str(SAMPLE), "--init", str(model_file), "--out", str(out), "--rounds", "1",
-                "--frames", "30", "--eval-frames", "30", "--max-items", "20", timeout=600)
+    args = [str(SAMPLE), "--init", str(model_file), "--out", str(out), "--frames", "20", "--eval-frames", "20",
+            "--max-items", "10"]
+    r = run_cli("bidil-dagger", *args, "--rounds", "1", timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     result = json.loads((out / "rounds.json").read_text())
     rounds = result["rounds"]
-    assert [x["round"] for x in rounds] == [0, 1] and 0 < rounds[1]["on_policy_frames"] <= 60  # 2 speeds x 30
+    assert result["keep"] == "best" and [x["round"] for x in rounds] == [0, 1]
+    assert 0 < rounds[1]["on_policy_frames"] <= 40  # 2 speeds x 20
     assert (out / "model.pt").is_file() and (out / "rounds.png").is_file()
     best = rounds[result["best_round"]]
     assert best["held_out_frames"]["autonomy_pct"] == max(x["held_out_frames"]["autonomy_pct"] for x in rounds)
-    code, err = run_main(dagger_main, [str(SAMPLE), "--init", str(model_file), "--out", str(out)], capsys)
+    code, err = run_main(dagger_main, args, capsys)
     assert code == 2 and "not empty" in err
-
-
-@pytest.mark.slow
-def test_bidil_dagger_keeps_the_last_round_and_resumes_its_rounds(tmp_path, model_file, capsys):
-    """bidil-dagger's main in this process (the test above runs the console script)."""
-    out = tmp_path / "dagger"
-    args = [str(SAMPLE), "--init", str(model_file), "--out", str(out), "--frames", "20", "--eval-frames", "20",
-            "--max-items", "10", "--keep", "last"]
-    dagger_main([*args, "--rounds", "1"])
     (out / "round-2").mkdir()
     (out / "round-2" / "cut-short").write_text("")  # a round that did not finish
-    capsys.readouterr()
-    dagger_main([*args, "--rounds", "2", "--resume"])
+    dagger_main([*args, "--keep", "last", "--rounds", "2", "--resume"])
     assert "resuming" in capsys.readouterr().err and not (out / "round-2" / "cut-short").exists()
     result = json.loads((out / "rounds.json").read_text())
     assert result["keep"] == "last" and [x["round"] for x in result["rounds"]] == [0, 1, 2] and result["best_round"] == 2

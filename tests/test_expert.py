@@ -5,9 +5,10 @@ import json
 import pytest
 
 from recordings.expert import PathExpert, expert_drive, smoothed_steering
+from recordings.replay import main as replay_main
 from recordings.scoring import expert_logs, pooled
 from recordings.worlds.recorded.world import RecordedWorld
-from tests.conftest import SAMPLE, UDACITY, need, run_cli
+from tests.conftest import SAMPLE, UDACITY, need, run_cli, run_main
 
 
 def test_the_expert_steers_back_to_the_path_and_follows_it_at_zero_deviation():
@@ -37,15 +38,15 @@ def test_the_expert_scores_the_real_lake_logs_at_100_percent_at_the_set_speed():
     assert pooled(runs)["autonomy_pct"] == 100.0 and len(runs) == 2
 
 
-def test_bidil_replay_expert_writes_the_report_and_needs_no_server(tmp_path):
+def test_bidil_replay_expert_writes_the_report_and_needs_no_server(tmp_path, capsys):
     out = run_cli("bidil-replay", str(SAMPLE), "--closed-loop", "--expert", "--frames", "60",
                   "--report", str(tmp_path / "r"))
     assert out.returncode == 0, out.stderr
     summary = json.loads(out.stdout.strip().splitlines()[-1])
     assert summary["url"] == "expert" and summary["frames"] == 60 and summary["autonomy_pct"] == 100.0
     assert (tmp_path / "r" / "report.csv").is_file() and (tmp_path / "r" / "offset.png").is_file()
-    refused = run_cli("bidil-replay", str(SAMPLE), "--expert")
-    assert refused.returncode == 2 and "--expert goes with --closed-loop" in refused.stderr
+    code, err = run_main(replay_main, [str(SAMPLE), "--expert"], capsys)  # bidil-replay's main, in process
+    assert code == 2 and "--expert goes with --closed-loop" in err
 
 
 def test_a_shorter_lookahead_follows_the_human_closer_at_the_recorded_speed():

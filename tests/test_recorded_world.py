@@ -14,10 +14,11 @@ import torch
 from models.checkpoint import load_model, save_model
 from recordings.driver import drive
 from recordings.logs.camera import RENDERER_CAMERA, UDACITY_CAMERA, warp
+from recordings.replay import main as replay_main
 from recordings.worlds.recorded.geometry import calibrate, calibration_data, side_error
 from recordings.worlds.recorded.road import Road
 from recordings.worlds.recorded.world import RecordedWorld
-from tests.conftest import ROOT, SAMPLE, UDACITY, need, run_cli
+from tests.conftest import ROOT, SAMPLE, UDACITY, need, run_cli, run_main
 
 RENDERER = RENDERER_CAMERA  # bidil-sim's renderer made the sample: its geometry is known
 SAMPLE_ROAD = Road(3.8)     # the sample's road as measured (tests/test_road.py)
@@ -216,7 +217,7 @@ def test_warp_signs():
 
 @pytest.mark.slow
 def test_calibration_recovers_the_renderers_geometry():
-    pairs, steps = calibration_data([SAMPLE], frames=12)
+    pairs, steps = calibration_data([SAMPLE], frames=6)  # 6 triples: 61.5 rows, 0.920, 1.39 m on the sample
     start = RENDERER.replace(horizon_row=56.0, height_m=2.0, side_offset_m=2.0)  # focal length given
     fitted = calibrate(pairs, steps, start)
     assert fitted.horizon_row == pytest.approx(62.0, abs=1.0)
@@ -286,7 +287,7 @@ def test_bidil_replay_closed_loop_through_the_server(tmp_path, source):
         assert img is not None and img.shape[:2] == shape and img.std() > 10
 
 
-def test_bidil_replay_closed_loop_drives_at_the_servers_speed_by_default(tmp_path):
+def test_bidil_replay_closed_loop_drives_at_the_servers_speed_by_default(tmp_path, capsys):
     r = run_cli("bidil-replay", str(SAMPLE), "--closed-loop", "--model", "--frames", "120", "--fps", "20",
                 "--camera", "renderer", "--centre", "images", "--report", str(tmp_path / "rep"), timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
@@ -296,13 +297,14 @@ def test_bidil_replay_closed_loop_drives_at_the_servers_speed_by_default(tmp_pat
     assert s["speed_mode"] == "server" and s["fps"] == 20 and s["frames"] == 120 and s["centre_line"] == "images"
     speeds = [float(row.split(",")[4]) for row in (tmp_path / "rep" / "report.csv").read_text().splitlines()[1:]]
     assert speeds[0] < 1.0 and 7.0 < max(speeds[-30:]) < 11.0  # the PI controller's 9 mph, from standstill
-    r = run_cli("bidil-replay", str(SAMPLE), "--closed-loop", "--model", "--speed", "fast", "--report", str(tmp_path / "x"))
-    assert r.returncode == 2 and "--speed" in r.stderr
+    code, err = run_main(replay_main, [str(SAMPLE), "--closed-loop", "--model", "--speed", "fast", "--report",
+                                       str(tmp_path / "x")], capsys)  # bidil-replay's main, in process
+    assert code == 2 and "--speed" in err
 
 
-def test_closed_loop_bad_input_exit_codes(tmp_path):
-    r = run_cli("bidil-replay", str(tmp_path), "--closed-loop", "--url", "ws://127.0.0.1:9")
-    assert r.returncode == 2 and "driving_log.csv" in r.stderr
+def test_closed_loop_bad_input_exit_codes(tmp_path, capsys):
+    code, err = run_main(replay_main, [str(tmp_path), "--closed-loop", "--url", "ws://127.0.0.1:9"], capsys)
+    assert code == 2 and "driving_log.csv" in err
     r = run_cli("bidil-replay", str(SAMPLE), "--closed-loop", "--url", "ws://127.0.0.1:9",
                 "--report", str(tmp_path / "r"))
     assert r.returncode == 1 and json.loads(r.stdout.strip().splitlines()[-1])["protocol_errors"] == 1

@@ -86,9 +86,10 @@ def test_fuzz_10000_malformed_messages(server):
     alone = drive(server.url, FRAMES[:8])
     healthy_runs, stop = [], threading.Event()
 
-    def healthy():
+    def healthy():  # a well-formed session beside the fuzz, once a second (not flat out: each costs inference)
         while not stop.is_set():
             healthy_runs.append(drive(server.url, FRAMES[:8]))
+            stop.wait(1.0)
 
     rng = random.Random(1234)
     mark = len(server.lines)

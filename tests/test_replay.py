@@ -8,7 +8,8 @@ import threading
 import cv2
 import pytest
 
-from tests.conftest import SAMPLE, UDACITY, need, run_cli, start_server
+from recordings.replay import main as replay_main  # bidil-replay, in process, for its refusals
+from tests.conftest import SAMPLE, UDACITY, need, run_cli, run_main, start_server
 
 
 
@@ -67,16 +68,17 @@ def test_a_silent_server_is_a_protocol_error(tmp_path):
     assert "protocol error" in r.stderr and summary_of(r)["protocol_errors"] == 1
 
 
-def test_unusable_input_exits_2(tmp_path, model_file):
-    r = run_cli("bidil-replay", str(tmp_path / "nothing"), "--model", str(model_file))
-    assert r.returncode == 2 and "no driving_log.csv" in r.stderr
+def test_unusable_input_exits_2(tmp_path, model_file, capsys):
+    """bidil-replay's main in this process: each refusal comes before a server starts."""
+    code, err = run_main(replay_main, [str(tmp_path / "nothing"), "--model", str(model_file)], capsys)
+    assert code == 2 and "no driving_log.csv" in err
     full = tmp_path / "full"
     full.mkdir()
     (full / "x").write_text("keep")
-    r = run_cli("bidil-replay", str(SAMPLE), "--model", str(model_file), "--report", str(full))
-    assert r.returncode == 2 and "not empty" in r.stderr and (full / "x").read_text() == "keep"
-    r = run_cli("bidil-replay", str(SAMPLE), "--model", str(tmp_path / "none.pt"))
-    assert r.returncode == 2 and "no such model" in r.stderr
+    code, err = run_main(replay_main, [str(SAMPLE), "--model", str(model_file), "--report", str(full)], capsys)
+    assert code == 2 and "not empty" in err and (full / "x").read_text() == "keep"
+    code, err = run_main(replay_main, [str(SAMPLE), "--model", str(tmp_path / "none.pt")], capsys)
+    assert code == 2 and "no such model" in err
 
 
 @pytest.mark.slow

@@ -14,7 +14,8 @@ from models.evaluate import ZERO, evaluate, table_rows
 from recordings.logs.comma import write_comma
 from recordings.worlds.synthetic.render import render
 from recordings.worlds.synthetic.track import TRACKS
-from tests.conftest import ROOT, SAMPLE, UDACITY, need, run_cli
+from models.train import main as train_main  # bidil-train, in process, for its refusals
+from tests.conftest import ROOT, SAMPLE, UDACITY, need, run_cli, run_main
 
 
 
@@ -119,7 +120,7 @@ def test_torchrun_two_cpu_processes(tmp_path):
     assert rec["provenance"]["world_size"] == 2
 
 
-def test_carry_passes_the_state_from_window_to_window(tmp_path, monkeypatch):
+def test_carry_passes_the_state_from_window_to_window(tmp_path, monkeypatch, capsys):
     """--carry 3: each item is 3 windows back to back; the 2nd and 3rd start from the state the one
     before left (detached), with an optimiser step per window."""
     from models import train as tr
@@ -140,8 +141,9 @@ def test_carry_passes_the_state_from_window_to_window(tmp_path, monkeypatch):
     assert [fresh for _, fresh in calls] == [True, False, False] * (len(calls) // 3)
     _, rec = load_model(out)
     assert rec["provenance"]["carry"] == 3 and rec["time_unit"] == "second"
-    r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_ncp", "--out", str(tmp_path / "f.pt"), "--carry", "2")
-    assert r.returncode == 2 and "--carry needs --mode sequence" in r.stderr
+    code, err = run_main(train_main, [str(SAMPLE), "--arch", "cnn_ncp", "--out", str(tmp_path / "f.pt"), "--carry", "2"],
+                         capsys)
+    assert code == 2 and "--carry needs --mode sequence" in err
 
 
 @pytest.mark.slow
@@ -210,7 +212,7 @@ def test_balance_weights_lift_the_rare_large_steering():
 
 
 @pytest.mark.slow
-def test_log_weight_draws_a_recording_more_often(tmp_path, monkeypatch):
+def test_log_weight_draws_a_recording_more_often(tmp_path, monkeypatch, capsys):
     import shutil
 
     from models import train as train_module
@@ -239,12 +241,12 @@ def test_log_weight_draws_a_recording_more_often(tmp_path, monkeypatch):
     assert 0.68 < drawn[1] < 0.82
     assert load_model(out)[1]["provenance"]["log_weights"] == weights
     for bad in (f"{tmp_path / 'nowhere'}=2", f"{other}=0", f"{other}=x"):
-        r = run_cli("bidil-train", str(SAMPLE), str(other), "--arch", "cnn", "--out", str(tmp_path / "x.pt"),
-                    "--log-weight", bad)
-        assert r.returncode == 2 and "--log-weight" in r.stderr and not (tmp_path / "x.pt").exists()
+        code, err = run_main(train_main, [str(SAMPLE), str(other), "--arch", "cnn", "--out", str(tmp_path / "x.pt"),
+                                          "--log-weight", bad], capsys)
+        assert code == 2 and "--log-weight" in err and not (tmp_path / "x.pt").exists()
 
 
-def test_train_with_balance_draws_the_large_steering_more_often(tmp_path, monkeypatch):
+def test_train_with_balance_draws_the_large_steering_more_often(tmp_path, monkeypatch, capsys):
     from models import train as train_module
     from models.training_run import TrainConfig
 
@@ -264,5 +266,6 @@ def test_train_with_balance_draws_the_large_steering_more_often(tmp_path, monkey
         (means[power],) = drawn[100]
         assert load_model(out)[1]["provenance"].get("balance", 0.0) == power
     assert means[1.0] > 1.25 * means[0.0]  # the sample's bends drawn more often than its straights
-    r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn", "--out", str(tmp_path / "x.pt"), "--balance", "-1")
-    assert r.returncode == 2 and "--balance" in r.stderr
+    code, err = run_main(train_main, [str(SAMPLE), "--arch", "cnn", "--out", str(tmp_path / "x.pt"), "--balance", "-1"],
+                         capsys)
+    assert code == 2 and "--balance" in err

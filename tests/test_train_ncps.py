@@ -11,7 +11,8 @@ from models.dataset import load_recordings, nominal_dt_s, segments
 from models.nets import DriveNet
 from models.training_run import TrainConfig, initial_net
 from models.train_ncps import FeatureRuns, feature_bank, features, train_ncps, trunk_dropout
-from tests.conftest import SAMPLE, run_cli
+from models.train import main as train_main  # bidil-train, in process, for its refusals
+from tests.conftest import SAMPLE, run_cli, run_main
 
 
 @pytest.fixture(scope="module")
@@ -118,10 +119,10 @@ def test_the_bank_holds_what_the_trunk_computes_for_each_view(frame_model):
         assert not torch.allclose(dropped, features(net, h)) and dropped.shape == (32, 100)
 
 
-def test_freeze_trunk_needs_init(tmp_path):
-    r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(tmp_path / "x.pt"),
-                "--mode", "sequence", "--freeze-trunk")
-    assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith("error: --freeze-trunk needs --init")
+def test_freeze_trunk_needs_init(tmp_path, capsys):
+    code, err = run_main(train_main, [str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(tmp_path / "x.pt"),
+                                      "--mode", "sequence", "--freeze-trunk"], capsys)
+    assert code == 2 and err.strip().splitlines()[-1].startswith("error: --freeze-trunk needs --init")
 
 
 def test_in_seconds_the_ltc_is_a_continuous_time_model(frame_model):
@@ -184,7 +185,7 @@ def test_the_ncps_train_on_drives_made_closed_loop(tmp_path, frame_model):
 
 
 @pytest.mark.slow
-def test_camera_noise_adds_the_perturbed_centre_view_and_a_share_of_runs_reads_it(tmp_path, frame_model):
+def test_camera_noise_adds_the_perturbed_centre_view_and_a_share_of_runs_reads_it(tmp_path, frame_model, capsys):
     from models.perturb import parse_perturbation
     from models.train_ncps import NOISE_P, NOISY
 
@@ -210,8 +211,9 @@ def test_camera_noise_adds_the_perturbed_centre_view_and_a_share_of_runs_reads_i
     assert prov["camera_noise"] == "gaussian:0.1" and prov["noise_p"] == NOISE_P
     for bad in (["--camera-noise", "fog:1", "--freeze-trunk", "--init", str(frame_model), "--mode", "sequence"],
                 ["--camera-noise", "gaussian:0.1"]):
-        r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(tmp_path / "bad.pt"), *bad)
-        assert r.returncode == 2 and "error:" in r.stderr
+        code, err = run_main(train_main, [str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(tmp_path / "bad.pt"), *bad],
+                             capsys)
+        assert code == 2 and "error:" in err
 
 
 def test_min_tau_floors_every_neurons_leak_time_constant_from_the_first_step(tmp_path, frame_model):
