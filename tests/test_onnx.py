@@ -9,9 +9,10 @@ import torch
 from models.checkpoint import load_model
 from models.nets import ARCHITECTURES
 from models.onnx_step import OnnxNet, export_onnx
+from models.onnx_step import main as export_main  # bidil-export, in process, for its refusal
 from models.policy import DrivePolicy
 from recordings.logs.driving_log import read_driving_log
-from tests.conftest import ROOT, SAMPLE, UDACITY, need, run_cli, start_server
+from tests.conftest import ROOT, SAMPLE, UDACITY, need, run_cli, run_main, start_server
 from tests.test_server import FRAMES, drive
 
 pytest.importorskip("onnxruntime", reason="the onnx extra is not installed (pip install -e '.[onnx]')")
@@ -64,7 +65,7 @@ def test_onnx_step_equals_torch_over_100_frames_with_state(exports, arch, source
 
 
 @pytest.mark.slow
-def test_export_metadata_and_cli(tmp_path):
+def test_export_metadata_and_cli(tmp_path, capsys):
     import json
 
     import onnx
@@ -79,8 +80,8 @@ def test_export_metadata_and_cli(tmp_path):
     assert meta["preprocess"] == rec["preprocess"] and meta["time_unit"] == rec["time_unit"]
     assert meta["wirings"] == rec["wirings"] and meta["arch"] == "cnn_dncp_v2"
     assert [i.name for i in model.graph.input] == ["frame", "dt", "state_0", "state_1"]
-    again = run_cli("bidil-export", str(PRETRAINED / "cnn_dncp_v2.pt"), "-o", str(out))
-    assert again.returncode == 2 and "exists" in again.stderr  # nothing overwritten
+    code, err = run_main(export_main, [str(PRETRAINED / "cnn_dncp_v2.pt"), "-o", str(out)], capsys)  # in process
+    assert code == 2 and "exists" in err  # nothing overwritten
 
 
 def test_bidil_drive_serves_both_backends_alike(exports, tmp_path):
