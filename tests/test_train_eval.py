@@ -11,10 +11,10 @@ import pytest
 
 from models.checkpoint import load_model
 from models.evaluate import ZERO, evaluate, table_rows
+from models.train import main as train_main  # bidil-train, in process, for its refusals
 from recordings.logs.comma import write_comma
 from recordings.worlds.synthetic.render import render
 from recordings.worlds.synthetic.track import TRACKS
-from models.train import main as train_main  # bidil-train, in process, for its refusals
 from tests.conftest import ROOT, SAMPLE, UDACITY, need, run_cli, run_main
 
 

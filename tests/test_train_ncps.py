@@ -9,9 +9,9 @@ import torch
 from models.checkpoint import load_model, save_model
 from models.dataset import load_recordings, nominal_dt_s, segments
 from models.nets import DriveNet
+from models.train import main as train_main  # bidil-train, in process, for its refusals
 from models.training_run import TrainConfig, initial_net
 from models.train_ncps import FeatureRuns, feature_bank, features, train_ncps, trunk_dropout
-from models.train import main as train_main  # bidil-train, in process, for its refusals
 from tests.conftest import SAMPLE, run_cli, run_main
 
 
