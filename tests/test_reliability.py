@@ -28,7 +28,9 @@ RSS_BOUND_MB = 30  # growth allowed over 200 connect/disconnect cycles
 
 @pytest.fixture(scope="module")
 def server(model_file):
-    with start_server(str(model_file), "--state", "keep") as s:
+    """A stateful server on the mock simulator's clock (the fuzz's healthy session is compared
+    with its lone run; see tests.test_server.sim_clock_server)."""
+    with start_server(str(model_file), "--state", "keep", "--sim-clock") as s:
         yield s
 
 
@@ -49,7 +51,7 @@ def huge_header_jpeg() -> bytes:
 
 def fuzz_message(rng: random.Random) -> bytes:
     """One malformed telemetry message, as the raw bytes of a text frame."""
-    good = {"steering_angle": "0.0000", "throttle": "0.0000", "speed": "5.0000",
+    good = {"steering_angle": "0.0000", "throttle": "0.0000", "speed": "5.0000", "sim_time": "0.000000",
             "image": base64.b64encode(FRAMES[rng.randrange(len(FRAMES))]).decode()}
     kind = rng.randrange(9)
     t = dict(good)
@@ -83,12 +85,12 @@ def fuzz_message(rng: random.Random) -> bytes:
 
 @pytest.mark.slow
 def test_fuzz_10000_malformed_messages(server):
-    alone = drive(server.url, FRAMES[:8])
+    alone = drive(server.url, FRAMES[:8], sim_clock=True)
     healthy_runs, stop = [], threading.Event()
 
     def healthy():  # a well-formed session beside the fuzz, once a second (not flat out: each costs inference)
         while not stop.is_set():
-            healthy_runs.append(drive(server.url, FRAMES[:8]))
+            healthy_runs.append(drive(server.url, FRAMES[:8], sim_clock=True))
             stop.wait(1.0)
 
     rng = random.Random(1234)
@@ -134,7 +136,7 @@ def test_200_connect_disconnect_cycles(server):
             c.ws.sock.shutdown(2)
             c.ws.sock.close()
         else:  # a drive of a few frames, then an abrupt close
-            c.send_telemetry(0, 0, 5, FRAMES[i % len(FRAMES)])
+            c.send_telemetry(0, 0, 5, FRAMES[i % len(FRAMES)], sim_time_s=0.0)
             c.recv_reply()
             c.ws.sock.close()
     deadline = time.monotonic() + 15
@@ -144,7 +146,7 @@ def test_200_connect_disconnect_cycles(server):
     growth = rss_mb(server.proc.pid) - before
     print(f"\nRSS growth over {CYCLES} cycles: {growth:.1f} MB (bound {RSS_BOUND_MB} MB)")
     assert growth < RSS_BOUND_MB
-    assert drive(server.url, FRAMES[:3])  # and it still drives
+    assert all(r != (0.0, 0.0) for r in drive(server.url, FRAMES[:3], sim_clock=True))  # and it still drives
 
 
 def test_sigkill_during_record_leaves_whole_rows(tmp_path, model_file):
@@ -157,7 +159,7 @@ def test_sigkill_during_record_leaves_whole_rows(tmp_path, model_file):
                 with SimulatorClient(s.url, timeout_s=5) as c:
                     c.recv_reply()
                     for i in range(100000):
-                        c.send_telemetry(0, 0, 5, FRAMES[i % len(FRAMES)])
+                        c.send_telemetry(0, 0, 5, FRAMES[i % len(FRAMES)], sim_time_s=0.0)
                         c.recv_reply()
                         sent.append(i)
             except ProtocolError:

@@ -36,13 +36,24 @@ def server(model_file):
         yield s
 
 
-def drive(url, frames, speeds=None, mark="."):
-    """One lock-step loop of the simulator's bytes; returns the steer replies (after the connect one)."""
+@pytest.fixture(scope="module")
+def sim_clock_server(model_file):
+    """A stateful server on the mock simulator's clock, for the tests that compare a session's
+    replies with its lone run: on the wall clock, a frame held up over STALE_AFTER_S by a busy
+    machine would reset the state and change the replies."""
+    with start_server(str(model_file), "--state", "keep", "--sim-clock") as s:
+        yield s
+
+
+def drive(url, frames, speeds=None, mark=".", sim_clock=False):
+    """One lock-step loop of the simulator's bytes (with sim_clock, each frame's sim_time 1/15 s
+    after the last); returns the steer replies (after the connect one)."""
     out = []
     with SimulatorClient(url) as c:
         check_steer(*c.recv_reply())  # the steer sent on connect
         for i, jpeg in enumerate(frames):
-            c.send_telemetry(0.0, 0.0, 5.0 if speeds is None else speeds[i], jpeg, mark)
+            c.send_telemetry(0.0, 0.0, 5.0 if speeds is None else speeds[i], jpeg, mark,
+                             sim_time_s=i / 15 if sim_clock else None)
             out.append(check_steer(*c.recv_reply(), mark=mark))
     return out
 
@@ -154,10 +165,11 @@ REASON = {"invalid base64": "base64", "non-JPEG data": "not a JPEG", "wrong imag
           "telemetry not an object": "object", "oversized payload": "limit"}
 
 
-def test_bad_input_is_answered_and_never_fatal(server):
-    alone = drive(server.url, FRAMES[:8])
+def test_bad_input_is_answered_and_never_fatal(sim_clock_server):
+    server = sim_clock_server
+    alone = drive(server.url, FRAMES[:8], sim_clock=True)
     healthy_replies = []
-    healthy = threading.Thread(target=lambda: healthy_replies.extend(drive(server.url, FRAMES[:8])))
+    healthy = threading.Thread(target=lambda: healthy_replies.extend(drive(server.url, FRAMES[:8], sim_clock=True)))
     with SimulatorClient(server.url) as c:
         c.recv_reply()
         healthy.start()
@@ -176,8 +188,8 @@ def test_bad_input_is_answered_and_never_fatal(server):
         assert check_steer(*c.recv_reply()) == (0.0, 0.0)
         c.send_text('42["telemetry",' + "[" * 5000 + "]" * 5000 + "]")  # deeply nested JSON
         assert check_steer(*c.recv_reply()) == (0.0, 0.0)
-        c.send_telemetry(0.0, 0.0, 5.0, FRAMES[0])  # and it still drives
-        assert c.recv_reply()[0] == "steer"
+        c.send_telemetry(0.0, 0.0, 5.0, FRAMES[0], sim_time_s=0.0)  # and it still drives
+        assert check_steer(*c.recv_reply()) != (0.0, 0.0)
         healthy.join(30)
     assert healthy_replies == alone  # the healthy connection got exactly what it gets alone
     assert server.proc.poll() is None
