@@ -38,7 +38,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                         "this server's own; repeatable (default: same origin only)")
     p.add_argument("--fixed-dt", type=float, metavar="SECONDS",
                    help="feed the model this time between frames instead of the wall clock: for simulators that "
-                        "run faster than real time (bidil-sim passes 1/15)")
+                        "run faster than real time and wait for each reply (bidil-sim passes 1/15); only manual mode "
+                        "and a reconnect then reset the state, never a wall-clock stall")
     p.add_argument("--sim-clock", action="store_true",
                    help="take the time between frames from the telemetry's sim_time field (seconds), which "
                         "bidil-replay sends for irregular frames; the Udacity simulator sends none")

@@ -36,10 +36,12 @@ class DriveSession:
     controller's integral cleared, and one log line says why. Shorter gaps age the state by the
     elapsed time, clamped to models.policy.DT_RANGE_S.
 
-    The state's time is the wall clock, or `fixed_dt_s` between frames, or with `sim_clock` the
-    telemetry's "sim_time" field (a mock simulator's simulated seconds: gaps, pauses and stalls
-    in simulated time count as they would in real time). Frames/s and the periodic report stay
-    on the wall clock.
+    The state's time, which the gap rule reads too, is the wall clock, or `fixed_dt_s` between
+    frames, or with `sim_clock` the telemetry's "sim_time" field (a mock simulator's simulated
+    seconds: gaps, pauses and stalls in simulated time count as they would in real time). With
+    `fixed_dt_s` every gap is that fixed time, so only manual mode and a reconnect start afresh:
+    a simulator that waits for each reply does not move while the server or the machine stalls.
+    Frames/s and the periodic report stay on the wall clock.
     """
 
     def __init__(self, sid: str, policy: DrivePolicy, controller: PIController, recorder=None,
@@ -115,12 +117,13 @@ class DriveSession:
                              "(bidil-replay); the Udacity simulator sends none")
         wall = self.clock()
         now = telemetry.sim_time_s if self.sim_clock else wall  # the time the state ages by
-        if self._last_frame_t is not None and (self._paused or now - self._last_frame_t > STALE_AFTER_S):
-            why = "after manual mode" if self._paused else f"after a {now - self._last_frame_t:.1f} s gap"
+        gap = None if self._last_frame_t is None else (self.fixed_dt_s or now - self._last_frame_t)
+        if gap is not None and (self._paused or gap > STALE_AFTER_S):
+            why = "after manual mode" if self._paused else f"after a {gap:.1f} s gap"
             log.info("%s: state reset %s", self.sid, why)
             self.reset()
         self._paused = False
-        elapsed = None if self._last_frame_t is None else (self.fixed_dt_s or now - self._last_frame_t)
+        elapsed = None if self._last_frame_t is None else gap
         self._last_frame_t = now
         try:
             steering = self.policy.step(frame, elapsed)

@@ -1,7 +1,9 @@
 """A stateful server under real conditions (issue 22, item 4): the model's state is never stale.
 Through a real bidil-drive with --state keep, the simulator's exact bytes on loopback: a
 reconnect, manual mode (the simulator's menu) and a gap of more than STALE_AFTER_S between
-frames each start from the zero state, with one log line; a frame right after another ages it."""
+frames each start from the zero state, with one log line; a frame right after another ages it.
+The gap is read on the state's clock: the wall clock, the telemetry's sim_time (--sim-clock), or
+--fixed-dt's fixed time, which a server's idle second does not change."""
 
 import time
 
@@ -42,12 +44,22 @@ def test_reconnect_manual_mode_and_a_long_gap_start_afresh():
             assert c.recv_reply()[0] == "manual"
             assert steer(c, jpegs[0]) == fresh[0]  # resumed: from the zero state
             server.wait_for_lines("state reset after manual mode", since=mark)
+        with SimulatorClient(server.url) as c:     # --fixed-dt: a simulator that waits for each reply
+            c.recv_reply()
+            drive_from_fresh(c, jpegs[:3])
+            time.sleep(STALE_AFTER_S + 0.3)        # the server idle longer than the rule: no gap in its time
+            assert steer(c, jpegs[0]) == carried
+        assert not [line for line in server.lines if "s gap" in line]
+    with start_server(str(model), "--state", "keep") as server:  # the wall clock, as the Udacity simulator runs
+        with SimulatorClient(server.url) as c:
+            c.recv_reply()
+            first = steer(c, jpegs[0])             # the zero state and the training frame period
+            assert first == fresh[0]
             steer(c, jpegs[1])
             mark = len(server.lines)
             time.sleep(STALE_AFTER_S + 0.3)        # a pause longer than the rule
-            assert steer(c, jpegs[0]) == fresh[0]
+            assert steer(c, jpegs[0]) == first     # from the zero state again
             server.wait_for_lines("s gap", since=mark)
-            assert steer(c, jpegs[1]) == fresh[1]  # and from there it carries the state again
 
 
 def seconds_model(tmp_path):
