@@ -135,6 +135,17 @@ def collapsed(path: str | Path, val_zero_mse: float | None = None) -> bool:
     return zero is not None and m["val_mse"] >= COLLAPSED * zero
 
 
+def epochs_done(out: Path) -> int:
+    """The epochs a training run to model file `out` has finished: the rows of its metrics file,
+    which bidil-train and the NCP stage rewrite after every epoch (0 when there is none). The
+    model file alone says nothing: both write the best epoch so far, the NCP stage its start."""
+    metrics = paths_for(out)["metrics"]
+    if not (out.exists() and metrics.exists()):
+        return 0
+    with open(metrics, newline="") as f:
+        return sum(1 for _ in csv.DictReader(f))
+
+
 def write_metrics(path: Path, rows: list[dict]) -> None:
     with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))

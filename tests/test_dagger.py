@@ -166,3 +166,37 @@ def test_the_lodo_scores_only_the_frame_rates_a_result_lacks(tmp_path, monkeypat
     assert results["H|stateful|0"]["fps"]["10"]["interventions"] == 2 and json.loads(out.read_text()) == results
     with pytest.raises(SystemExit, match="new --work"):
         lodo.add_rates(results, "H|dagger|0", [10.0], Path("log"), "jungle", 2000, out)
+
+
+def test_a_stopped_experiment_trains_again_what_it_had_not_finished(tmp_path, monkeypatch, model_file):
+    """The model file of a run stopped part way holds its best epoch so far (bidil-train) or its
+    start (the NCP stage): the experiments go by the epochs its metrics file has finished."""
+    import shutil
+
+    import models.train
+    import models.train_ncps
+    from models.training_run import epochs_done, paths_for, write_metrics
+    from recordings.experiments.closed_loop_lodo import train_recipe
+    from recordings.experiments.stateful_closed_loop import train_stage
+
+    asked = []
+    monkeypatch.setattr(models.train, "train", lambda cfg: asked.append(("train", cfg.resume, cfg.force)) or cfg.out)
+    monkeypatch.setattr(models.train_ncps, "train_ncps",
+                        lambda cfg, features: asked.append(("stage", cfg.force)) or cfg.out)
+    out = tmp_path / "recovery.pt"
+    assert epochs_done(out) == 0
+    train_recipe("recovery", [SAMPLE], out, 0, 2, 100)               # nothing there: a fresh run
+    shutil.copy(model_file, out)
+    write_metrics(paths_for(out)["metrics"], [{"epoch": 1, "val_mse": 0.1}])
+    train_recipe("recovery", [SAMPLE], out, 0, 2, 100)               # one epoch of two, no resume file: again
+    paths_for(out)["resume"].write_bytes(b"")
+    train_recipe("recovery", [SAMPLE], out, 0, 2, 100)               # with its resume file: goes on
+    write_metrics(paths_for(out)["metrics"], [{"epoch": 1, "val_mse": 0.1}, {"epoch": 2, "val_mse": 0.1}])
+    assert epochs_done(out) == 2
+    assert train_recipe("recovery", [SAMPLE], out, 0, 2, 100) == out  # finished: kept
+    stage = tmp_path / "stateful_r0.pt"
+    shutil.copy(model_file, stage)                                   # the stage writes its start first
+    train_stage(model_file, [SAMPLE], {}, stage, True, 0, 2, {})
+    write_metrics(paths_for(stage)["metrics"], [{"epoch": 1, "val_mse": 0.1}, {"epoch": 2, "val_mse": 0.1}])
+    train_stage(model_file, [SAMPLE], {}, stage, True, 0, 2, {})     # finished: kept
+    assert asked == [("train", False, False), ("train", False, True), ("train", True, False), ("stage", True)]

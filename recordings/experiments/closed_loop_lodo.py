@@ -50,13 +50,15 @@ DEFAULT_HOLD_OUT = ("2002Esala+Track2", "Chengal14+Track", "rmunoz78+Self_Drivin
 def train_recipe(recipe: str, logs: list[Path], out: Path, seed: int, epochs: int, max_items: int,
                  balance: float = 0.0, log_weights: dict[str, float] | None = None) -> Path:
     from models.train import train
-    from models.training_run import TrainConfig
+    from models.training_run import TrainConfig, epochs_done, paths_for
 
-    if out.exists():
+    if epochs_done(out) >= epochs:
         return out
+    resume = out.exists() and paths_for(out)["resume"].exists()  # a run stopped part way goes on
     cfg = TrainConfig(logs=[str(p) for p in logs], arch="cnn_dncp_v2", out=str(out), epochs=epochs,
                       max_items=max_items, lr=3e-4, precision="auto", smooth_s=1.5, seed=seed,
-                      recovery=recipe == "recovery", balance=balance, log_weights=log_weights or {}, progress=False)
+                      recovery=recipe == "recovery", balance=balance, log_weights=log_weights or {}, progress=False,
+                      resume=resume, force=out.exists() and not resume)
     return train(cfg)
 
 

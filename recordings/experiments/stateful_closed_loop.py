@@ -84,12 +84,13 @@ def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: 
     trained (--log-weight). `features`: the trunk's outputs, kept between the trainings that start
     from one model file."""
     from models.train_ncps import train_ncps
-    from models.training_run import TrainConfig
+    from models.training_run import TrainConfig, epochs_done
     from recordings.dagger import inherited_weights
 
-    if out.exists():
+    if epochs_done(out) >= epochs:
         return out
     cfg = TrainConfig([str(p) for p in logs], "cnn_dncp_v2", str(out), mode="sequence" if stateful else "frame",
+                      force=out.exists(),  # a stage stopped part way starts again: it keeps no optimiser state
                       seq_len=seq_len, carry=carry, epochs=epochs, batch=32, lr=lr, seed=seed, smooth_s=1.5,
                       init=str(init), freeze_trunk=True, recovery=True, on_policy=[str(p) for p in on_policy],
                       camera_noise=camera_noise, min_tau=min_tau, log_weights=inherited_weights(init, logs, on_policy),
