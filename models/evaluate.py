@@ -88,11 +88,8 @@ def evaluate(models: list[Path], logs: list[Path], state: str = "auto", part: st
     """Every model on every log, clean and under each perturbation; the first row per log is
     the always-zero predictor. Perturbation noise is seeded by (seed, log, perturbation), so
     every model sees the same perturbed frames."""
+    loaded = [load_model(m) for m in models]  # a bad model file is refused before any log is decoded
     recordings = load_recordings(logs, ("center",), comma_scale_deg)
-    loaded = []
-    for m in models:
-        net, rec = load_model(m)
-        loaded.append((net, rec))
     names = names or [m.stem for m in models]
     results = []
     for r in recordings:
