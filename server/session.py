@@ -20,7 +20,7 @@ from server.metrics import Metrics
 log = logging.getLogger("bidil.session")
 
 SAFE = (0.0, 0.0)  # steering, throttle sent when a frame cannot be used
-STALE_AFTER_S = 1.0  # a gap between frames longer than this starts the drive afresh (wall-clock seconds)
+STALE_AFTER_S = 1.0  # a gap between frames longer than this starts the drive afresh (seconds on the state's clock)
 
 
 class DriveSession:
