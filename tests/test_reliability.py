@@ -159,7 +159,7 @@ def test_sigkill_during_record_leaves_whole_rows(tmp_path, model_file):
                 with SimulatorClient(s.url, timeout_s=5) as c:
                     c.recv_reply()
                     for i in range(100000):
-                        c.send_telemetry(0, 0, 5, FRAMES[i % len(FRAMES)], sim_time_s=0.0)
+                        c.send_telemetry(0, 0, 5, FRAMES[i % len(FRAMES)])
                         c.recv_reply()
                         sent.append(i)
             except ProtocolError:
