@@ -2,6 +2,7 @@
 
     bidil-dagger LOG... --init MODEL.pt --out DIR [--rounds 3] [--frames 400] [--epochs 1]
                  [--jungle LOG...] [--eval-log LOG...] [--eval-jungle LOG...] [--keep best|last] [--resume]
+                 [--jungle-share S]
 
 Behavioural cloning only ever sees where the human drove; driven closed loop, small errors
 add up to views it never saw. DAgger drives the learner, labels the states it reaches with the
@@ -20,7 +21,9 @@ expert's action, adds them and trains on. Here the expert is the recorded path: 
    Udacity log, DIR/round-N/<recording>-<speed>/.
 3. **Train.** bidil-train fine-tunes the current model on the recordings (the recipe the model
    file names: augmentation, label smoothing, learning rate) plus every round's drives so far
-   (``--on-policy``: in full, as labelled), for ``--epochs`` epochs.
+   (``--on-policy``: in full, as labelled), for ``--epochs`` epochs. Each recording and its
+   drives are weighed as the model was trained (--log-weight), or, with ``--jungle-share S``, so
+   that the jungle's are S of the draws.
 4. **Score.** Autonomy (road-relative, at the server's speed) on the held-out parts of the
    recordings, and on ``--eval-log`` recordings (other drivers) when given.
 
@@ -45,6 +48,7 @@ from pathlib import Path
 import numpy as np
 
 from recordings.logs.driving_log import DrivingLogWriter, read_driving_log
+from recordings.logs.public import track_share_weights
 from recordings.logs.segments import val_start
 from recordings.expert import PathExpert
 
@@ -135,25 +139,26 @@ def score(model: Path, sources: list[Source], frames: int | None, part: str) -> 
             **{track: pooled(track_runs) for track, track_runs in runs.items()}}
 
 
-def inherited_weights(init: Path, logs: list[Path], drives: dict[Path, Path]) -> dict[str, float]:
+def inherited_weights(init: Path, logs: list[Path], drives: dict[Path, Path],
+                      weighed: dict[str, float] | None = None) -> dict[str, float]:
     """The --log-weight values of `init`'s training that a training from it keeps: those of
     `logs`, and for each on-policy drive (`drives`: drive folder -> the recording it drove) its
-    recording's."""
+    recording's. `weighed` (recording -> weight) replaces `init`'s own values."""
     from models.checkpoint import read_record
     from models.dataset import resolved
 
-    weighed = resolved(read_record(init)["provenance"].get("log_weights", {}))
+    weighed = resolved(read_record(init)["provenance"].get("log_weights", {}) if weighed is None else weighed)
     weight = lambda p: weighed.get(str(Path(p).resolve()))  # noqa: E731
     return ({str(p): weight(p) for p in logs if weight(p)}
             | {str(d): weight(src) for d, src in drives.items() if weight(src)})
 
 
 def fine_tune(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: Path, epochs: int, max_items: int,
-              seed: int) -> Path:
+              seed: int, log_weights: dict[str, float] | None = None) -> Path:
     """bidil-train from `init` with the recipe its provenance names, plus the on-policy drives
     (`on_policy`: drive folder -> the recording it drove; the precision is this machine's
     fastest, --precision auto: how fast, not what is learned). A recording's --log-weight there
-    weighs it here too, and the drives of it."""
+    weighs it here too, and the drives of it; `log_weights` (recording -> weight) replaces those."""
     from models.checkpoint import read_record
     from models.train import train
     from models.training_run import TrainConfig
@@ -161,7 +166,7 @@ def fine_tune(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: Pa
     record = read_record(init)
     prov = record["provenance"]
     recipe = {k: prov[k] for k in ("augment_p", "smooth_s", "lr", "batch", "recovery", "balance", "val_frac") if k in prov}
-    weights = inherited_weights(init, logs, on_policy)
+    weights = inherited_weights(init, logs, on_policy, log_weights)
     cfg = TrainConfig(logs=[str(p) for p in logs], arch=record["arch"], out=str(out), init=str(init),
                       epochs=epochs, max_items=max_items, seed=seed, on_policy=[str(p) for p in on_policy],
                       precision="auto", log_weights=weights,
@@ -199,12 +204,13 @@ KEEP = ("best", "last")
 def run_dagger(init: Path, sources: list[Source], out: Path, rounds: int = 3, frames: int = 400, epochs: int = 1,
                max_items: int = 0, eval_sources: list[Source] | None = None, eval_frames: int | None = 400,
                seed: int = 0, progress: bool = True, val_frames: int | None = 400, keep: str = "best",
-               resume: bool = False) -> list[dict]:
+               resume: bool = False, log_weights: dict[str, float] | None = None) -> list[dict]:
     """DAgger from `init` (see the module's docstring); returns the rounds' figures. Scored on
     `val_frames` frames of each recording's held-out part and `eval_frames` of each of
     `eval_sources` (None: all). `keep`: "best" (stop at the first round that does not raise the
     held-out frames' autonomy) or "last" (every round). `resume`: go on from the rounds `out`
-    holds, which must have started from `init`."""
+    holds, which must have started from `init`. `log_weights` (recording -> --log-weight): how
+    the rounds weigh the recordings and their drives (None: as `init` was trained)."""
     if keep not in KEEP:
         raise ValueError(f"keep must be one of {', '.join(KEEP)}, not {keep!r}")
     state = out / "rounds.json"
@@ -249,7 +255,7 @@ def run_dagger(init: Path, sources: list[Source], out: Path, rounds: int = 3, fr
         runs = collect(current, sources, out / f"round-{r}", frames, seed + r, progress=progress)
         drives |= {Path(run["dir"]): Path(run["source"]) for run in runs if run["written"] > 0}
         model = fine_tune(current, [s.log for s in sources], drives, out / f"round-{r}" / "model.pt", epochs,
-                          max_items, seed + r)
+                          max_items, seed + r, log_weights)
         row = figures(r, model, {"drives": runs, "on_policy_frames": sum(run["written"] for run in runs),
                                  "driven_autonomy_pct": round(float(np.mean([run["autonomy_pct"] for run in runs])), 1)})
         history.append(row)
@@ -285,6 +291,9 @@ def main(argv=None) -> None:
                    help="best: stop at the first round that does not raise the held-out frames' autonomy, keep the "
                         "best (default); last: drive every round, keep the last")
     p.add_argument("--resume", action="store_true", help="go on from the rounds --out holds")
+    p.add_argument("--jungle-share", type=float, default=None, metavar="S",
+                   help="the rounds draw the jungle recordings and their drives S of the time, in (0, 1) "
+                        "(default: weighed as --init was trained)")
     a = p.parse_args(argv)
     sources = [Source(x, "lake") for x in a.logs] + [Source(x, "jungle") for x in a.jungle]
     evals = [Source(x, "lake") for x in a.eval_log] + [Source(x, "jungle") for x in a.eval_jungle]
@@ -297,8 +306,10 @@ def main(argv=None) -> None:
             read_driving_log(s.log)
         if not a.init.is_file():
             raise ValueError(f"{a.init}: no such model file")
+        weights = None if a.jungle_share is None else track_share_weights(
+            [(s.log, s.track) for s in sources], "jungle", a.jungle_share)
         rounds = run_dagger(a.init, sources, a.out, a.rounds, a.frames, a.epochs, a.max_items, evals,
-                            a.eval_frames or None, a.seed, keep=a.keep, resume=a.resume)
+                            a.eval_frames or None, a.seed, keep=a.keep, resume=a.resume, log_weights=weights)
     except (ValueError, FileExistsError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)
         raise SystemExit(2)

@@ -81,6 +81,8 @@ def test_bidil_dagger_keeps_the_best_round_then_resumes_and_keeps_the_last(tmp_p
     assert best["held_out_frames"]["autonomy_pct"] == max(x["held_out_frames"]["autonomy_pct"] for x in rounds)
     code, err = run_main(dagger_main, args, capsys)
     assert code == 2 and "not empty" in err
+    code, err = run_main(dagger_main, [*args[:3], "--out", str(tmp_path / "j"), "--jungle-share", "0.5"], capsys)
+    assert code == 2 and "'jungle' needs recordings on it" in err and not (tmp_path / "j").exists()
     (out / "round-2").mkdir()
     (out / "round-2" / "cut-short").write_text("")  # a round that did not finish
     dagger_main([*args, "--keep", "last", "--rounds", "2", "--resume"])
@@ -121,12 +123,15 @@ def test_a_round_weighs_a_recording_and_its_drives_as_its_init_did(tmp_path):
                              log_weights={str(SAMPLE): 4.0}, progress=False))
     out = fine_tune(init, [SAMPLE], {drive: SAMPLE}, tmp_path / "round.pt", epochs=1, max_items=20, seed=0)
     assert read_record(out)["provenance"]["log_weights"] == {str(SAMPLE): 4.0, str(drive): 4.0}
+    out = fine_tune(init, [SAMPLE], {drive: SAMPLE}, tmp_path / "reweighed.pt", epochs=1, max_items=20, seed=0,
+                    log_weights={str(SAMPLE): 1.5})  # a round's own share (bidil-dagger --jungle-share)
+    assert read_record(out)["provenance"]["log_weights"] == {str(SAMPLE): 1.5, str(drive): 1.5}
 
 
 @pytest.mark.parametrize("module, bad_options", [
     ("closed_loop_lodo", ((["--carry", "0"], "--carry"), (["--seq-len", "0"], "--seq-len"),
                           (["--jungle-share", "1"], "--jungle-share"), (["--min-tau", "-1"], "--min-tau"),
-                          (["--fps", "15", "0"], "--fps"))),
+                          (["--fps", "15", "0"], "--fps"), (["--round-jungle-share", "0"], "--round-jungle-share"))),
     ("stateful_closed_loop", ((["--carry", "0"], "--carry"), (["--epochs", "0"], "--epochs"),
                               (["--min-tau", "-0.1"], "--min-tau"))),
 ])

@@ -3,7 +3,7 @@
     python -m recordings.experiments.closed_loop_lodo --work DIR [--hold-out NAME...] [--seeds 0]
         [--recipes sidecam recovery dagger stateful control] [--epochs 2] [--max-items 10000]
         [--dagger-rounds 2] [--dagger-keep best] [--dagger-frames 300] [--eval-frames 2000] [--balance P] [--jungle-share S]
-        [--seq-len 16] [--carry 4] [--min-tau 0] [--fps 10 15 30 60]
+        [--round-jungle-share S] [--seq-len 16] [--carry 4] [--min-tau 0] [--fps 10 15 30 60]
 
 Recordings: the public lake and jungle recordings (recordings.logs.public) and the two shared
 lake logs (always in training). For each held-out recording (default: 2 lake drivers and both
@@ -24,7 +24,9 @@ where the machine computes it natively, labels smoothed over 1.5 s, augmentation
   stateful one keeps its state.
 
 With --jungle-share S the jungle recordings are S of every recipe's draws (bidil-train
---log-weight; the stateful and control stages weigh them as their dagger twin did).
+--log-weight; the stateful and control stages weigh them as their dagger twin did). With
+--round-jungle-share S the dagger recipe's rounds draw them S of the time instead (the recovery
+model it starts from keeps --jungle-share).
 
 Each is scored on the held-out recording's first --eval-frames rows: closed-loop autonomy in
 its recorded world at the server's set speed (road-relative, its track's road) and open-loop
@@ -107,6 +109,9 @@ def main(argv=None) -> None:
     p.add_argument("--jungle-share", type=float, default=0.0, metavar="S",
                    help="every recipe draws the jungle recordings' items S of the time (bidil-train --log-weight; "
                         "stateful and control as their dagger twin; default 0: as their rows fall, 7 to 10%%)")
+    p.add_argument("--round-jungle-share", type=float, default=None, metavar="S",
+                   help="the dagger recipe's rounds draw the jungle recordings and their drives S of the time "
+                        "(default: as --jungle-share)")
     p.add_argument("--seq-len", type=int, default=SEQ_LEN, help=f"stateful and control: frames per step of a run "
                                                                  f"(default {SEQ_LEN})")
     p.add_argument("--carry", type=int, default=CARRY,
@@ -126,6 +131,8 @@ def main(argv=None) -> None:
         p.error("--fps rates must be > 0 (frames per simulated second)")
     if a.jungle_share and not 0 < a.jungle_share < 1:
         p.error("--jungle-share must be in (0, 1)")
+    if a.round_jungle_share is not None and not 0 < a.round_jungle_share < 1:
+        p.error("--round-jungle-share must be in (0, 1)")
     every = training_recordings()
     missing = [h for h in a.hold_out if h not in every]
     if missing:
@@ -137,6 +144,8 @@ def main(argv=None) -> None:
         log, track = every[held]
         train_logs = [(q, t) for name, (q, t) in every.items() if name != held]
         weights = track_share_weights(train_logs, "jungle", a.jungle_share) if a.jungle_share else {}
+        round_weights = (None if a.round_jungle_share is None  # None: as the recovery model was trained
+                         else track_share_weights(train_logs, "jungle", a.round_jungle_share))
         for seed in a.seeds:
             for recipe in a.recipes:
                 key = f"{held}|{recipe}|{seed}"
@@ -164,8 +173,9 @@ def main(argv=None) -> None:
                     model = fold / "dagger" / "model.pt"
                     rounds = run_dagger(base, [Source(q, t) for q, t in train_logs], fold / "dagger", a.dagger_rounds,
                                         a.dagger_frames, 1, a.max_items, [Source(log, track)], a.eval_frames, seed,
-                                        keep=a.dagger_keep, resume=True)  # a stopped experiment's rounds go on
-                    extra = {"keep": a.dagger_keep, "rounds": [{"round": r["round"], "held_out_frames": r["held_out_frames"]["autonomy_pct"],
+                                        keep=a.dagger_keep, resume=True,  # a stopped experiment's rounds go on
+                                        log_weights=round_weights)
+                    extra = {"keep": a.dagger_keep, "round_jungle_share": a.round_jungle_share, "rounds": [{"round": r["round"], "held_out_frames": r["held_out_frames"]["autonomy_pct"],
                                          "held_out_driver": r["other_drivers"]["autonomy_pct"]} for r in rounds]}
                 else:
                     model = train_recipe(recipe, [q for q, _ in train_logs], fold / f"{recipe}.pt", seed, a.epochs,
