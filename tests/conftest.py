@@ -128,6 +128,15 @@ def model_file(tmp_path_factory):
     return save_model(tmp_path_factory.mktemp("model") / "v2.pt", DriveNet("cnn_dncp_v2").eval())
 
 
+@pytest.fixture(scope="session")
+def sim_clock_server(model_file):
+    """A stateful bidil-drive on the mock simulator's clock, shared by a worker's tests that
+    compare a session's replies with its lone run: on the wall clock, a frame held up over
+    STALE_AFTER_S by a busy machine would reset the state and change the replies."""
+    with start_server(str(model_file), "--state", "keep", "--sim-clock") as s:
+        yield s
+
+
 def synthetic_jpeg(seed: int, size=(320, 160), quality: int = 90) -> bytes:
     """A road-like 320x160 JPEG (sky, grass, a grey road bending with `seed`)."""
     import cv2

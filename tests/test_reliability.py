@@ -26,14 +26,6 @@ CYCLES = 200
 RSS_BOUND_MB = 30  # growth allowed over 200 connect/disconnect cycles
 
 
-@pytest.fixture(scope="module")
-def server(model_file):
-    """A stateful server on the mock simulator's clock (the fuzz's healthy session is compared
-    with its lone run; see tests.test_server.sim_clock_server)."""
-    with start_server(str(model_file), "--state", "keep", "--sim-clock") as s:
-        yield s
-
-
 def rss_mb(pid: int) -> float:
     with open(f"/proc/{pid}/status") as f:
         for line in f:
@@ -84,7 +76,8 @@ def fuzz_message(rng: random.Random) -> bytes:
 
 
 @pytest.mark.slow
-def test_fuzz_10000_malformed_messages(server):
+def test_fuzz_10000_malformed_messages(sim_clock_server):  # its healthy session is compared with its lone run
+    server = sim_clock_server
     alone = drive(server.url, FRAMES[:8], sim_clock=True)
     healthy_runs, stop = [], threading.Event()
 
@@ -119,7 +112,8 @@ def test_fuzz_10000_malformed_messages(server):
     assert requests.get(server.http + "/healthz", timeout=5).json()["status"] == "ok"
 
 
-def test_200_connect_disconnect_cycles(server):
+def test_200_connect_disconnect_cycles(sim_clock_server):
+    server = sim_clock_server
     before = rss_mb(server.proc.pid)
     rng = random.Random(7)
     for i in range(CYCLES):

@@ -36,15 +36,6 @@ def server(model_file):
         yield s
 
 
-@pytest.fixture(scope="module")
-def sim_clock_server(model_file):
-    """A stateful server on the mock simulator's clock, for the tests that compare a session's
-    replies with its lone run: on the wall clock, a frame held up over STALE_AFTER_S by a busy
-    machine would reset the state and change the replies."""
-    with start_server(str(model_file), "--state", "keep", "--sim-clock") as s:
-        yield s
-
-
 def drive(url, frames, speeds=None, mark=".", sim_clock=False):
     """One lock-step loop of the simulator's bytes (with sim_clock, each frame's sim_time 1/15 s
     after the last); returns the steer replies (after the connect one)."""
