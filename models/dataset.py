@@ -31,7 +31,7 @@ from models.policy import DT_RANGE_S
 from models.preprocess import COMMA_RGB, UDACITY_YUV, preprocess, read_image
 from recordings.logs.comma import read_comma
 from recordings.logs.driving_log import CSV_NAME, read_driving_log
-from recordings.logs.path import path_of
+from recordings.logs.path import MPH, path_of
 from recordings.logs.segments import gap_threshold_s, val_start
 
 DEFAULT_COMMA_SCALE_DEG = 100.0  # comma.ai steering-wheel degrees per unit of normalised steering
@@ -300,17 +300,19 @@ class WindowDataset(torch.utils.data.Dataset):
     Augmentation is drawn once per window from (seed, epoch, index): reproducible, and fresh
     every epoch. With `recovery` (frame mode, Udacity recordings), an augmented sample is a view
     synthesised at a random offset and heading with its return-to-path label (models.recovery)
-    instead of a side camera and a pixel shift; flip, shadow and brightness stay.
+    instead of a side camera and a pixel shift; flip, shadow and brightness stay. recovery_mph:
+    the speed (mph) at which that label returns to the path in its time (0: the row's recorded speed).
     """
 
     def __init__(self, segs: list[Segment], seq_len: int = 1, stride: int | None = None,
                  time_unit: str = "frame", nominal_dt: float = 0.1, augment_p: float = 0.0, seed: int = 0,
-                 recovery: bool = False) -> None:
+                 recovery: bool = False, recovery_mph: float = 0.0) -> None:
         if recovery and seq_len != 1:
             raise ValueError("recovery views are for frame mode (one frame per sample)")
         if recovery and any(seg.recording.spec["name"] != UDACITY_YUV["name"] for seg in segs):
             raise ValueError("recovery views need Udacity recordings (their camera geometry)")
         self.segs, self.seq_len, self.recovery = segs, seq_len, recovery
+        self.return_speed_mps = recovery_mph * MPH if recovery_mph > 0 else None
         self.time_unit, self.nominal_dt = time_unit, nominal_dt
         self.augment_p, self.seed, self.epoch = augment_p, seed, 0
         self._paths: dict[int, object] = {}
@@ -363,7 +365,8 @@ class WindowDataset(torch.utils.data.Dataset):
         frames = rec.cameras[camera]
         band = (frames.lo, frames.lo + frames.band.shape[1]) if isinstance(frames, BandFrames) else None
         view = recovery.synthesised_view(frames[int(rec.frame_index[row])], offset - at, heading, band)
-        label = recovery.return_steering(self._paths[id(rec)], float(rec.steering[row]), row, offset, heading)
+        label = recovery.return_steering(self._paths[id(rec)], float(rec.steering[row]), row, offset, heading,
+                                         speed_mps=self.return_speed_mps)
         return view[None], np.array([label], np.float32)
 
 

@@ -6,8 +6,8 @@ error (up to +-HEADING_DEG, + left) away from the recorded pose of its row. Its 
 from the nearest of the row's three cameras with the calibrated camera geometry
 (recordings.logs.camera), the pixels that camera cannot see filled as the recorded world fills
 them. Its label is the recorded steering plus the pure-pursuit correction towards the recorded
-path (recordings.logs.path) RETURN_S seconds ahead at the recorded speed (at least
-MIN_LOOKAHEAD_M): the curvature that reaches the path's point from the displaced pose, less the
+path (recordings.logs.path) RETURN_S seconds ahead at the recorded speed, or at the speed the
+car will be driven at where one is given (at least MIN_LOOKAHEAD_M): the curvature that reaches the path's point from the displaced pose, less the
 curvature that reaches it from the recorded pose. At zero deviation the label is the recorded one
 exactly; it replaces the side cameras' fixed +-0.2 and the pixel shift's 0.002 per px, which
 have no geometry behind them.
@@ -50,13 +50,15 @@ def path_point(path: RecordedPath, i: int, ahead_m: float) -> tuple[float, float
 
 
 def return_steering(path: RecordedPath, steering: float, i: int, offset_m: float, heading_rad: float,
-                    return_s: float = RETURN_S, forward_m: float = 0.0) -> float:
+                    return_s: float = RETURN_S, forward_m: float = 0.0, speed_mps: float | None = None) -> float:
     """The normalised steering (+ right) that brings a car offset_m left of row i's recorded
     pose (and forward_m ahead of it, along the row's heading), turned heading_rad left, back to
-    the recorded path (`steering`: the row's label)."""
+    the recorded path (`steering`: the row's label) within return_s seconds at speed_mps (m/s;
+    None: the row's recorded speed)."""
     if offset_m == 0.0 and heading_rad == 0.0 and forward_m == 0.0:
         return float(steering)
-    target = path_point(path, i, forward_m + max(MIN_LOOKAHEAD_M, float(path.speed[i]) * return_s))
+    speed = float(path.speed[i]) if speed_mps is None else speed_mps
+    target = path_point(path, i, forward_m + max(MIN_LOOKAHEAD_M, speed * return_s))
     correction = (steering_for(pursuit_curvature(target, offset_m, heading_rad, forward_m))
                   - steering_for(pursuit_curvature(target, forward_m=forward_m)))
     return float(np.clip(steering + correction, -1.0, 1.0))

@@ -122,7 +122,8 @@ def train(cfg: TrainConfig) -> Path:
     run_len = seq_len * cfg.carry  # the frames one dataset item holds: `carry` windows back to back
     time_unit = "second" if cfg.mode == "sequence" else "frame"
     dt0 = nominal_dt_s(recordings)
-    ds_train = WindowDataset(train_segs, run_len, cfg.stride, time_unit, dt0, cfg.augment_p, cfg.seed, cfg.recovery)
+    ds_train = WindowDataset(train_segs, run_len, cfg.stride, time_unit, dt0, cfg.augment_p, cfg.seed, cfg.recovery,
+                             cfg.recovery_mph)
     ds_val = WindowDataset(val_segs, run_len, run_len, time_unit, dt0)
     if cfg.on_policy:
         if cfg.mode != "frame":
@@ -155,6 +156,7 @@ def train(cfg: TrainConfig) -> Path:
                             "seed": cfg.seed, "augment_p": cfg.augment_p, "val_frac": cfg.val_frac,
                             "precision": cfg.precision, "max_items": cfg.max_items, "smooth_s": cfg.smooth_s,
                             "recovery": cfg.recovery, **({"balance": cfg.balance} if cfg.balance else {}),
+                            **({"recovery_mph": cfg.recovery_mph} if cfg.recovery_mph else {}),
                             **({"log_weights": cfg.log_weights} if cfg.log_weights else {}),
                             **({"on_policy": [str(p) for p in cfg.on_policy]} if cfg.on_policy else {}),
                             **({"init": init_provenance(cfg.init)} if cfg.init else {}),
@@ -295,6 +297,9 @@ def main(argv=None) -> None:
                         "(+-10 degrees), labelled with the steering back to the recorded path (models/recovery.py), "
                         "instead of the side cameras' fixed correction and the pixel shift; with --freeze-trunk: "
                         "runs from the centre camera only, no fixed side-camera correction")
+    p.add_argument("--recovery-mph", type=float, default=0.0, metavar="MPH",
+                   help="--recovery: the labels bring the car back to the path in their 2 s at this speed, mph "
+                        "(e.g. bidil-drive's set speed, 9), instead of at each row's recorded speed (default 0)")
     p.add_argument("--on-policy", nargs="+", default=[], metavar="DIR",
                    help="frame mode or --freeze-trunk: also train on these logs of frames a model reached closed "
                         "loop, as labelled (the DAgger rounds of bidil-dagger), in full: no split, no augmentation")
@@ -321,8 +326,10 @@ def main(argv=None) -> None:
             raise ValueError("--val-frac must be in (0, 1)")
         if min(a["seq_len"], a["stride"], a["carry"], a["epochs"], a["batch"]) < 1:
             raise ValueError("--seq-len, --stride, --carry, --epochs and --batch must be >= 1")
-        if a["max_items"] < 0 or a["smooth_s"] < 0 or a["balance"] < 0:
-            raise ValueError("--max-items, --smooth-s and --balance must be >= 0")
+        if a["max_items"] < 0 or a["smooth_s"] < 0 or a["balance"] < 0 or a["recovery_mph"] < 0:
+            raise ValueError("--max-items, --smooth-s, --balance and --recovery-mph must be >= 0")
+        if a["recovery_mph"] and not a["recovery"]:
+            raise ValueError("--recovery-mph needs --recovery")
         a["log_weights"] = dict(parse_log_weight(x) for x in a.pop("log_weight"))
         out = train(TrainConfig(**a))
     except (ValueError, FileExistsError, FileNotFoundError) as e:

@@ -45,6 +45,8 @@ class TrainConfig:
     max_items: int = 0        # training items per epoch, a fresh random subset each epoch (0: all)
     smooth_s: float = 0.0     # centred moving average of the training labels over this many seconds
     recovery: bool = False    # frame mode: view-synthesis recovery samples (models.recovery)
+    recovery_mph: float = 0.0  # --recovery: the labels return to the path in their time at this speed, mph
+                               # (0: each row's recorded speed)
     balance: float = 0.0      # draw items with weight count(|label| bin)^-balance (0: uniform; 1: a flat histogram)
     log_weights: dict = field(default_factory=dict)  # a log or --on-policy drive (as given) -> how often each of its
                                                       # items is drawn, relative to the others' 1 (with replacement)

@@ -63,15 +63,15 @@ class Source:
     track: str = "lake"
 
 
-def drive_and_label(world, url: str, out: Path, timeout_s: float = 10.0) -> dict:
+def drive_and_label(world, url: str, out: Path, timeout_s: float = 10.0, return_mph: float | None = None) -> dict:
     """Drive `world` (a RecordedWorld) closed loop through the server at `url`, writing every
     frame the model drove (not the human's takeovers after an intervention) with its
-    return-to-path label to a Udacity log in `out`. Returns the world's summary with the frames
-    written."""
+    return-to-path label (returning in its time at return_mph; None: the recorded speed) to a
+    Udacity log in `out`. Returns the world's summary with the frames written."""
     from recordings.driver import server_control
     from recordings.sim_client import SimulatorClient
 
-    expert = PathExpert(world)
+    expert = PathExpert(world, return_mph=return_mph)
     start = datetime(2000, 1, 1)
     with SimulatorClient(url, timeout_s=timeout_s) as client, DrivingLogWriter(out) as writer:
         client.recv_reply()
@@ -106,10 +106,14 @@ def training_world(source: Source, speed_mode: str, frames: int, rng: np.random.
 
 def collect(model: Path, sources: list[Source], out: Path, frames: int, seed: int,
             speed_modes=SPEED_MODES, progress: bool = True) -> list[dict]:
-    """One round's drives: `model` over every source at every speed mode, logs under `out`."""
+    """One round's drives: `model` over every source at every speed mode, logs under `out`,
+    labelled as `model`'s recovery views were (their --recovery-mph)."""
     from tqdm import tqdm
 
+    from models.checkpoint import read_record
     from recordings.scoring import by_frame_period
+
+    return_mph = read_record(model)["provenance"].get("recovery_mph") or None
 
     rng = np.random.default_rng(seed)
     drives = [(s, m, training_world(s, m, frames, rng)) for s in sources for m in speed_modes]
@@ -120,7 +124,7 @@ def collect(model: Path, sources: list[Source], out: Path, frames: int, seed: in
         source, mode = what[id(world)]
         name = "+".join(source.log.parts[-2:]) + f"-{mode}"
         runs.append({"source": str(source.log), "speed_mode": mode, "dir": str(out / name),
-                     **drive_and_label(world, server.url, out / name)})
+                     **drive_and_label(world, server.url, out / name, return_mph=return_mph)})
         bar.update()
     bar.close()
     return runs
@@ -165,7 +169,8 @@ def fine_tune(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: Pa
 
     record = read_record(init)
     prov = record["provenance"]
-    recipe = {k: prov[k] for k in ("augment_p", "smooth_s", "lr", "batch", "recovery", "balance", "val_frac") if k in prov}
+    recipe = {k: prov[k] for k in ("augment_p", "smooth_s", "lr", "batch", "recovery", "recovery_mph", "balance",
+                                        "val_frac") if k in prov}
     weights = inherited_weights(init, logs, on_policy, log_weights)
     cfg = TrainConfig(logs=[str(p) for p in logs], arch=record["arch"], out=str(out), init=str(init),
                       epochs=epochs, max_items=max_items, seed=seed, on_policy=[str(p) for p in on_policy],

@@ -38,12 +38,13 @@ def smoothed_steering(frames, seconds: float = SMOOTH_S) -> np.ndarray:
 class PathExpert:
     """The steering (normalised, + right) that brings `world`'s car (a RecordedWorld) back to
     its recorded path from where it is now, aiming return_s seconds ahead (None: the recovery
-    labels' models.recovery.RETURN_S)."""
+    labels' models.recovery.RETURN_S) at return_mph (None: the recorded speed, as those labels by default)."""
 
-    def __init__(self, world, return_s: float | None = None) -> None:
+    def __init__(self, world, return_s: float | None = None, return_mph: float | None = None) -> None:
         self.world = world
         self.base = smoothed_steering(world.todo)
         self.return_s = return_s
+        self.return_mps = None if return_mph is None else return_mph * MPH
 
     def steering(self) -> float:
         from models.recovery import return_steering
@@ -53,7 +54,7 @@ class PathExpert:
         j = nearest_row(w.path, lo, hi, w.s)
         ahead = {} if self.return_s is None else {"return_s": self.return_s}
         return return_steering(w.path, float(self.base[j]), j, w.offset_m, w.heading_rad,
-                               forward_m=w.s - float(w.path.s[j]), **ahead)
+                               forward_m=w.s - float(w.path.s[j]), speed_mps=self.return_mps, **ahead)
 
 
 def expert_drive(world, set_speed_mph: float | None = None, return_s: float | None = None):

@@ -104,10 +104,11 @@ def test_a_round_fine_tunes_with_the_recipe_its_init_names(tmp_path):
     from recordings.dagger import fine_tune
 
     init = train(TrainConfig(logs=[str(SAMPLE)], arch="cnn", out=str(tmp_path / "init.pt"), epochs=1, max_items=20,
-                             smooth_s=1.5, recovery=True, balance=0.5, lr=3e-4, progress=False))
+                             smooth_s=1.5, recovery=True, recovery_mph=9.0, balance=0.5, lr=3e-4, progress=False))
     out = fine_tune(init, [SAMPLE], {}, tmp_path / "round.pt", epochs=1, max_items=20, seed=0)
     prov = read_record(out)["provenance"]
-    assert (prov["balance"], prov["recovery"], prov["smooth_s"], prov["lr"]) == (0.5, True, 1.5, 3e-4)
+    assert (prov["balance"], prov["recovery"], prov["recovery_mph"], prov["smooth_s"], prov["lr"]) == (
+        0.5, True, 9.0, 1.5, 3e-4)
 
 
 def test_a_round_weighs_a_recording_and_its_drives_as_its_init_did(tmp_path):
@@ -131,7 +132,8 @@ def test_a_round_weighs_a_recording_and_its_drives_as_its_init_did(tmp_path):
 @pytest.mark.parametrize("module, bad_options", [
     ("closed_loop_lodo", ((["--carry", "0"], "--carry"), (["--seq-len", "0"], "--seq-len"),
                           (["--jungle-share", "1"], "--jungle-share"), (["--min-tau", "-1"], "--min-tau"),
-                          (["--fps", "15", "0"], "--fps"), (["--round-jungle-share", "0"], "--round-jungle-share"))),
+                          (["--fps", "15", "0"], "--fps"), (["--round-jungle-share", "0"], "--round-jungle-share"),
+                          (["--recovery-mph", "-9"], "--recovery-mph"))),
     ("stateful_closed_loop", ((["--carry", "0"], "--carry"), (["--epochs", "0"], "--epochs"),
                               (["--min-tau", "-0.1"], "--min-tau"))),
 ])

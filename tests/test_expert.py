@@ -20,6 +20,8 @@ def test_the_expert_steers_back_to_the_path_and_follows_it_at_zero_deviation():
     world.offset_m, world.heading_rad = -1.0, 0.0
     left = expert.steering()
     assert right > smoothed_steering(world.todo)[0] > left
+    world.offset_m = 1.0  # aiming to be back in its 2 s at 3 mph, not at the sample's 9: a shorter lookahead
+    assert PathExpert(world, return_mph=3.0).steering() > right
 
 
 @pytest.mark.parametrize("speed_mode", ["server", "recorded"])

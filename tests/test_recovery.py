@@ -82,3 +82,40 @@ def test_recovery_samples_in_the_training_data():
         WindowDataset(segs, 4, recovery=True)
     path = path_of(rec.t, rec.speed_mph, rec.steering)
     assert path.s[-1] > 30.0
+
+
+def test_a_slower_return_speed_corrects_harder_and_zero_deviation_still_gives_the_label(sample_path):
+    """The labels return to the path in RETURN_S at the speed given: at bidil-drive's 9 mph the lookahead is
+    shorter than at the public drivers' 27 mph, so the same offset asks for more steering, on the same side."""
+    from recordings.logs.path import MPH, row_times
+
+    log, _ = sample_path  # driven at 9 mph; the same rows as a 27 mph driver's
+    path = path_of(row_times(log.frames), np.array([27.0 for _ in log.frames]), np.array([f.steering for f in log.frames]))
+    i = 60
+    s = log.frames[i].steering
+    recorded = recovery.return_steering(path, s, i, 1.0, 0.0)
+    slow = recovery.return_steering(path, s, i, 1.0, 0.0, speed_mps=9 * MPH)
+    assert slow - s > 2 * (recorded - s) > 0
+    assert recovery.return_steering(path, s, i, 0.0, 0.0, speed_mps=9 * MPH) == s
+
+
+def test_the_training_data_uses_the_return_speed_given():
+    import dataclasses
+
+    from models import augment
+
+    rec = load_recordings([SAMPLE], ("center", "left", "right"))[0]
+    rec = dataclasses.replace(rec, speed_mph=np.full_like(rec.speed_mph, 27.0))  # a 27 mph driver's rows
+    segs = segments(rec, 0, len(rec))
+    recorded = WindowDataset(segs, 1, augment_p=1.0, seed=1, recovery=True)
+    slow = WindowDataset(segs, 1, augment_p=1.0, seed=1, recovery=True, recovery_mph=9.0)
+    corrections = []
+    for i in range(0, 140, 7):  # the same draws (seed, epoch, index): the same deviation and flip
+        sign = -1.0 if augment.draw(np.random.default_rng((1, 0, i)), 1.0, tuple(rec.cameras)).flip else 1.0
+        s = float(rec.steering[recorded.windows[i][1]])
+        corrections.append((sign * float(recorded[i][1][0]) - s, sign * float(slow[i][1][0]) - s))
+    c = np.array(corrections)
+    moved = np.abs(c[:, 0]) > 1e-4
+    assert moved.sum() >= 5
+    # an offset's correction grows as 1/lookahead^2, a heading's as 1/lookahead: mixed, they need not grow together
+    assert np.abs(c[moved, 1]).mean() > 2 * np.abs(c[moved, 0]).mean()
