@@ -301,18 +301,21 @@ class WindowDataset(torch.utils.data.Dataset):
     every epoch. With `recovery` (frame mode, Udacity recordings), an augmented sample is a view
     synthesised at a random offset and heading with its return-to-path label (models.recovery)
     instead of a side camera and a pixel shift; flip, shadow and brightness stay. recovery_mph:
-    the speed (mph) at which that label returns to the path in its time (0: the row's recorded speed).
+    the speed (mph) at which that label returns to the path in its time (0: the row's recorded speed);
+    recovery_heading_deg: the heading errors' range, +- degrees.
     """
 
     def __init__(self, segs: list[Segment], seq_len: int = 1, stride: int | None = None,
                  time_unit: str = "frame", nominal_dt: float = 0.1, augment_p: float = 0.0, seed: int = 0,
-                 recovery: bool = False, recovery_mph: float = 0.0) -> None:
+                 recovery: bool = False, recovery_mph: float = 0.0,
+                 recovery_heading_deg: float = recovery.HEADING_DEG) -> None:
         if recovery and seq_len != 1:
             raise ValueError("recovery views are for frame mode (one frame per sample)")
         if recovery and any(seg.recording.spec["name"] != UDACITY_YUV["name"] for seg in segs):
             raise ValueError("recovery views need Udacity recordings (their camera geometry)")
         self.segs, self.seq_len, self.recovery = segs, seq_len, recovery
         self.return_speed_mps = recovery_mph * MPH if recovery_mph > 0 else None
+        self.heading_deg = recovery_heading_deg
         self.time_unit, self.nominal_dt = time_unit, nominal_dt
         self.augment_p, self.seed, self.epoch = augment_p, seed, 0
         self._paths: dict[int, object] = {}
@@ -360,7 +363,7 @@ class WindowDataset(torch.utils.data.Dataset):
         """(1, H, W, 3) view of row `row` from a random deviation, and its (1,) return-to-path label."""
         if id(rec) not in self._paths:
             self._paths[id(rec)] = path_of(rec.t, rec.speed_mph, rec.steering)
-        offset, heading = recovery.draw_deviation(rng)
+        offset, heading = recovery.draw_deviation(rng, self.heading_deg)
         camera, at = recovery.nearest_camera(rec.cameras, offset)
         frames = rec.cameras[camera]
         band = (frames.lo, frames.lo + frames.band.shape[1]) if isinstance(frames, BandFrames) else None

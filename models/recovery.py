@@ -28,9 +28,9 @@ RETURN_S = 2.0
 MIN_LOOKAHEAD_M = 6.0
 
 
-def draw_deviation(rng: np.random.Generator) -> tuple[float, float]:
-    """A random (lateral offset m, heading error rad), uniform over the ranges."""
-    return float(rng.uniform(-OFFSET_M, OFFSET_M)), math.radians(float(rng.uniform(-HEADING_DEG, HEADING_DEG)))
+def draw_deviation(rng: np.random.Generator, heading_deg: float = HEADING_DEG) -> tuple[float, float]:
+    """A random (lateral offset m, heading error rad), uniform over +-OFFSET_M and +-heading_deg."""
+    return float(rng.uniform(-OFFSET_M, OFFSET_M)), math.radians(float(rng.uniform(-heading_deg, heading_deg)))
 
 
 def path_point(path: RecordedPath, i: int, ahead_m: float) -> tuple[float, float]:

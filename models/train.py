@@ -28,6 +28,7 @@ from models.dataset import (DEFAULT_COMMA_SCALE_DEG, Joined, WindowDataset, bala
                             nominal_dt_s, resolved, segments, smoothed, split)
 from models.nets import ARCHITECTURES, DriveNet
 from models.policy import resolve_device
+from models.recovery import HEADING_DEG
 from models.train_ncps import train_ncps
 from models.training_run import (COLLAPSED, MODES, PRECISIONS, TrainConfig, init_provenance, initial_net, paths_for,
                                  plot_losses, resolve_precision, write_metrics, zero_mse)
@@ -123,7 +124,7 @@ def train(cfg: TrainConfig) -> Path:
     time_unit = "second" if cfg.mode == "sequence" else "frame"
     dt0 = nominal_dt_s(recordings)
     ds_train = WindowDataset(train_segs, run_len, cfg.stride, time_unit, dt0, cfg.augment_p, cfg.seed, cfg.recovery,
-                             cfg.recovery_mph)
+                             cfg.recovery_mph, cfg.recovery_heading_deg)
     ds_val = WindowDataset(val_segs, run_len, run_len, time_unit, dt0)
     if cfg.on_policy:
         if cfg.mode != "frame":
@@ -157,6 +158,8 @@ def train(cfg: TrainConfig) -> Path:
                             "precision": cfg.precision, "max_items": cfg.max_items, "smooth_s": cfg.smooth_s,
                             "recovery": cfg.recovery, **({"balance": cfg.balance} if cfg.balance else {}),
                             **({"recovery_mph": cfg.recovery_mph} if cfg.recovery_mph else {}),
+                            **({"recovery_heading_deg": cfg.recovery_heading_deg}
+                               if cfg.recovery and cfg.recovery_heading_deg != HEADING_DEG else {}),
                             **({"log_weights": cfg.log_weights} if cfg.log_weights else {}),
                             **({"on_policy": [str(p) for p in cfg.on_policy]} if cfg.on_policy else {}),
                             **({"init": init_provenance(cfg.init)} if cfg.init else {}),
@@ -300,6 +303,9 @@ def main(argv=None) -> None:
     p.add_argument("--recovery-mph", type=float, default=0.0, metavar="MPH",
                    help="--recovery: the labels bring the car back to the path in their 2 s at this speed, mph "
                         "(e.g. bidil-drive's set speed, 9), instead of at each row's recorded speed (default 0)")
+    p.add_argument("--recovery-heading-deg", type=float, default=HEADING_DEG, metavar="DEG",
+                   help=f"--recovery: the synthesised views' heading errors are drawn from +-DEG degrees "
+                        f"(default {HEADING_DEG:g})")
     p.add_argument("--on-policy", nargs="+", default=[], metavar="DIR",
                    help="frame mode or --freeze-trunk: also train on these logs of frames a model reached closed "
                         "loop, as labelled (the DAgger rounds of bidil-dagger), in full: no split, no augmentation")
@@ -330,6 +336,8 @@ def main(argv=None) -> None:
             raise ValueError("--max-items, --smooth-s, --balance and --recovery-mph must be >= 0")
         if a["recovery_mph"] and not a["recovery"]:
             raise ValueError("--recovery-mph needs --recovery")
+        if not 0 < a["recovery_heading_deg"] <= 30:
+            raise ValueError("--recovery-heading-deg must be in (0, 30] (the recorded world's limit)")
         a["log_weights"] = dict(parse_log_weight(x) for x in a.pop("log_weight"))
         out = train(TrainConfig(**a))
     except (ValueError, FileExistsError, FileNotFoundError) as e:

@@ -14,6 +14,7 @@ import torch
 
 from models.checkpoint import load_model, read_record
 from models.dataset import DEFAULT_COMMA_SCALE_DEG
+from models.recovery import HEADING_DEG
 from models.nets import DriveNet
 
 MODES = ("frame", "sequence")
@@ -47,6 +48,7 @@ class TrainConfig:
     recovery: bool = False    # frame mode: view-synthesis recovery samples (models.recovery)
     recovery_mph: float = 0.0  # --recovery: the labels return to the path in their time at this speed, mph
                                # (0: each row's recorded speed)
+    recovery_heading_deg: float = HEADING_DEG  # --recovery: the synthesised views' heading errors, +- degrees
     balance: float = 0.0      # draw items with weight count(|label| bin)^-balance (0: uniform; 1: a flat histogram)
     log_weights: dict = field(default_factory=dict)  # a log or --on-policy drive (as given) -> how often each of its
                                                       # items is drawn, relative to the others' 1 (with replacement)

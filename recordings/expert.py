@@ -57,12 +57,13 @@ class PathExpert:
                                forward_m=w.s - float(w.path.s[j]), speed_mps=self.return_mps, **ahead)
 
 
-def expert_drive(world, set_speed_mph: float | None = None, return_s: float | None = None):
+def expert_drive(world, set_speed_mph: float | None = None, return_s: float | None = None,
+                 return_mph: float | None = None):
     """Drive `world` with the PathExpert (no frames are rendered) at `set_speed_mph` (default:
     bidil-drive's) through the server's PIController; returns the world, with its rows."""
     from server.controller import PIController
 
-    expert = PathExpert(world, return_s)
+    expert = PathExpert(world, return_s, return_mph)
     speed = PIController() if set_speed_mph is None else PIController(set_speed_mph)
     while not world.done():
         steering = expert.steering()

@@ -133,7 +133,8 @@ def test_a_round_weighs_a_recording_and_its_drives_as_its_init_did(tmp_path):
     ("closed_loop_lodo", ((["--carry", "0"], "--carry"), (["--seq-len", "0"], "--seq-len"),
                           (["--jungle-share", "1"], "--jungle-share"), (["--min-tau", "-1"], "--min-tau"),
                           (["--fps", "15", "0"], "--fps"), (["--round-jungle-share", "0"], "--round-jungle-share"),
-                          (["--recovery-mph", "-9"], "--recovery-mph"))),
+                          (["--recovery-mph", "-9"], "--recovery-mph"),
+                          (["--recovery-heading-deg", "0"], "--recovery-heading-deg"))),
     ("stateful_closed_loop", ((["--carry", "0"], "--carry"), (["--epochs", "0"], "--epochs"),
                               (["--min-tau", "-0.1"], "--min-tau"))),
 ])

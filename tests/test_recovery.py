@@ -119,3 +119,10 @@ def test_the_training_data_uses_the_return_speed_given():
     assert moved.sum() >= 5
     # an offset's correction grows as 1/lookahead^2, a heading's as 1/lookahead: mixed, they need not grow together
     assert np.abs(c[moved, 1]).mean() > 2 * np.abs(c[moved, 0]).mean()
+
+
+def test_the_heading_range_is_the_one_given():
+    rng = np.random.default_rng(0)
+    wide = np.degrees([recovery.draw_deviation(rng, 20.0)[1] for _ in range(400)])
+    narrow = np.degrees([recovery.draw_deviation(rng)[1] for _ in range(400)])
+    assert np.abs(narrow).max() <= recovery.HEADING_DEG < np.abs(wide).max() <= 20.0

@@ -271,13 +271,16 @@ def test_train_with_balance_draws_the_large_steering_more_often(tmp_path, monkey
     assert code == 2 and "--balance" in err
 
 
-def test_train_recovery_mph_is_in_the_provenance_and_needs_recovery(tmp_path, capsys):
+def test_train_recovery_options_are_in_the_provenance_and_need_recovery(tmp_path, capsys):
     from models import train as train_module
     from models.training_run import TrainConfig
 
     out = train_module.train(TrainConfig(logs=[str(SAMPLE)], arch="cnn", out=str(tmp_path / "r.pt"), epochs=1,
-                                         max_items=20, recovery=True, recovery_mph=9.0, progress=False))
-    assert load_model(out)[1]["provenance"]["recovery_mph"] == 9.0
-    for bad, says in ((["--recovery-mph", "9"], "needs --recovery"), (["--recovery", "--recovery-mph", "-1"], ">= 0")):
+                                         max_items=20, recovery=True, recovery_mph=9.0, recovery_heading_deg=20.0,
+                                         progress=False))
+    prov = load_model(out)[1]["provenance"]
+    assert (prov["recovery_mph"], prov["recovery_heading_deg"]) == (9.0, 20.0)
+    for bad, says in ((["--recovery-mph", "9"], "needs --recovery"), (["--recovery", "--recovery-mph", "-1"], ">= 0"),
+                      (["--recovery", "--recovery-heading-deg", "40"], "(0, 30]")):
         code, err = run_main(train_main, [str(SAMPLE), "--arch", "cnn", "--out", str(tmp_path / "x.pt"), *bad], capsys)
         assert code == 2 and says in err and not (tmp_path / "x.pt").exists()

@@ -3,7 +3,7 @@
     python -m recordings.experiments.closed_loop_lodo --work DIR [--hold-out NAME...] [--seeds 0]
         [--recipes sidecam recovery dagger stateful control] [--epochs 2] [--max-items 10000]
         [--dagger-rounds 2] [--dagger-keep best] [--dagger-frames 300] [--eval-frames 2000] [--balance P] [--jungle-share S]
-        [--round-jungle-share S] [--recovery-mph MPH] [--seq-len 16] [--carry 4] [--min-tau 0] [--fps 10 15 30 60]
+        [--round-jungle-share S] [--recovery-mph MPH] [--recovery-heading-deg 10] [--seq-len 16] [--carry 4] [--min-tau 0] [--fps 10 15 30 60]
 
 Recordings: the public lake and jungle recordings (recordings.logs.public) and the two shared
 lake logs (always in training). For each held-out recording (default: 2 lake drivers and both
@@ -28,7 +28,7 @@ With --jungle-share S the jungle recordings are S of every recipe's draws (bidil
 --round-jungle-share S the dagger recipe's rounds draw them S of the time instead (the recovery
 model it starts from keeps --jungle-share). With --recovery-mph the recovery views' labels return
 to the path in their 2 s at that speed, not the recorded one (the dagger recipe's rounds label
-their drives the same).
+their drives the same); with --recovery-heading-deg their heading errors span +-that many degrees.
 
 Each is scored on the held-out recording's first --eval-frames rows: closed-loop autonomy in
 its recorded world at the server's set speed (road-relative, its track's road) and open-loop
@@ -44,6 +44,7 @@ import json
 import sys
 from pathlib import Path
 
+from models.recovery import HEADING_DEG
 from recordings.experiments.stateful_closed_loop import CARRY, SEQ_LEN, frames_at
 from recordings.logs.public import track_share_weights, training_recordings
 
@@ -52,7 +53,8 @@ DEFAULT_HOLD_OUT = ("2002Esala+Track2", "Chengal14+Track", "rmunoz78+Self_Drivin
 
 
 def train_recipe(recipe: str, logs: list[Path], out: Path, seed: int, epochs: int, max_items: int,
-                 balance: float = 0.0, log_weights: dict[str, float] | None = None, recovery_mph: float = 0.0) -> Path:
+                 balance: float = 0.0, log_weights: dict[str, float] | None = None, recovery_mph: float = 0.0,
+                 recovery_heading_deg: float = HEADING_DEG) -> Path:
     from models.train import train
     from models.training_run import TrainConfig, epochs_done, paths_for
 
@@ -62,6 +64,7 @@ def train_recipe(recipe: str, logs: list[Path], out: Path, seed: int, epochs: in
     cfg = TrainConfig(logs=[str(p) for p in logs], arch="cnn_dncp_v2", out=str(out), epochs=epochs,
                       max_items=max_items, lr=3e-4, precision="auto", smooth_s=1.5, seed=seed,
                       recovery=recipe == "recovery", recovery_mph=recovery_mph if recipe == "recovery" else 0.0,
+                      recovery_heading_deg=recovery_heading_deg,
                       balance=balance, log_weights=log_weights or {}, progress=False,
                       resume=resume, force=out.exists() and not resume)
     return train(cfg)
@@ -118,6 +121,9 @@ def main(argv=None) -> None:
     p.add_argument("--recovery-mph", type=float, default=0.0, metavar="MPH",
                    help="the recovery views' labels return to the path at this speed (bidil-train --recovery-mph; "
                         "default 0: each row's recorded speed)")
+    p.add_argument("--recovery-heading-deg", type=float, default=HEADING_DEG, metavar="DEG",
+                   help=f"the recovery views' heading errors span +-DEG degrees (bidil-train --recovery-heading-deg; "
+                        f"default {HEADING_DEG:g})")
     p.add_argument("--seq-len", type=int, default=SEQ_LEN, help=f"stateful and control: frames per step of a run "
                                                                  f"(default {SEQ_LEN})")
     p.add_argument("--carry", type=int, default=CARRY,
@@ -137,6 +143,8 @@ def main(argv=None) -> None:
         p.error("--fps rates must be > 0 (frames per simulated second)")
     if not a.recovery_mph >= 0:
         p.error("--recovery-mph must be >= 0 (mph)")
+    if not 0 < a.recovery_heading_deg <= 30:
+        p.error("--recovery-heading-deg must be in (0, 30] degrees")
     if a.jungle_share and not 0 < a.jungle_share < 1:
         p.error("--jungle-share must be in (0, 1)")
     if a.round_jungle_share is not None and not 0 < a.round_jungle_share < 1:
@@ -177,7 +185,8 @@ def main(argv=None) -> None:
                     extra = {"seq_len": a.seq_len, "carry": a.carry, "min_tau_s": a.min_tau}
                 elif recipe == "dagger":
                     base = train_recipe("recovery", [q for q, _ in train_logs], fold / "recovery.pt", seed, a.epochs,
-                                        a.max_items, a.balance, weights, a.recovery_mph)
+                                        a.max_items, a.balance, weights, a.recovery_mph,
+                                        a.recovery_heading_deg)
                     model = fold / "dagger" / "model.pt"
                     rounds = run_dagger(base, [Source(q, t) for q, t in train_logs], fold / "dagger", a.dagger_rounds,
                                         a.dagger_frames, 1, a.max_items, [Source(log, track)], a.eval_frames, seed,
@@ -187,8 +196,10 @@ def main(argv=None) -> None:
                                          "held_out_driver": r["other_drivers"]["autonomy_pct"]} for r in rounds]}
                 else:
                     model = train_recipe(recipe, [q for q, _ in train_logs], fold / f"{recipe}.pt", seed, a.epochs,
-                                         a.max_items, a.balance, weights, a.recovery_mph)
-                    extra = {"recovery_mph": a.recovery_mph} if recipe == "recovery" and a.recovery_mph else {}
+                                         a.max_items, a.balance, weights, a.recovery_mph,
+                                         a.recovery_heading_deg)
+                    extra = ({"recovery_mph": a.recovery_mph, "recovery_heading_deg": a.recovery_heading_deg}
+                             if recipe == "recovery" else {})
                 results[key] = {"held_out": held, "track": track, "recipe": recipe, "seed": seed, "file": str(model),
                                 **evaluate(model, log, track, a.eval_frames), **extra}
                 results_path.write_text(json.dumps(results, indent=1))
