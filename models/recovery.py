@@ -7,8 +7,9 @@ from the nearest of the row's three cameras with the calibrated camera geometry
 (recordings.logs.camera), the pixels that camera cannot see filled as the recorded world fills
 them. Its label is the recorded steering plus the pure-pursuit correction towards the recorded
 path (recordings.logs.path) RETURN_S seconds ahead at the recorded speed, or at the speed the
-car will be driven at where one is given (at least MIN_LOOKAHEAD_M): the curvature that reaches the path's point from the displaced pose, less the
-curvature that reaches it from the recorded pose. At zero deviation the label is the recorded one
+car will be driven at where one is given (at least MIN_LOOKAHEAD_M): the curvature that reaches
+the path's point from the displaced pose, less the curvature that reaches it from the recorded
+pose. At zero deviation the label is the recorded one
 exactly; it replaces the side cameras' fixed +-0.2 and the pixel shift's 0.002 per px, which
 have no geometry behind them.
 """

@@ -99,6 +99,10 @@ def train(cfg: TrainConfig) -> Path:
     unknown = sorted(set(resolved(cfg.log_weights)) - {str(Path(p).resolve()) for p in [*cfg.logs, *cfg.on_policy]})
     if unknown or any(not w > 0 for w in cfg.log_weights.values()):
         raise ValueError(f"--log-weight: each needs one of the recordings and a weight > 0 ({', '.join(unknown)})")
+    if (cfg.recovery_mph or cfg.recovery_heading_deg != HEADING_DEG) and (cfg.freeze_trunk or not cfg.recovery):
+        raise ValueError("--recovery-mph and --recovery-heading-deg need --recovery in frame mode")
+    if not 0 < cfg.recovery_heading_deg <= 30:
+        raise ValueError("--recovery-heading-deg must be in (0, 30] (the recorded world's limit)")
     if cfg.freeze_trunk:
         return train_ncps(cfg)
     out = Path(cfg.out)
@@ -159,7 +163,7 @@ def train(cfg: TrainConfig) -> Path:
                             "recovery": cfg.recovery, **({"balance": cfg.balance} if cfg.balance else {}),
                             **({"recovery_mph": cfg.recovery_mph} if cfg.recovery_mph else {}),
                             **({"recovery_heading_deg": cfg.recovery_heading_deg}
-                               if cfg.recovery and cfg.recovery_heading_deg != HEADING_DEG else {}),
+                               if cfg.recovery_heading_deg != HEADING_DEG else {}),
                             **({"log_weights": cfg.log_weights} if cfg.log_weights else {}),
                             **({"on_policy": [str(p) for p in cfg.on_policy]} if cfg.on_policy else {}),
                             **({"init": init_provenance(cfg.init)} if cfg.init else {}),
@@ -334,10 +338,6 @@ def main(argv=None) -> None:
             raise ValueError("--seq-len, --stride, --carry, --epochs and --batch must be >= 1")
         if a["max_items"] < 0 or a["smooth_s"] < 0 or a["balance"] < 0 or a["recovery_mph"] < 0:
             raise ValueError("--max-items, --smooth-s, --balance and --recovery-mph must be >= 0")
-        if a["recovery_mph"] and not a["recovery"]:
-            raise ValueError("--recovery-mph needs --recovery")
-        if not 0 < a["recovery_heading_deg"] <= 30:
-            raise ValueError("--recovery-heading-deg must be in (0, 30] (the recorded world's limit)")
         a["log_weights"] = dict(parse_log_weight(x) for x in a.pop("log_weight"))
         out = train(TrainConfig(**a))
     except (ValueError, FileExistsError, FileNotFoundError) as e:

@@ -280,7 +280,8 @@ def test_train_recovery_options_are_in_the_provenance_and_need_recovery(tmp_path
                                          progress=False))
     prov = load_model(out)[1]["provenance"]
     assert (prov["recovery_mph"], prov["recovery_heading_deg"]) == (9.0, 20.0)
-    for bad, says in ((["--recovery-mph", "9"], "needs --recovery"), (["--recovery", "--recovery-mph", "-1"], ">= 0"),
-                      (["--recovery", "--recovery-heading-deg", "40"], "(0, 30]")):
+    for bad, says in ((["--recovery-mph", "9"], "need --recovery"), (["--recovery", "--recovery-mph", "-1"], ">= 0"),
+                      (["--recovery", "--recovery-heading-deg", "40"], "(0, 30]"),
+                      (["--recovery-heading-deg", "20"], "need --recovery")):
         code, err = run_main(train_main, [str(SAMPLE), "--arch", "cnn", "--out", str(tmp_path / "x.pt"), *bad], capsys)
         assert code == 2 and says in err and not (tmp_path / "x.pt").exists()

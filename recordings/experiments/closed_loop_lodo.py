@@ -3,7 +3,8 @@
     python -m recordings.experiments.closed_loop_lodo --work DIR [--hold-out NAME...] [--seeds 0]
         [--recipes sidecam recovery dagger stateful control] [--epochs 2] [--max-items 10000]
         [--dagger-rounds 2] [--dagger-keep best] [--dagger-frames 300] [--eval-frames 2000] [--balance P] [--jungle-share S]
-        [--round-jungle-share S] [--recovery-mph MPH] [--recovery-heading-deg 10] [--seq-len 16] [--carry 4] [--min-tau 0] [--fps 10 15 30 60]
+        [--round-jungle-share S] [--recovery-mph MPH] [--recovery-heading-deg 10] [--seq-len 16] [--carry 4]
+        [--min-tau 0] [--fps 10 15 30 60]
 
 Recordings: the public lake and jungle recordings (recordings.logs.public) and the two shared
 lake logs (always in training). For each held-out recording (default: 2 lake drivers and both
@@ -63,8 +64,9 @@ def train_recipe(recipe: str, logs: list[Path], out: Path, seed: int, epochs: in
     resume = out.exists() and paths_for(out)["resume"].exists()  # a run stopped part way goes on
     cfg = TrainConfig(logs=[str(p) for p in logs], arch="cnn_dncp_v2", out=str(out), epochs=epochs,
                       max_items=max_items, lr=3e-4, precision="auto", smooth_s=1.5, seed=seed,
-                      recovery=recipe == "recovery", recovery_mph=recovery_mph if recipe == "recovery" else 0.0,
-                      recovery_heading_deg=recovery_heading_deg,
+                      recovery=recipe == "recovery", **({"recovery_mph": recovery_mph,
+                                                          "recovery_heading_deg": recovery_heading_deg}
+                                                         if recipe == "recovery" else {}),
                       balance=balance, log_weights=log_weights or {}, progress=False,
                       resume=resume, force=out.exists() and not resume)
     return train(cfg)
