@@ -31,7 +31,7 @@ from models.policy import DT_RANGE_S
 from models.preprocess import COMMA_RGB, UDACITY_YUV, preprocess, read_image
 from recordings.logs.comma import read_comma
 from recordings.logs.driving_log import CSV_NAME, read_driving_log
-from recordings.logs.path import MPH, path_of
+from recordings.logs.path import path_of
 from recordings.logs.segments import gap_threshold_s, val_start
 
 DEFAULT_COMMA_SCALE_DEG = 100.0  # comma.ai steering-wheel degrees per unit of normalised steering
@@ -314,8 +314,7 @@ class WindowDataset(torch.utils.data.Dataset):
         if recovery and any(seg.recording.spec["name"] != UDACITY_YUV["name"] for seg in segs):
             raise ValueError("recovery views need Udacity recordings (their camera geometry)")
         self.segs, self.seq_len, self.recovery = segs, seq_len, recovery
-        self.return_speed_mps = recovery_mph * MPH if recovery_mph > 0 else None
-        self.heading_deg = recovery_heading_deg
+        self.return_mph, self.heading_deg = recovery_mph, recovery_heading_deg
         self.time_unit, self.nominal_dt = time_unit, nominal_dt
         self.augment_p, self.seed, self.epoch = augment_p, seed, 0
         self._paths: dict[int, object] = {}
@@ -369,7 +368,7 @@ class WindowDataset(torch.utils.data.Dataset):
         band = (frames.lo, frames.lo + frames.band.shape[1]) if isinstance(frames, BandFrames) else None
         view = recovery.synthesised_view(frames[int(rec.frame_index[row])], offset - at, heading, band)
         label = recovery.return_steering(self._paths[id(rec)], float(rec.steering[row]), row, offset, heading,
-                                         speed_mps=self.return_speed_mps)
+                                         return_mph=self.return_mph)
         return view[None], np.array([label], np.float32)
 
 

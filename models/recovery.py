@@ -21,12 +21,22 @@ import math
 import numpy as np
 
 from recordings.logs.camera import UDACITY_CAMERA, CameraGeometry, fill_unseen, rgba, warp_ground_box, warp_rgba
-from recordings.logs.path import RecordedPath, pursuit_curvature, steering_for
+from recordings.logs.path import MPH, RecordedPath, pursuit_curvature, steering_for
+from recordings.worlds.recorded.world import MAX_HEADING_DEG
 
 OFFSET_M = 1.5
 HEADING_DEG = 10.0
 RETURN_S = 2.0
 MIN_LOOKAHEAD_M = 6.0
+
+
+def check_ranges(return_mph: float, heading_deg: float) -> None:
+    """ValueError unless return_mph (the labels' return speed, mph; 0: recorded) is >= 0 and
+    heading_deg (the views' heading range, +- degrees) is within the recorded world's limit."""
+    if not return_mph >= 0:
+        raise ValueError("--recovery-mph must be >= 0 (mph)")
+    if not 0 < heading_deg <= MAX_HEADING_DEG:
+        raise ValueError(f"--recovery-heading-deg must be in (0, {MAX_HEADING_DEG:g}] degrees (the recorded world's limit)")
 
 
 def draw_deviation(rng: np.random.Generator, heading_deg: float = HEADING_DEG) -> tuple[float, float]:
@@ -51,14 +61,14 @@ def path_point(path: RecordedPath, i: int, ahead_m: float) -> tuple[float, float
 
 
 def return_steering(path: RecordedPath, steering: float, i: int, offset_m: float, heading_rad: float,
-                    return_s: float = RETURN_S, forward_m: float = 0.0, speed_mps: float | None = None) -> float:
+                    return_s: float = RETURN_S, forward_m: float = 0.0, return_mph: float | None = None) -> float:
     """The normalised steering (+ right) that brings a car offset_m left of row i's recorded
     pose (and forward_m ahead of it, along the row's heading), turned heading_rad left, back to
-    the recorded path (`steering`: the row's label) within return_s seconds at speed_mps (m/s;
-    None: the row's recorded speed)."""
+    the recorded path (`steering`: the row's label) within return_s seconds at return_mph (mph;
+    None or 0: the row's recorded speed)."""
     if offset_m == 0.0 and heading_rad == 0.0 and forward_m == 0.0:
         return float(steering)
-    speed = float(path.speed[i]) if speed_mps is None else speed_mps
+    speed = return_mph * MPH if return_mph else float(path.speed[i])  # m/s
     target = path_point(path, i, forward_m + max(MIN_LOOKAHEAD_M, speed * return_s))
     correction = (steering_for(pursuit_curvature(target, offset_m, heading_rad, forward_m))
                   - steering_for(pursuit_curvature(target, forward_m=forward_m)))

@@ -28,7 +28,7 @@ from models.dataset import (DEFAULT_COMMA_SCALE_DEG, Joined, WindowDataset, bala
                             nominal_dt_s, resolved, segments, smoothed, split)
 from models.nets import ARCHITECTURES, DriveNet
 from models.policy import resolve_device
-from models.recovery import HEADING_DEG
+from models.recovery import HEADING_DEG, check_ranges
 from models.train_ncps import train_ncps
 from models.training_run import (COLLAPSED, MODES, PRECISIONS, TrainConfig, init_provenance, initial_net, paths_for,
                                  plot_losses, resolve_precision, write_metrics, zero_mse)
@@ -101,8 +101,7 @@ def train(cfg: TrainConfig) -> Path:
         raise ValueError(f"--log-weight: each needs one of the recordings and a weight > 0 ({', '.join(unknown)})")
     if (cfg.recovery_mph or cfg.recovery_heading_deg != HEADING_DEG) and (cfg.freeze_trunk or not cfg.recovery):
         raise ValueError("--recovery-mph and --recovery-heading-deg need --recovery in frame mode")
-    if not 0 < cfg.recovery_heading_deg <= 30:
-        raise ValueError("--recovery-heading-deg must be in (0, 30] (the recorded world's limit)")
+    check_ranges(cfg.recovery_mph, cfg.recovery_heading_deg)
     if cfg.freeze_trunk:
         return train_ncps(cfg)
     out = Path(cfg.out)
@@ -336,8 +335,8 @@ def main(argv=None) -> None:
             raise ValueError("--val-frac must be in (0, 1)")
         if min(a["seq_len"], a["stride"], a["carry"], a["epochs"], a["batch"]) < 1:
             raise ValueError("--seq-len, --stride, --carry, --epochs and --batch must be >= 1")
-        if a["max_items"] < 0 or a["smooth_s"] < 0 or a["balance"] < 0 or a["recovery_mph"] < 0:
-            raise ValueError("--max-items, --smooth-s, --balance and --recovery-mph must be >= 0")
+        if a["max_items"] < 0 or a["smooth_s"] < 0 or a["balance"] < 0:
+            raise ValueError("--max-items, --smooth-s and --balance must be >= 0")
         a["log_weights"] = dict(parse_log_weight(x) for x in a.pop("log_weight"))
         out = train(TrainConfig(**a))
     except (ValueError, FileExistsError, FileNotFoundError) as e:

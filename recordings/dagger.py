@@ -113,7 +113,7 @@ def collect(model: Path, sources: list[Source], out: Path, frames: int, seed: in
     from models.checkpoint import read_record
     from recordings.scoring import by_frame_period
 
-    return_mph = read_record(model)["provenance"].get("recovery_mph") or None
+    return_mph = read_record(model)["provenance"].get("recovery_mph")
 
     rng = np.random.default_rng(seed)
     drives = [(s, m, training_world(s, m, frames, rng)) for s in sources for m in speed_modes]

@@ -43,8 +43,7 @@ class PathExpert:
     def __init__(self, world, return_s: float | None = None, return_mph: float | None = None) -> None:
         self.world = world
         self.base = smoothed_steering(world.todo)
-        self.return_s = return_s
-        self.return_mps = None if return_mph is None else return_mph * MPH
+        self.return_s, self.return_mph = return_s, return_mph
 
     def steering(self) -> float:
         from models.recovery import return_steering
@@ -54,7 +53,7 @@ class PathExpert:
         j = nearest_row(w.path, lo, hi, w.s)
         ahead = {} if self.return_s is None else {"return_s": self.return_s}
         return return_steering(w.path, float(self.base[j]), j, w.offset_m, w.heading_rad,
-                               forward_m=w.s - float(w.path.s[j]), speed_mps=self.return_mps, **ahead)
+                               forward_m=w.s - float(w.path.s[j]), return_mph=self.return_mph, **ahead)
 
 
 def expert_drive(world, set_speed_mph: float | None = None, return_s: float | None = None,

@@ -87,16 +87,16 @@ def test_recovery_samples_in_the_training_data():
 def test_a_slower_return_speed_corrects_harder_and_zero_deviation_still_gives_the_label(sample_path):
     """The labels return to the path in RETURN_S at the speed given: at bidil-drive's 9 mph the lookahead is
     shorter than at the public drivers' 27 mph, so the same offset asks for more steering, on the same side."""
-    from recordings.logs.path import MPH, row_times
+    from recordings.logs.path import row_times
 
     log, _ = sample_path  # driven at 9 mph; the same rows as a 27 mph driver's
     path = path_of(row_times(log.frames), np.array([27.0 for _ in log.frames]), np.array([f.steering for f in log.frames]))
     i = 60
     s = log.frames[i].steering
     recorded = recovery.return_steering(path, s, i, 1.0, 0.0)
-    slow = recovery.return_steering(path, s, i, 1.0, 0.0, speed_mps=9 * MPH)
+    slow = recovery.return_steering(path, s, i, 1.0, 0.0, return_mph=9.0)
     assert slow - s > 2 * (recorded - s) > 0
-    assert recovery.return_steering(path, s, i, 0.0, 0.0, speed_mps=9 * MPH) == s
+    assert recovery.return_steering(path, s, i, 0.0, 0.0, return_mph=9.0) == s
 
 
 def test_the_training_data_uses_the_return_speed_given():

@@ -45,7 +45,7 @@ import json
 import sys
 from pathlib import Path
 
-from models.recovery import HEADING_DEG
+from models.recovery import HEADING_DEG, check_ranges
 from recordings.experiments.stateful_closed_loop import CARRY, SEQ_LEN, frames_at
 from recordings.logs.public import track_share_weights, training_recordings
 
@@ -143,10 +143,10 @@ def main(argv=None) -> None:
         p.error("--min-tau must be >= 0 (seconds)")
     if any(not f > 0 for f in a.fps):
         p.error("--fps rates must be > 0 (frames per simulated second)")
-    if not a.recovery_mph >= 0:
-        p.error("--recovery-mph must be >= 0 (mph)")
-    if not 0 < a.recovery_heading_deg <= 30:
-        p.error("--recovery-heading-deg must be in (0, 30] degrees")
+    try:
+        check_ranges(a.recovery_mph, a.recovery_heading_deg)
+    except ValueError as e:
+        p.error(str(e))
     if a.jungle_share and not 0 < a.jungle_share < 1:
         p.error("--jungle-share must be in (0, 1)")
     if a.round_jungle_share is not None and not 0 < a.round_jungle_share < 1:
