@@ -22,12 +22,12 @@ import numpy as np
 
 from recordings.logs.camera import UDACITY_CAMERA, CameraGeometry, fill_unseen, rgba, warp_ground_box, warp_rgba
 from recordings.logs.path import MPH, RecordedPath, pursuit_curvature, steering_for
-from recordings.worlds.recorded.world import MAX_HEADING_DEG
 
 OFFSET_M = 1.5
 HEADING_DEG = 10.0
 RETURN_S = 2.0
 MIN_LOOKAHEAD_M = 6.0
+MAX_HEADING_DEG = 30.0  # as recordings.worlds.recorded.world, which intervenes past it (worlds may not import training)
 
 
 def check_ranges(return_mph: float, heading_deg: float) -> None:
