@@ -57,6 +57,7 @@ MIRROR_P = 0.3
 RATE_P = 0.25  # share of runs at every 2nd frame (dt doubled)
 NOISE_P = 0.3  # with --camera-noise: share of runs read from the perturbed centre camera
 NOISY = "center+noise"  # the bank's camera name for those
+STAGE_SOURCE = "bidil-train --freeze-trunk"  # a stage's provenance source; its init is the frame twin
 
 
 @torch.no_grad()
@@ -220,7 +221,7 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     dropout = trunk_dropout(net) if cfg.feature_dropout is None else cfg.feature_dropout
     init_rec = read_record(cfg.init)
     meta = dict(preprocess=spec, time_unit=time_unit, steering=recordings[0].steering_note, nominal_dt_s=dt0,
-                provenance={"source": "bidil-train --freeze-trunk", "logs": [str(p) for p in cfg.logs],
+                provenance={"source": STAGE_SOURCE, "logs": [str(p) for p in cfg.logs],
                             "init": {"file": str(cfg.init), "provenance": init_rec.get("provenance", {})},
                             "mode": cfg.mode, "seq_len": cfg.seq_len, "carry": cfg.carry, "epochs": cfg.epochs,
                             "batch": cfg.batch, "lr": cfg.lr, "seed": cfg.seed, "runs_per_epoch": per_epoch,

@@ -104,16 +104,28 @@ def training_world(source: Source, speed_mode: str, frames: int, rng: np.random.
     return RecordedWorld(part, road=ROADS[source.track], speed_mode=speed_mode, frames=frames)
 
 
+def labelling_mph(model: Path) -> float | None:
+    """The speed, mph, at which `model`'s recovery views were labelled back to the path (its
+    bidil-train --recovery-mph); a stateful stage's are its frame twin's, the init it keeps the
+    trunk of. None: each row's recorded speed."""
+    from models.checkpoint import read_record
+    from models.train_ncps import STAGE_SOURCE
+
+    prov = read_record(model)["provenance"]
+    while prov.get("source") == STAGE_SOURCE:
+        prov = prov["init"]["provenance"]
+    return prov.get("recovery_mph")
+
+
 def collect(model: Path, sources: list[Source], out: Path, frames: int, seed: int,
             speed_modes=SPEED_MODES, progress: bool = True) -> list[dict]:
     """One round's drives: `model` over every source at every speed mode, logs under `out`,
     labelled as `model`'s recovery views were (their --recovery-mph)."""
     from tqdm import tqdm
 
-    from models.checkpoint import read_record
     from recordings.scoring import by_frame_period
 
-    return_mph = read_record(model)["provenance"].get("recovery_mph")
+    return_mph = labelling_mph(model)
 
     rng = np.random.default_rng(seed)
     drives = [(s, m, training_world(s, m, frames, rng)) for s in sources for m in speed_modes]
