@@ -244,13 +244,17 @@ def run_dagger(init: Path, sources: list[Source], out: Path, rounds: int = 3, fr
         return row
 
     def save(final: dict | None = None) -> None:
-        state.write_text(json.dumps({"keep": keep, **(final or {}), "rounds": history}, indent=1))
+        state.write_text(json.dumps({"keep": keep, "log_weights": log_weights, **(final or {}), "rounds": history},
+                                    indent=1))
 
     if state.exists():
         held = json.loads(state.read_text())
         history = held["rounds"] if isinstance(held, dict) else held  # sessions before --keep wrote a list
         if Path(history[0]["model"]).resolve() != init.resolve():
             raise FileExistsError(f"{out} holds rounds from {history[0]['model']}, not from {init}")
+        if isinstance(held, dict) and "log_weights" in held and held["log_weights"] != log_weights:
+            raise FileExistsError(f"{out}'s rounds weighed the recordings {held['log_weights'] or 'as --init was'}"
+                                  f", not {log_weights or 'as --init was'}: resume with their --jungle-share")
         log(f"resuming {out}: rounds 0 to {history[-1]['round']} done")
     else:
         history = [figures(0, init, {})]

@@ -8,7 +8,7 @@ import pytest
 
 from models.checkpoint import read_record
 from models.train import main as train_main  # bidil-train, in process, for its refusals
-from recordings.dagger import Source, collect, drive_and_label, training_world
+from recordings.dagger import Source, collect, drive_and_label, run_dagger, training_world
 from recordings.dagger import main as dagger_main  # the console script bidil-dagger, in process
 from recordings.expert import smoothed_steering
 from recordings.logs.driving_log import read_driving_log
@@ -96,6 +96,9 @@ def test_bidil_dagger_keeps_the_best_round_then_resumes_and_keeps_the_last(tmp_p
     other.write_bytes(model_file.read_bytes())
     code, err = run_main(dagger_main, [*args[:2], str(other), *args[3:], "--rounds", "3", "--resume"], capsys)
     assert code == 2 and "holds rounds from" in err
+    with pytest.raises(FileExistsError, match="resume with their --jungle-share"):  # a round's weights, changed
+        run_dagger(model_file, [Source(SAMPLE)], out, 3, 20, resume=True, log_weights={str(SAMPLE): 2.0})
+    assert json.loads((out / "rounds.json").read_text())["log_weights"] is None
 
 
 def test_a_round_fine_tunes_with_the_recipe_its_init_names(tmp_path):
