@@ -174,9 +174,34 @@ def test_the_lodo_scores_only_the_frame_rates_a_result_lacks(tmp_path, monkeypat
     out = tmp_path / "results.json"
     lodo.add_rates(results, "H|stateful|0", [10.0, 30.0], Path("log"), "jungle", 2000, out)
     assert asked == [(Path("m.pt"), 30.0)]
-    assert results["H|stateful|0"]["fps"]["10"]["interventions"] == 2 and json.loads(out.read_text()) == results
+    assert results["H|stateful|0"]["fps"]["10"]["interventions"] == 2 and json.loads(out.read_text())["H|stateful|0"] == results["H|stateful|0"]
     with pytest.raises(SystemExit, match="new --work"):
         lodo.add_rates(results, "H|dagger|0", [10.0], Path("log"), "jungle", 2000, out)
+    other = {"O|recovery|0": {"autonomy_pct": 70.0}}  # another fold's run into the same --work, started before
+    lodo.save_result(out, other, "O|recovery|0")
+    assert set(json.loads(out.read_text())) == {"H|stateful|0", "O|recovery|0"} == set(other)
+
+
+def test_the_lodo_reuses_a_result_only_under_the_options_it_was_made_with(tmp_path, monkeypatch, capsys):
+    import recordings.experiments.closed_loop_lodo as lodo
+
+    monkeypatch.setattr(lodo, "training_recordings", lambda: {"H": (SAMPLE, "lake"), "L": (SAMPLE, "lake"),
+                                                                 "J": (SAMPLE, "jungle")})
+    monkeypatch.setattr(lodo, "train_recipe", lambda *a, **k: pytest.fail("a kept result was trained again"))
+    work = tmp_path / "w"
+    work.mkdir()
+    options = {"epochs": 6, "max_items": 15000, "balance": 0.0, "jungle_share": 0.5, "eval_frames": 2000,
+               "recovery_mph": 0.0, "recovery_heading_deg": 10.0}
+    kept = {"held_out": "H", "track": "lake", "recipe": "recovery", "seed": 0, "file": "m.pt", "autonomy_pct": 97.5,
+            "skill_pct": 30.0, "options": options}
+    (work / "results.json").write_text(json.dumps({"H|recovery|0": kept}))
+    same = ["--work", str(work), "--hold-out", "H", "--recipes", "recovery", "--epochs", "6", "--max-items", "15000",
+            "--jungle-share", "0.5", "--dagger-rounds", "1"]  # the rounds are not the recovery model's options
+    lodo.main(same)
+    assert "97.5%" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        lodo.main([*same, "--jungle-share", "0.7"])
+    assert "made with --jungle-share 0.5: give the same, or a new --work" in capsys.readouterr().err
 
 
 def test_a_stopped_experiment_trains_again_what_it_had_not_finished(tmp_path, monkeypatch, model_file):

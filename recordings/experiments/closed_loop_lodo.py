@@ -35,13 +35,15 @@ Each is scored on the held-out recording's first --eval-frames rows: closed-loop
 its recorded world at the server's set speed (road-relative, its track's road) and open-loop
 skill (1 - MSE / MSE(always 0)). With --fps, also the autonomy with the server told each of
 those frame periods, over the same simulated time (--eval-frames at 15 fps). Results go to
-WORK/results.json as they come (a stopped run resumes) and print as Markdown tables.
+WORK/results.json as they come, with the options each was made with (a stopped run resumes; a
+result kept under other options is refused: give a new --work) and print as Markdown tables.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -50,6 +52,13 @@ from recordings.experiments.stateful_closed_loop import CARRY, SEQ_LEN, frames_a
 from recordings.logs.public import track_share_weights, training_recordings
 
 RECIPES = ("sidecam", "recovery", "dagger", "stateful", "control")
+# the options each recipe's result is made with (a stage's include its twin's): a result kept in
+# WORK is reused only under the same ones
+_FRAME = ("epochs", "max_items", "balance", "jungle_share", "eval_frames")
+_RECOVERY = _FRAME + ("recovery_mph", "recovery_heading_deg")
+_DAGGER = _RECOVERY + ("dagger_rounds", "dagger_keep", "dagger_frames", "round_jungle_share")
+OPTIONS = {"sidecam": _FRAME, "recovery": _RECOVERY, "dagger": _DAGGER,
+           "stateful": _DAGGER + ("seq_len", "carry", "min_tau"), "control": _DAGGER + ("seq_len", "carry", "min_tau")}
 DEFAULT_HOLD_OUT = ("2002Esala+Track2", "Chengal14+Track", "rmunoz78+Self_Driving_Car_Data", "7558422012+track3")
 
 
@@ -155,9 +164,16 @@ def main(argv=None) -> None:
     missing = [h for h in a.hold_out if h not in every]
     if missing:
         p.error(f"not found: {', '.join(missing)} (have: {', '.join(every)})")
-    a.work.mkdir(parents=True, exist_ok=True)
     results_path = a.work / "results.json"
     results = json.loads(results_path.read_text()) if results_path.exists() else {}
+    made = {r: {k: getattr(a, k) for k in OPTIONS[r]} for r in a.recipes}
+    for h, s, r in ((h, s, r) for h in a.hold_out for s in a.seeds for r in a.recipes):
+        kept = results.get(f"{h}|{r}|{s}", {}).get("options")  # results of sessions before 22 do not name them
+        if kept and kept != made[r]:
+            differ = ", ".join(f"--{k.replace('_', '-')} {kept.get(k)}"
+                               for k in OPTIONS[r] if kept.get(k) != made[r][k])
+            p.error(f"{results_path} holds {h}|{r}|{s} made with {differ}: give the same, or a new --work")
+    a.work.mkdir(parents=True, exist_ok=True)
     for held in a.hold_out:
         log, track = every[held]
         train_logs = [(q, t) for name, (q, t) in every.items() if name != held]
@@ -203,8 +219,8 @@ def main(argv=None) -> None:
                     extra = ({"recovery_mph": a.recovery_mph, "recovery_heading_deg": a.recovery_heading_deg}
                              if recipe == "recovery" else {})
                 results[key] = {"held_out": held, "track": track, "recipe": recipe, "seed": seed, "file": str(model),
-                                **evaluate(model, log, track, a.eval_frames), **extra}
-                results_path.write_text(json.dumps(results, indent=1))
+                                **evaluate(model, log, track, a.eval_frames), **extra, "options": made[recipe]}
+                save_result(results_path, results, key)
                 add_rates(results, key, a.fps, log, track, a.eval_frames, results_path)
     print(markdown(results, a.hold_out, a.recipes))
     if a.fps:
@@ -221,7 +237,18 @@ def add_rates(results: dict, key: str, rates: list[float], log: Path, track: str
             raise SystemExit(f"{key}: scored before --fps kept the model's file; rerun it in a new --work")
         print(f"{key}: {rate:g} fps", file=sys.stderr)
         done[f"{rate:g}"] = evaluate_fps(Path(results[key]["file"]), log, track, frames, rate)
-        path.write_text(json.dumps(results, indent=1))
+        save_result(path, results, key)
+
+
+def save_result(path: Path, results: dict, key: str) -> None:
+    """Write results[key] into the results file as it is now on disk: runs of other folds into
+    the same --work write theirs between (read, add, replace; no lock, the write is one rename)."""
+    on_disk = json.loads(path.read_text()) if path.exists() else {}
+    on_disk[key] = results[key]
+    results.update(on_disk)
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(on_disk, indent=1))
+    tmp.replace(path)
 
 
 def markdown(results: dict, held: list[str], recipes: list[str]) -> str:
