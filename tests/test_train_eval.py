@@ -285,3 +285,19 @@ def test_train_recovery_options_are_in_the_provenance_and_need_recovery(tmp_path
                       (["--recovery-heading-deg", "20"], "need --recovery")):
         code, err = run_main(train_main, [str(SAMPLE), "--arch", "cnn", "--out", str(tmp_path / "x.pt"), *bad], capsys)
         assert code == 2 and says in err and not (tmp_path / "x.pt").exists()
+
+
+def test_lodo_runs_sharing_a_work_folder_keep_each_others_results(tmp_path):
+    import json
+
+    from models.experiments.lodo import record
+
+    path, budget = tmp_path / "results.json", {"epochs": 1}
+    mine, theirs = {}, {}
+    record(path, "f1", "cnn_s0", {"skill": 0.2}, budget, mine)
+    record(path, "f1", "cnn_s1", {"skill": 0.3}, budget, theirs)  # another run, started before
+    assert set(json.loads(path.read_text())["f1"]) == {"cnn_s0", "cnn_s1"}
+    path.write_text(json.dumps({"_budget": budget}))  # a writer that dropped every row
+    results = record(path, "f2", "cnn_s0", {"skill": 0.1}, budget, mine)
+    assert results == json.loads(path.read_text())
+    assert results["f1"] == {"cnn_s0": {"skill": 0.2, "budget": budget}} and set(results["f2"]) == {"cnn_s0"}

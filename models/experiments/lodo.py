@@ -214,23 +214,33 @@ def finished(model: Path, epochs: int) -> bool:
     return model.exists() and metrics_csv.exists() and len(metrics_csv.read_text().splitlines()) - 1 >= epochs
 
 
-def record(path: Path, fold: str, name: str, row: dict, budget: dict, own: dict) -> dict:
-    """Add one result to WORK/results.json under a lock, keeping what other runs wrote meanwhile
-    (two runs may share a work folder: other seeds, other models). `own` holds every row this
-    run made, written again each time, so no other writer can drop one."""
+def update_results(path: Path, update) -> dict:
+    """Read the results file `path` under a lock, apply `update` (a function of the dict) and
+    write it back in one rename, so that runs sharing a work folder keep what the others wrote."""
     import fcntl
 
-    own.setdefault(fold, {})[name] = {**row, "budget": budget}
     with open(path.with_suffix(".lock"), "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         results = json.loads(path.read_text()) if path.exists() else {}
-        for f, rows in own.items():
-            results.setdefault(f, {}).update(rows)
-        results["_budget"] = budget
+        update(results)
         tmp = path.with_suffix(".tmp")
         tmp.write_text(json.dumps(results, indent=1))
         tmp.replace(path)
     return results
+
+
+def record(path: Path, fold: str, name: str, row: dict, budget: dict, own: dict) -> dict:
+    """Add one result to WORK/results.json (two runs may share a work folder: other seeds, other
+    models). `own` holds every row this run made, written again each time, so no other writer can
+    drop one."""
+    own.setdefault(fold, {})[name] = {**row, "budget": budget}
+
+    def add(results: dict) -> None:
+        for f, rows in own.items():
+            results.setdefault(f, {}).update(rows)
+        results["_budget"] = budget
+
+    return update_results(path, add)
 
 
 def markdown(results: dict, folds: list[str]) -> str:

@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -241,14 +240,11 @@ def add_rates(results: dict, key: str, rates: list[float], log: Path, track: str
 
 
 def save_result(path: Path, results: dict, key: str) -> None:
-    """Write results[key] into the results file as it is now on disk: runs of other folds into
-    the same --work write theirs between (read, add, replace; no lock, the write is one rename)."""
-    on_disk = json.loads(path.read_text()) if path.exists() else {}
-    on_disk[key] = results[key]
-    results.update(on_disk)
-    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(on_disk, indent=1))
-    tmp.replace(path)
+    """Write results[key] into the results file, keeping what runs of other folds into the same
+    --work wrote meanwhile (and reading theirs into `results`)."""
+    from models.experiments.lodo import update_results
+
+    results.update(update_results(path, lambda on_disk: on_disk.update({key: results[key]})))
 
 
 def markdown(results: dict, held: list[str], recipes: list[str]) -> str:
