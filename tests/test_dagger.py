@@ -137,7 +137,8 @@ def test_a_round_weighs_a_recording_and_its_drives_as_its_init_did(tmp_path):
                           (["--jungle-share", "1"], "--jungle-share"), (["--min-tau", "-1"], "--min-tau"),
                           (["--fps", "15", "0"], "--fps"), (["--round-jungle-share", "0"], "--round-jungle-share"),
                           (["--recovery-mph", "-9"], "--recovery-mph"),
-                          (["--recovery-heading-deg", "0"], "--recovery-heading-deg"))),
+                          (["--recovery-heading-deg", "0"], "--recovery-heading-deg"),
+                          (["--smooth-s", "-1"], "--smooth-s"))),
     ("stateful_closed_loop", ((["--carry", "0"], "--carry"), (["--epochs", "0"], "--epochs"),
                               (["--min-tau", "-0.1"], "--min-tau"))),
 ])
@@ -174,7 +175,8 @@ def test_the_lodo_scores_only_the_frame_rates_a_result_lacks(tmp_path, monkeypat
     out = tmp_path / "results.json"
     lodo.add_rates(results, "H|stateful|0", [10.0, 30.0], Path("log"), "jungle", 2000, out)
     assert asked == [(Path("m.pt"), 30.0)]
-    assert results["H|stateful|0"]["fps"]["10"]["interventions"] == 2 and json.loads(out.read_text())["H|stateful|0"] == results["H|stateful|0"]
+    assert results["H|stateful|0"]["fps"]["10"]["interventions"] == 2
+    assert json.loads(out.read_text())["H|stateful|0"] == results["H|stateful|0"]
     with pytest.raises(SystemExit, match="new --work"):
         lodo.add_rates(results, "H|dagger|0", [10.0], Path("log"), "jungle", 2000, out)
     other = {"O|recovery|0": {"autonomy_pct": 70.0}}  # another fold's run into the same --work, started before
@@ -202,6 +204,9 @@ def test_the_lodo_reuses_a_result_only_under_the_options_it_was_made_with(tmp_pa
     with pytest.raises(SystemExit):
         lodo.main([*same, "--jungle-share", "0.7"])
     assert "made with --jungle-share 0.5: give the same, or a new --work" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # an option newer than the result: it was made at the option's default
+        lodo.main([*same, "--smooth-s", "0.5"])
+    assert "made with --smooth-s 1.5: give the same" in capsys.readouterr().err
 
 
 def test_a_stopped_experiment_trains_again_what_it_had_not_finished(tmp_path, monkeypatch, model_file):

@@ -3,14 +3,14 @@
     python -m recordings.experiments.closed_loop_lodo --work DIR [--hold-out NAME...] [--seeds 0]
         [--recipes sidecam recovery dagger stateful control] [--epochs 2] [--max-items 10000]
         [--dagger-rounds 2] [--dagger-keep best] [--dagger-frames 300] [--eval-frames 2000] [--balance P] [--jungle-share S]
-        [--round-jungle-share S] [--recovery-mph MPH] [--recovery-heading-deg 10] [--seq-len 16] [--carry 4]
-        [--min-tau 0] [--fps 10 15 30 60]
+        [--round-jungle-share S] [--recovery-mph MPH] [--recovery-heading-deg 10] [--smooth-s 1.5] [--seq-len 16]
+        [--carry 4] [--min-tau 0] [--fps 10 15 30 60]
 
 Recordings: the public lake and jungle recordings (recordings.logs.public) and the two shared
 lake logs (always in training). For each held-out recording (default: 2 lake drivers and both
 jungle recordings), every recipe trains cnn_dncp_v2 in frame mode on all the others, lake and
 jungle, with the same budget (--epochs of --max-items frames, Adam at 3e-4, the trunk in bf16
-where the machine computes it natively, labels smoothed over 1.5 s, augmentation p 0.6):
+where the machine computes it natively, labels smoothed over --smooth-s, 1.5 s, augmentation p 0.6):
 
 - ``sidecam``: the side cameras' fixed correction and the pixel shift (the shipped recipe);
 - ``recovery``: views synthesised at random offsets and headings, with return-to-path labels
@@ -47,13 +47,14 @@ import sys
 from pathlib import Path
 
 from models.recovery import HEADING_DEG, check_ranges
+from recordings.expert import SMOOTH_S
 from recordings.experiments.stateful_closed_loop import CARRY, SEQ_LEN, frames_at
 from recordings.logs.public import track_share_weights, training_recordings
 
 RECIPES = ("sidecam", "recovery", "dagger", "stateful", "control")
 # the options each recipe's result is made with (a stage's include its twin's): a result kept in
 # WORK is reused only under the same ones
-_FRAME = ("epochs", "max_items", "balance", "jungle_share", "eval_frames")
+_FRAME = ("epochs", "max_items", "balance", "jungle_share", "smooth_s", "eval_frames")
 _RECOVERY = _FRAME + ("recovery_mph", "recovery_heading_deg")
 _DAGGER = _RECOVERY + ("dagger_rounds", "dagger_keep", "dagger_frames", "round_jungle_share")
 OPTIONS = {"sidecam": _FRAME, "recovery": _RECOVERY, "dagger": _DAGGER,
@@ -63,7 +64,7 @@ DEFAULT_HOLD_OUT = ("2002Esala+Track2", "Chengal14+Track", "rmunoz78+Self_Drivin
 
 def train_recipe(recipe: str, logs: list[Path], out: Path, seed: int, epochs: int, max_items: int,
                  balance: float = 0.0, log_weights: dict[str, float] | None = None, recovery_mph: float = 0.0,
-                 recovery_heading_deg: float = HEADING_DEG) -> Path:
+                 recovery_heading_deg: float = HEADING_DEG, smooth_s: float = SMOOTH_S) -> Path:
     from models.train import train
     from models.training_run import TrainConfig, epochs_done, paths_for
 
@@ -71,7 +72,7 @@ def train_recipe(recipe: str, logs: list[Path], out: Path, seed: int, epochs: in
         return out
     resume = out.exists() and paths_for(out)["resume"].exists()  # a run stopped part way goes on
     cfg = TrainConfig(logs=[str(p) for p in logs], arch="cnn_dncp_v2", out=str(out), epochs=epochs,
-                      max_items=max_items, lr=3e-4, precision="auto", smooth_s=1.5, seed=seed,
+                      max_items=max_items, lr=3e-4, precision="auto", smooth_s=smooth_s, seed=seed,
                       recovery=recipe == "recovery", **({"recovery_mph": recovery_mph,
                                                           "recovery_heading_deg": recovery_heading_deg}
                                                          if recipe == "recovery" else {}),
@@ -128,6 +129,9 @@ def main(argv=None) -> None:
     p.add_argument("--round-jungle-share", type=float, default=None, metavar="S",
                    help="the dagger recipe's rounds draw the jungle recordings and their drives S of the time "
                         "(default: as --jungle-share)")
+    p.add_argument("--smooth-s", type=float, default=SMOOTH_S, metavar="SECONDS",
+                   help=f"every recipe's labels averaged over this centred window (bidil-train --smooth-s; "
+                        f"default {SMOOTH_S:g})")
     p.add_argument("--recovery-mph", type=float, default=0.0, metavar="MPH",
                    help="the recovery views' labels return to the path at this speed (bidil-train --recovery-mph; "
                         "default 0: each row's recorded speed)")
@@ -149,6 +153,8 @@ def main(argv=None) -> None:
         p.error("--seq-len and --carry must be at least 1")
     if not a.min_tau >= 0:
         p.error("--min-tau must be >= 0 (seconds)")
+    if not a.smooth_s >= 0:
+        p.error("--smooth-s must be >= 0 (seconds)")
     if any(not f > 0 for f in a.fps):
         p.error("--fps rates must be > 0 (frames per simulated second)")
     try:
@@ -166,12 +172,13 @@ def main(argv=None) -> None:
     results_path = a.work / "results.json"
     results = json.loads(results_path.read_text()) if results_path.exists() else {}
     made = {r: {k: getattr(a, k) for k in OPTIONS[r]} for r in a.recipes}
+    default = vars(p.parse_args(["--work", str(a.work)]))  # a result made before an option was: its default
     for h, s, r in ((h, s, r) for h in a.hold_out for s in a.seeds for r in a.recipes):
         kept = results.get(f"{h}|{r}|{s}", {}).get("options")  # results of sessions before 22 do not name them
-        if kept and kept != made[r]:
-            differ = ", ".join(f"--{k.replace('_', '-')} {kept.get(k)}"
-                               for k in OPTIONS[r] if kept.get(k) != made[r][k])
-            p.error(f"{results_path} holds {h}|{r}|{s} made with {differ}: give the same, or a new --work")
+        differ = [f"--{k.replace('_', '-')} {kept.get(k, default[k])}" for k in OPTIONS[r]
+                  if kept is not None and kept.get(k, default[k]) != made[r][k]]
+        if differ:
+            p.error(f"{results_path} holds {h}|{r}|{s} made with {', '.join(differ)}: give the same, or a new --work")
     a.work.mkdir(parents=True, exist_ok=True)
     for held in a.hold_out:
         log, track = every[held]
@@ -203,7 +210,7 @@ def main(argv=None) -> None:
                 elif recipe == "dagger":
                     base = train_recipe("recovery", [q for q, _ in train_logs], fold / "recovery.pt", seed, a.epochs,
                                         a.max_items, a.balance, weights, a.recovery_mph,
-                                        a.recovery_heading_deg)
+                                        a.recovery_heading_deg, a.smooth_s)
                     model = fold / "dagger" / "model.pt"
                     rounds = run_dagger(base, [Source(q, t) for q, t in train_logs], fold / "dagger", a.dagger_rounds,
                                         a.dagger_frames, 1, a.max_items, [Source(log, track)], a.eval_frames, seed,
@@ -214,7 +221,7 @@ def main(argv=None) -> None:
                 else:
                     model = train_recipe(recipe, [q for q, _ in train_logs], fold / f"{recipe}.pt", seed, a.epochs,
                                          a.max_items, a.balance, weights, a.recovery_mph,
-                                         a.recovery_heading_deg)
+                                         a.recovery_heading_deg, a.smooth_s)
                     extra = ({"recovery_mph": a.recovery_mph, "recovery_heading_deg": a.recovery_heading_deg}
                              if recipe == "recovery" else {})
                 results[key] = {"held_out": held, "track": track, "recipe": recipe, "seed": seed, "file": str(model),
