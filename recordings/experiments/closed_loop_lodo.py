@@ -10,7 +10,7 @@ Recordings: the public lake and jungle recordings (recordings.logs.public) and t
 lake logs (always in training). For each held-out recording (default: 2 lake drivers and both
 jungle recordings), every recipe trains cnn_dncp_v2 in frame mode on all the others, lake and
 jungle, with the same budget (--epochs of --max-items frames, Adam at 3e-4, the trunk in bf16
-where the machine computes it natively, labels smoothed over --smooth-s, 1.5 s, augmentation p 0.6):
+where the machine computes it natively, labels smoothed over --smooth-s seconds (1.5), augmentation p 0.6):
 
 - ``sidecam``: the side cameras' fixed correction and the pixel shift (the shipped recipe);
 - ``recovery``: views synthesised at random offsets and headings, with return-to-path labels
