@@ -208,6 +208,15 @@ def test_the_lodo_reuses_a_result_only_under_the_options_it_was_made_with(tmp_pa
         lodo.main([*same, "--smooth-s", "0.5"])
     assert "made with --smooth-s 1.5: give the same" in capsys.readouterr().err
 
+    def weighed_otherwise(*args, **kwargs):
+        raise FileExistsError("DIR's rounds weighed the recordings {...}: resume with their --jungle-share")
+
+    monkeypatch.setattr(lodo, "train_recipe", lambda *a, **k: tmp_path / "recovery.pt")
+    monkeypatch.setattr("recordings.dagger.run_dagger", weighed_otherwise)
+    with pytest.raises(SystemExit):  # the dagger recipe's rounds: one line, no traceback
+        lodo.main(["--work", str(tmp_path / "w2"), "--hold-out", "H", "--recipes", "dagger"])
+    assert "resume with their --jungle-share (a new --work)" in capsys.readouterr().err
+
 
 def test_a_stopped_experiment_trains_again_what_it_had_not_finished(tmp_path, monkeypatch, model_file):
     """The model file of a run stopped part way holds its best epoch so far (bidil-train) or its

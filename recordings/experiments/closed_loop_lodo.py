@@ -212,10 +212,14 @@ def main(argv=None) -> None:
                                         a.max_items, a.balance, weights, a.recovery_mph,
                                         a.recovery_heading_deg, a.smooth_s)
                     model = fold / "dagger" / "model.pt"
-                    rounds = run_dagger(base, [Source(q, t) for q, t in train_logs], fold / "dagger", a.dagger_rounds,
-                                        a.dagger_frames, 1, a.max_items, [Source(log, track)], a.eval_frames, seed,
-                                        keep=a.dagger_keep, resume=True,  # a stopped experiment's rounds go on
-                                        log_weights=round_weights)
+                    try:
+                        rounds = run_dagger(base, [Source(q, t) for q, t in train_logs], fold / "dagger",
+                                            a.dagger_rounds, a.dagger_frames, 1, a.max_items, [Source(log, track)],
+                                            a.eval_frames, seed, keep=a.dagger_keep,
+                                            resume=True,  # a stopped experiment's rounds go on
+                                            log_weights=round_weights)
+                    except FileExistsError as e:  # rounds from another model or weighed another way
+                        p.error(f"{e} (a new --work)")
                     extra = {"keep": a.dagger_keep, "round_jungle_share": a.round_jungle_share, "rounds": [{"round": r["round"], "held_out_frames": r["held_out_frames"]["autonomy_pct"],
                                          "held_out_driver": r["other_drivers"]["autonomy_pct"]} for r in rounds]}
                 else:
