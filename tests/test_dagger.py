@@ -13,7 +13,7 @@ from recordings.dagger import main as dagger_main  # the console script bidil-da
 from recordings.expert import smoothed_steering
 from recordings.logs.driving_log import read_driving_log
 from recordings.replay import drive_server
-from tests.conftest import SAMPLE, run_cli, run_main
+from tests.conftest import SAMPLE, UDACITY, need, run_cli, run_main
 
 
 def test_a_drive_writes_every_frame_it_sent_with_labels_back_to_the_path(tmp_path, model_file):
@@ -162,6 +162,18 @@ def test_the_lodo_frame_rates_drive_the_same_simulated_time():
     assert slow["elapsed_s"] == fast["elapsed_s"] == 2.0
 
 
+def test_the_lodo_scores_the_recorded_speed_over_the_same_rows():
+    from models.defaults import DEFAULT_MODEL
+    from recordings.experiments.closed_loop_lodo import evaluate, evaluate_recorded
+
+    log = need(UDACITY / "lake_recover")
+    rows = read_driving_log(log).frames[:40]
+    recorded, server = evaluate_recorded(DEFAULT_MODEL, log, "lake", 40), evaluate(DEFAULT_MODEL, log, "lake", 40)
+    assert recorded["frames"] == server["frames"] == 40  # one frame per row at the recorded speed
+    assert recorded["mean_speed_mph"] == pytest.approx(np.mean([f.speed_mph for f in rows]), abs=0.5)
+    assert recorded["mean_speed_mph"] > 15 and server["mean_speed_mph"] < 10  # the driver's 20 mph, the server's 9
+
+
 def test_the_lodo_scores_only_the_frame_rates_a_result_lacks(tmp_path, monkeypatch):
     from pathlib import Path
 
@@ -177,6 +189,15 @@ def test_the_lodo_scores_only_the_frame_rates_a_result_lacks(tmp_path, monkeypat
     assert asked == [(Path("m.pt"), 30.0)]
     assert results["H|stateful|0"]["fps"]["10"]["interventions"] == 2
     assert json.loads(out.read_text())["H|stateful|0"] == results["H|stateful|0"]
+    monkeypatch.setattr(lodo, "evaluate_recorded", lambda model, log, track, frames: asked.append((model, "recorded"))
+                        or {"autonomy_pct": 75.0, "interventions": 3})
+    for _ in range(2):  # the second time: nothing left to score
+        lodo.add_rates(results, "H|stateful|0", [10.0, 30.0], Path("log"), "jungle", 2000, out, recorded=True)
+    assert asked == [(Path("m.pt"), 30.0), (Path("m.pt"), "recorded")]
+    assert json.loads(out.read_text())["H|stateful|0"]["recorded_speed"]["interventions"] == 3
+    row = {**results["H|stateful|0"], "held_out": "H", "recipe": "stateful", "seed": 0}
+    table = lodo.markdown_fps({"H|stateful|0": row}, ["H"], ["stateful"], [10.0, 30.0], recorded=True)
+    assert "| recorded speed |" in table and "| H | stateful | 0 | 80.0% (2) | 90.0% (1) | 75.0% (3) |" in table
     with pytest.raises(SystemExit, match="new --work"):
         lodo.add_rates(results, "H|dagger|0", [10.0], Path("log"), "jungle", 2000, out)
     other = {"O|recovery|0": {"autonomy_pct": 70.0}}  # another fold's run into the same --work, started before

@@ -4,7 +4,7 @@
         [--recipes sidecam recovery dagger stateful control] [--epochs 2] [--max-items 10000]
         [--dagger-rounds 2] [--dagger-keep best] [--dagger-frames 300] [--eval-frames 2000] [--balance P] [--jungle-share S]
         [--round-jungle-share S] [--recovery-mph MPH] [--recovery-heading-deg 10] [--smooth-s 1.5] [--seq-len 16]
-        [--carry 4] [--min-tau 0] [--fps 10 15 30 60]
+        [--carry 4] [--min-tau 0] [--fps 10 15 30 60] [--recorded-speed]
 
 Recordings: the public lake and jungle recordings (recordings.logs.public) and the two shared
 lake logs (always in training). For each held-out recording (default: 2 lake drivers and both
@@ -34,7 +34,8 @@ their drives the same); with --recovery-heading-deg their heading errors span +-
 Each is scored on the held-out recording's first --eval-frames rows: closed-loop autonomy in
 its recorded world at the server's set speed (road-relative, its track's road) and open-loop
 skill (1 - MSE / MSE(always 0)). With --fps, also the autonomy with the server told each of
-those frame periods, over the same simulated time (--eval-frames at 15 fps). Results go to
+those frame periods, over the same simulated time (--eval-frames at 15 fps); with
+--recorded-speed, also at the recorded speed over the same rows. Results go to
 WORK/results.json as they come, with the options each was made with (a stopped run resumes; a
 result kept under other options is refused: give a new --work) and print as Markdown tables.
 """
@@ -104,6 +105,14 @@ def evaluate_fps(model: Path, log: Path, track: str, frames: int, fps: float) ->
                              fps=fps)["server"])
 
 
+def evaluate_recorded(model: Path, log: Path, track: str, frames: int) -> dict:
+    """Closed-loop figures at the recorded speed (NVIDIA's convention: the car at each row's
+    recorded speed, one frame per row) over the same `frames` rows."""
+    from recordings.scoring import drive_logs, pooled
+
+    return pooled(drive_logs(model, [log], "all", frames, speed_modes=("recorded",), track=track)["recorded"])
+
+
 def main(argv=None) -> None:
     from recordings.dagger import Source, run_dagger
 
@@ -148,6 +157,8 @@ def main(argv=None) -> None:
                         "(bidil-train --min-tau; default 0: no floor)")
     p.add_argument("--fps", nargs="+", type=float, default=[], metavar="RATE",
                    help="also score each model at these frame rates (frames per simulated second)")
+    p.add_argument("--recorded-speed", action="store_true",
+                   help="also score each model at the recorded speed (one frame per row, the row's speed)")
     a = p.parse_args(argv)
     if a.seq_len < 1 or a.carry < 1:
         p.error("--seq-len and --carry must be at least 1")
@@ -190,7 +201,7 @@ def main(argv=None) -> None:
             for recipe in a.recipes:
                 key = f"{held}|{recipe}|{seed}"
                 if key in results:
-                    add_rates(results, key, a.fps, log, track, a.eval_frames, results_path)
+                    add_rates(results, key, a.fps, log, track, a.eval_frames, results_path, a.recorded_speed)
                     continue
                 fold = a.work / held / f"seed{seed}"
                 print(f"{held} ({track}), {recipe}, seed {seed}", file=sys.stderr)
@@ -231,22 +242,29 @@ def main(argv=None) -> None:
                 results[key] = {"held_out": held, "track": track, "recipe": recipe, "seed": seed, "file": str(model),
                                 **evaluate(model, log, track, a.eval_frames), **extra, "options": made[recipe]}
                 save_result(results_path, results, key)
-                add_rates(results, key, a.fps, log, track, a.eval_frames, results_path)
+                add_rates(results, key, a.fps, log, track, a.eval_frames, results_path, a.recorded_speed)
     print(markdown(results, a.hold_out, a.recipes))
-    if a.fps:
-        print(markdown_fps(results, a.hold_out, a.recipes, a.fps))
+    if a.fps or a.recorded_speed:
+        print(markdown_fps(results, a.hold_out, a.recipes, a.fps, a.recorded_speed))
 
 
-def add_rates(results: dict, key: str, rates: list[float], log: Path, track: str, frames: int, path: Path) -> None:
-    """results[key]["fps"][rate]: the model's closed-loop figures at each rate not yet scored."""
+def add_rates(results: dict, key: str, rates: list[float], log: Path, track: str, frames: int, path: Path,
+              recorded: bool = False) -> None:
+    """results[key]["fps"][rate]: the model's closed-loop figures at each rate not yet scored;
+    with `recorded`, results[key]["recorded_speed"] at the recorded speed, if not yet scored."""
+    def model(what: str) -> Path:
+        if "file" not in results[key]:
+            raise SystemExit(f"{key}: scored before results kept the model's file; rerun it in a new --work")
+        print(f"{key}: {what}", file=sys.stderr)
+        return Path(results[key]["file"])
+
     done = results[key].setdefault("fps", {}) if rates else {}
     for rate in rates:
-        if f"{rate:g}" in done:
-            continue
-        if "file" not in results[key]:
-            raise SystemExit(f"{key}: scored before --fps kept the model's file; rerun it in a new --work")
-        print(f"{key}: {rate:g} fps", file=sys.stderr)
-        done[f"{rate:g}"] = evaluate_fps(Path(results[key]["file"]), log, track, frames, rate)
+        if f"{rate:g}" not in done:
+            done[f"{rate:g}"] = evaluate_fps(model(f"{rate:g} fps"), log, track, frames, rate)
+            save_result(path, results, key)
+    if recorded and "recorded_speed" not in results[key]:
+        results[key]["recorded_speed"] = evaluate_recorded(model("the recorded speed"), log, track, frames)
         save_result(path, results, key)
 
 
@@ -274,14 +292,16 @@ def markdown(results: dict, held: list[str], recipes: list[str]) -> str:
     return "\n".join(lines)
 
 
-def markdown_fps(results: dict, held: list[str], recipes: list[str], rates: list[float]) -> str:
-    """Autonomy (departures) per model at each frame rate."""
+def markdown_fps(results: dict, held: list[str], recipes: list[str], rates: list[float],
+                 recorded: bool = False) -> str:
+    """Autonomy (departures) per model at each frame rate (and at the recorded speed)."""
     names = [f"{r:g}" for r in rates]
-    lines = ["| held-out recording | recipe | seed | " + " | ".join(f"{n} fps" for n in names) + " |",
-             "|---|---|---|" + "---|" * len(names)]
+    heads = [f"{n} fps" for n in names] + (["recorded speed"] if recorded else [])
+    lines = ["| held-out recording | recipe | seed | " + " | ".join(heads) + " |",
+             "|---|---|---|" + "---|" * len(heads)]
     for v in results.values():
-        if v["held_out"] in held and v["recipe"] in recipes and "fps" in v:
-            cells = [v["fps"].get(n) for n in names]
+        if v["held_out"] in held and v["recipe"] in recipes and ("fps" in v or "recorded_speed" in v):
+            cells = [v.get("fps", {}).get(n) for n in names] + ([v.get("recorded_speed")] if recorded else [])
             lines.append(f"| {v['held_out']} | {v['recipe']} | {v['seed']} | " + " | ".join(
                 "-" if c is None else f"{c['autonomy_pct']:.1f}% ({c['interventions']})" for c in cells) + " |")
     return "\n".join(lines)
