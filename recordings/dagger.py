@@ -249,10 +249,12 @@ def run_dagger(init: Path, sources: list[Source], out: Path, rounds: int = 3, fr
 
     if state.exists():
         held = json.loads(state.read_text())
-        history = held["rounds"] if isinstance(held, dict) else held  # sessions before --keep wrote a list
+        if isinstance(held, list):  # sessions before --keep wrote the rounds alone
+            held = {"rounds": held}
+        history = held["rounds"]
         if Path(history[0]["model"]).resolve() != init.resolve():
             raise FileExistsError(f"{out} holds rounds from {history[0]['model']}, not from {init}")
-        if isinstance(held, dict) and "log_weights" in held and held["log_weights"] != log_weights:
+        if "log_weights" in held and held["log_weights"] != log_weights:  # sessions before 22 do not name them
             raise FileExistsError(f"{out}'s rounds weighed the recordings {held['log_weights'] or 'as --init was'}"
                                   f", not {log_weights or 'as --init was'}: resume with their --jungle-share")
         log(f"resuming {out}: rounds 0 to {history[-1]['round']} done")

@@ -58,8 +58,8 @@ RECIPES = ("sidecam", "recovery", "dagger", "stateful", "control")
 _FRAME = ("epochs", "max_items", "balance", "jungle_share", "smooth_s", "eval_frames")
 _RECOVERY = _FRAME + ("recovery_mph", "recovery_heading_deg")
 _DAGGER = _RECOVERY + ("dagger_rounds", "dagger_keep", "dagger_frames", "round_jungle_share")
-OPTIONS = {"sidecam": _FRAME, "recovery": _RECOVERY, "dagger": _DAGGER,
-           "stateful": _DAGGER + ("seq_len", "carry", "min_tau"), "control": _DAGGER + ("seq_len", "carry", "min_tau")}
+_STAGE = _DAGGER + ("seq_len", "carry", "min_tau")
+OPTIONS = {"sidecam": _FRAME, "recovery": _RECOVERY, "dagger": _DAGGER, "stateful": _STAGE, "control": _STAGE}
 DEFAULT_HOLD_OUT = ("2002Esala+Track2", "Chengal14+Track", "rmunoz78+Self_Driving_Car_Data", "7558422012+track3")
 
 
@@ -88,29 +88,31 @@ def evaluate(model: Path, log: Path, track: str, frames: int) -> dict:
     from models.checkpoint import read_record
     from models.experiments.lodo import held_out, score
     from models.policy import default_state_mode
+
+    skill = score(model, held_out(log, frames), default_state_mode(read_record(model)))["skill"]
+    return {**closed_loop(model, log, track, frames), "skill_pct": round(100 * skill, 1)}
+
+
+def closed_loop(model: Path, log: Path, track: str, frames: int, speed_mode: str = "server", **world_kw) -> dict:
+    """Pooled closed-loop figures of `model` over the first `frames` rows of `log`'s recorded
+    world at `speed_mode` (server: the set speed; recorded: each row's); world_kw: RecordedWorld's."""
     from recordings.scoring import drive_logs, pooled
 
-    closed = pooled(drive_logs(model, [log], "all", frames, speed_modes=("server",), track=track)["server"])
-    skill = score(model, held_out(log, frames), default_state_mode(read_record(model)))["skill"]
-    return {**closed, "skill_pct": round(100 * skill, 1)}
+    return pooled(drive_logs(model, [log], "all", frames, speed_modes=(speed_mode,), track=track,
+                             **world_kw)[speed_mode])
 
 
 def evaluate_fps(model: Path, log: Path, track: str, frames: int, fps: float) -> dict:
     """Closed-loop figures at the set speed at `fps` frames per simulated second (the server told
     that period): the frames of the simulated time of `frames` at 15 fps, so that every rate
     drives the same stretch of road."""
-    from recordings.scoring import drive_logs, pooled
-
-    return pooled(drive_logs(model, [log], "all", frames_at(frames, fps), speed_modes=("server",), track=track,
-                             fps=fps)["server"])
+    return closed_loop(model, log, track, frames_at(frames, fps), fps=fps)
 
 
 def evaluate_recorded(model: Path, log: Path, track: str, frames: int) -> dict:
     """Closed-loop figures at the recorded speed (NVIDIA's convention: the car at each row's
     recorded speed, one frame per row) over the same `frames` rows."""
-    from recordings.scoring import drive_logs, pooled
-
-    return pooled(drive_logs(model, [log], "all", frames, speed_modes=("recorded",), track=track)["recorded"])
+    return closed_loop(model, log, track, frames, "recorded")
 
 
 def main(argv=None) -> None:
@@ -183,11 +185,12 @@ def main(argv=None) -> None:
     results_path = a.work / "results.json"
     results = json.loads(results_path.read_text()) if results_path.exists() else {}
     made = {r: {k: getattr(a, k) for k in OPTIONS[r]} for r in a.recipes}
-    default = vars(p.parse_args(["--work", str(a.work)]))  # a result made before an option was: its default
     for h, s, r in ((h, s, r) for h in a.hold_out for s in a.seeds for r in a.recipes):
         kept = results.get(f"{h}|{r}|{s}", {}).get("options")  # results of sessions before 22 do not name them
-        differ = [f"--{k.replace('_', '-')} {kept.get(k, default[k])}" for k in OPTIONS[r]
-                  if kept is not None and kept.get(k, default[k]) != made[r][k]]
+        if kept is None:
+            continue
+        was = {k: kept.get(k, p.get_default(k)) for k in OPTIONS[r]}  # made before an option was: its default
+        differ = [f"--{k.replace('_', '-')} {v}" for k, v in was.items() if v != made[r][k]]
         if differ:
             p.error(f"{results_path} holds {h}|{r}|{s} made with {', '.join(differ)}: give the same, or a new --work")
     a.work.mkdir(parents=True, exist_ok=True)
