@@ -44,6 +44,16 @@ def default_wirings(arch: str, seed: int = DEFAULT_SEED) -> list[Wiring]:
     return [ncp_wiring(FEATURES, *p, seed=seed) for p in ARCHITECTURES[arch]["ncps"]]
 
 
+def scaled_wirings(arch: str, scale: float, seed: int = DEFAULT_SEED) -> list[Wiring]:
+    """`arch`'s wirings with `scale` times its inter and command neurons (at least the fanouts
+    into them), the fanouts as the architecture's: the same circuit, more neurons per layer."""
+    out = []
+    for inter, command, motor, s_fan, i_fan, rec, m_fan in ARCHITECTURES[arch]["ncps"]:
+        inter, command = max(s_fan, round(inter * scale)), max(i_fan, m_fan, round(command * scale))
+        out.append(ncp_wiring(FEATURES, inter, command, motor, s_fan, i_fan, rec, m_fan, seed=seed))
+    return out
+
+
 def _trunk(layers, in_channels: int) -> nn.Sequential:
     mods: list[nn.Module] = []
     c = in_channels

@@ -96,6 +96,8 @@ def train(cfg: TrainConfig) -> Path:
         raise ValueError("--camera-noise goes with --freeze-trunk")
     if cfg.min_tau and not cfg.freeze_trunk:
         raise ValueError("--min-tau goes with --freeze-trunk")
+    if (cfg.max_frame_step != 2 or cfg.ncp_scale != 1) and not cfg.freeze_trunk:
+        raise ValueError("--max-frame-step and --ncp-scale go with --freeze-trunk")
     unknown = sorted(set(resolved(cfg.log_weights)) - {str(Path(p).resolve()) for p in [*cfg.logs, *cfg.on_policy]})
     if unknown or any(not w > 0 for w in cfg.log_weights.values()):
         raise ValueError(f"--log-weight: each needs one of the recordings and a weight > 0 ({', '.join(unknown)})")
@@ -327,6 +329,12 @@ def main(argv=None) -> None:
     p.add_argument("--min-tau", type=float, default=0.0, metavar="S",
                    help="--freeze-trunk: keep every LTC neuron's leak time constant (cm / gleak, how long it holds "
                         "its potential while its synapses are quiet) at least S seconds (default 0: no floor)")
+    p.add_argument("--max-frame-step", type=int, default=2, metavar="K",
+                   help="--freeze-trunk: the quarter of the runs at a lower frame rate take every k-th frame, k drawn "
+                        "from 2 to K (default 2: every 2nd), so the LTCs learn at down to 1/K of the rate")
+    p.add_argument("--ncp-scale", type=float, default=1.0, metavar="F",
+                   help="--freeze-trunk: train fresh NCPs with F times the architecture's inter and command neurons "
+                        "in place of --init's (default 1: --init's own NCPs)")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--force", action="store_true", help="replace an existing --out")
     a = vars(p.parse_args(argv))

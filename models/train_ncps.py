@@ -26,6 +26,12 @@ centre camera of every frame, perturbed (seeded), and a share of runs (``NOISE_P
 those: the NCPs learn what a noisy camera does to the features they integrate, with the clean
 labels.
 
+``--max-frame-step K`` widens the dt range: the share of runs that skip frames (``RATE_P``) take
+every k-th frame, k drawn from 2 to K (default 2), so the LTCs learn at down to 1/K of the frame
+rate. ``--ncp-scale F`` trains fresh NCPs with F times the architecture's inter and command neurons
+(models.nets.scaled_wirings) over the init's frozen trunk, in place of the init's own NCPs (an
+init that has NCPs of that size, a stage's earlier round, keeps its own).
+
 ``--min-tau S`` keeps every neuron's leak time constant (cm / gleak) at least S seconds, from the
 first step on. Trained freely, the stage drives 18 to 41% of the neurons' cm to zero (the shipped
 default and session 10's fold models; its control none), and a neuron without capacitance holds
@@ -47,7 +53,7 @@ from tqdm import tqdm
 from models.augment import Augmentation
 from models.checkpoint import read_record, save_model
 from models.dataset import Recording, Segment, elapsed_dt, load_recordings, nominal_dt_s, segments, smoothed, split
-from models.nets import DriveNet
+from models.nets import DriveNet, scaled_wirings
 from models.perturb import Perturbation, parse_perturbation
 from models.preprocess import preprocess
 from models.training_run import initial_net, paths_for, plot_losses, write_metrics
@@ -115,9 +121,9 @@ class FeatureRuns:
     """Random runs of `length` steps through the training segments' features, a fresh draw each time."""
 
     def __init__(self, segs: list[tuple[Segment, dict]], length: int, nominal_dt: float, seed: int,
-                 side_cameras: bool = True) -> None:
+                 side_cameras: bool = True, max_step: int = 2) -> None:
         self.segs = [(s, bank) for s, bank in segs if len(s) >= length]
-        self.side_cameras = side_cameras
+        self.side_cameras, self.max_step = side_cameras, max_step
         if not self.segs:
             raise ValueError(f"no training segment holds {length} frames; lower --seq-len or --carry")
         self.length, self.nominal_dt = length, nominal_dt
@@ -130,7 +136,10 @@ class FeatureRuns:
         xs, ys, dts = [], [], []
         for _ in range(count):
             seg, bank = self.segs[self.rng.choice(len(self.segs), p=self.weights)]
-            every = 2 if self.rng.random() < RATE_P and len(seg) >= 2 * self.length else 1
+            every = 1
+            if self.rng.random() < RATE_P:  # a run at a lower rate: every k-th frame, k in 2..max_step
+                k = 2 if self.max_step == 2 else int(self.rng.integers(2, self.max_step + 1))
+                every = k if len(seg) >= k * self.length else 1
             start = int(self.rng.integers(seg.lo, seg.hi - self.length * every + 1))
             rows = np.arange(start, start + self.length * every, every)
             cameras = [c for c in CAMERA_P if (c, False) in bank and (self.side_cameras or c == "center")]
@@ -162,6 +171,21 @@ def whole_segment_mse(net: DriveNet, segs: list[tuple[Segment, dict]], nominal_d
     return sq / n if n else float("nan")
 
 
+def with_fresh_ncps(net: DriveNet, scale: float, dt_s: float | None) -> DriveNet:
+    """`net`'s trunk and features layer under fresh NCPs of `scale` times its architecture's inter
+    and command neurons (drawn from torch's generator); with `dt_s` (a stateful stage, in seconds)
+    their capacitance scaled by the frame period, as initial_net converts a frame model's."""
+    wide = DriveNet(net.arch, net.input_hw, scaled_wirings(net.arch, scale), net.ncps[0].ode_unfolds,
+                    net.ncps[0].epsilon)
+    wide.trunk.load_state_dict(net.trunk.state_dict())
+    wide.features.load_state_dict(net.features.state_dict())
+    if dt_s is not None:
+        with torch.no_grad():
+            for cell in wide.ncps:
+                cell.cm.mul_(dt_s)
+    return wide.train()
+
+
 def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     """Train the NCPs of `cfg.init` (trunk frozen) as a stateful RNN; write the best epoch to cfg.out.
 
@@ -174,6 +198,10 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
         raise ValueError("--freeze-trunk needs --init MODEL.pt (a frame-mode model)")
     if not cfg.min_tau >= 0:
         raise ValueError("--min-tau must be >= 0 (seconds)")
+    if cfg.max_frame_step < 2:
+        raise ValueError("--max-frame-step must be at least 2")
+    if not cfg.ncp_scale > 0:
+        raise ValueError("--ncp-scale must be > 0")
     stateful = cfg.mode == "sequence"
     time_unit = "second" if stateful else "frame"
     out = Path(cfg.out)
@@ -190,6 +218,8 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     net = initial_net(cfg.init, cfg.arch, spec, time_unit, dt0)
     if not net.ncps:
         raise ValueError("--freeze-trunk trains NCPs; the cnn architecture has none")
+    if cfg.ncp_scale != 1 and [w.units for w in net.wirings] != [w.units for w in scaled_wirings(cfg.arch, cfg.ncp_scale)]:
+        net = with_fresh_ncps(net, cfg.ncp_scale, dt0 if stateful else None)  # a later round keeps its own
     min_tau = cfg.min_tau if stateful else cfg.min_tau / dt0  # seconds; the control counts frames
     net.apply_weight_constraints(min_tau)  # the floor holds from the first step
     t0 = time.perf_counter()
@@ -209,7 +239,7 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     train_segs += [(s, bank) for r, bank in zip(drives, drive_banks) for s in segments(r, 0, len(r))]  # as labelled
     val_segs = [(s, bank) for r, bank in zip(recordings, banks) for s in split([r], cfg.val_frac)[1]]  # raw labels
     run_len = cfg.seq_len * cfg.carry
-    runs = FeatureRuns(train_segs, run_len, dt0, cfg.seed, side_cameras=not cfg.recovery)
+    runs = FeatureRuns(train_segs, run_len, dt0, cfg.seed, side_cameras=not cfg.recovery, max_step=cfg.max_frame_step)
     train_frames = sum(len(s) for s, _ in train_segs)
     per_epoch = cfg.max_items or max(1, train_frames // run_len)
     params = [p for cell in net.ncps for p in cell.parameters()]
@@ -226,7 +256,8 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
                             "mode": cfg.mode, "seq_len": cfg.seq_len, "carry": cfg.carry, "epochs": cfg.epochs,
                             "batch": cfg.batch, "lr": cfg.lr, "seed": cfg.seed, "runs_per_epoch": per_epoch,
                             "camera_p": CAMERA_P if not cfg.recovery else {"center": 1.0}, "mirror_p": MIRROR_P,
-                            "rate_p": RATE_P, "recovery": cfg.recovery,
+                            "rate_p": RATE_P, "max_frame_step": cfg.max_frame_step, "recovery": cfg.recovery,
+                            **({"ncp_scale": cfg.ncp_scale} if cfg.ncp_scale != 1 else {}),
                             **({"on_policy": [str(p) for p in cfg.on_policy]} if cfg.on_policy else {}),
                             **({"log_weights": cfg.log_weights} if cfg.log_weights else {}),
                             "feature_dropout": dropout,

@@ -61,6 +61,9 @@ class TrainConfig:
     camera_noise: str = ""    # --freeze-trunk: a share of the runs read frames perturbed so (models.perturb, e.g. gaussian:0.1)
     min_tau: float = 0.0      # --freeze-trunk: floor on every LTC neuron's leak time constant cm/gleak, seconds
                               # (the control, which counts frames, at the nominal frame period; 0: none)
+    max_frame_step: int = 2   # --freeze-trunk: runs at a lower rate take every k-th frame, k from 2 to this
+    ncp_scale: float = 1.0    # --freeze-trunk: fresh NCPs with this many times the inter and command neurons
+                              # (1: the init's own NCPs)
     progress: bool = True
     extra: dict = field(default_factory=dict)  # more provenance for the model file (e.g. the data's origin)
 

@@ -66,6 +66,53 @@ def test_runs_label_cameras_and_mirrors_and_take_every_2nd_frame():
     assert torch.all(dt[:, 0] == torch.tensor(1 / 15, dtype=torch.float32))
 
 
+def test_a_wider_dt_range_takes_every_kth_frame_up_to_max_step():
+    """max_step K: the runs at a lower rate skip 1 to K - 1 frames (each k about as often), the
+    others none; the default (2) draws as before, every 2nd frame."""
+    (rec,) = load_recordings([SAMPLE], ("center",))
+    n = len(rec)
+    bank = {("center", m): np.arange(n, dtype=np.float32)[:, None] for m in (False, True)}
+    x, _, dt = FeatureRuns([(s, bank) for s in segments(rec, 0, n)], 20, 1 / 15, seed=1, max_step=4).draw(800)
+    gaps = x[:, 1:, 0] - x[:, :-1, 0]
+    assert (gaps == gaps[:, :1]).all()
+    step = gaps[:, 0].long()
+    assert set(step.tolist()) == {1, 2, 3, 4}
+    assert 0.1 < (step > 1).float().mean() < 0.45  # RATE_P of the runs, spread over k = 2, 3, 4
+    assert all(0.03 < (step == k).float().mean() < 0.15 for k in (2, 3, 4))
+    assert float(dt[step == 4, 1:].mean()) == pytest.approx(4 * float(dt[step == 1, 1:].mean()), rel=0.05)
+
+
+def test_ncp_scale_trains_fresh_wider_ncps_over_the_frozen_trunk(tmp_path, frame_model):
+    """--ncp-scale 2: twice the inter and command neurons, fresh, under the init's trunk and
+    features layer; the model file serves (its wirings stored); a later round from it keeps its NCPs."""
+    from models.nets import default_wirings, scaled_wirings
+    from models.train import train
+
+    out = tmp_path / "wide.pt"
+    cfg = dict(mode="sequence", seq_len=8, carry=2, epochs=1, max_items=8, batch=4, init=str(frame_model),
+               freeze_trunk=True, ncp_scale=2.0, progress=False)
+    features: dict = {}
+    train_ncps(TrainConfig([str(SAMPLE)], "cnn_dncp_v2", str(out), lr=3e-3, **cfg), features)
+    before, _ = load_model(frame_model)
+    wide, rec = load_model(out)
+    narrow, wider = default_wirings("cnn_dncp_v2"), scaled_wirings("cnn_dncp_v2", 2.0)
+    assert [w.units for w in wide.wirings] == [w.units for w in wider] == [33, 41]  # (9+7)*2+1, (12+8)*2+1
+    assert [w.units for w in narrow] == [17, 21]
+    assert rec["provenance"]["ncp_scale"] == 2.0 and rec["time_unit"] == "second"
+    for (name, p0), p1 in zip(before.trunk.state_dict().items(), wide.trunk.state_dict().values()):
+        assert torch.equal(p0, p1), name
+    assert torch.equal(before.features.weight, wide.features.weight)
+    y, state = wide.step(torch.rand(1, 66, 200, 3) * 255, None, 1 / 15)
+    assert y.shape == (1,) and [s.shape[1] for s in state] == [33, 41]
+    round1 = tmp_path / "round1.pt"  # lr 0: the NCPs it starts from are what it saves
+    train_ncps(TrainConfig([str(SAMPLE)], "cnn_dncp_v2", str(round1), lr=0.0, **{**cfg, "init": str(out)}), features)
+    assert torch.equal(load_model(round1)[0].ncps[1].w, wide.ncps[1].w)
+    with pytest.raises(ValueError, match="go with --freeze-trunk"):
+        train(TrainConfig([str(SAMPLE)], "cnn_dncp_v2", str(tmp_path / "x.pt"), ncp_scale=2.0))
+    with pytest.raises(ValueError, match="--max-frame-step must be at least 2"):
+        train_ncps(TrainConfig([str(SAMPLE)], "cnn_dncp_v2", str(tmp_path / "x.pt"), **{**cfg, "max_frame_step": 1}))
+
+
 def test_train_ncps_keeps_the_trunk_and_learns_a_stateful_model(tmp_path, frame_model):
     out = tmp_path / "stateful.pt"
     features: dict = {}

@@ -4,7 +4,7 @@
         [--recipes sidecam recovery dagger stateful control] [--epochs 2] [--max-items 10000]
         [--dagger-rounds 2] [--dagger-keep best] [--dagger-frames 300] [--eval-frames 2000] [--balance P] [--jungle-share S]
         [--round-jungle-share S] [--recovery-mph MPH] [--recovery-heading-deg 10] [--smooth-s 1.5] [--seq-len 16]
-        [--carry 4] [--min-tau 0] [--fps 10 15 30 60] [--recorded-speed]
+        [--carry 4] [--min-tau 0] [--max-frame-step 2] [--ncp-scale 1] [--fps 10 15 30 60] [--recorded-speed]
 
 Recordings: the public lake and jungle recordings (recordings.logs.public) and the two shared
 lake logs (always in training). For each held-out recording (default: 2 lake drivers and both
@@ -58,7 +58,7 @@ RECIPES = ("sidecam", "recovery", "dagger", "stateful", "control")
 _FRAME = ("epochs", "max_items", "balance", "jungle_share", "smooth_s", "eval_frames")
 _RECOVERY = _FRAME + ("recovery_mph", "recovery_heading_deg")
 _DAGGER = _RECOVERY + ("dagger_rounds", "dagger_keep", "dagger_frames", "round_jungle_share")
-_STAGE = _DAGGER + ("seq_len", "carry", "min_tau")
+_STAGE = _DAGGER + ("seq_len", "carry", "min_tau", "max_frame_step", "ncp_scale")
 OPTIONS = {"sidecam": _FRAME, "recovery": _RECOVERY, "dagger": _DAGGER, "stateful": _STAGE, "control": _STAGE}
 DEFAULT_HOLD_OUT = ("2002Esala+Track2", "Chengal14+Track", "rmunoz78+Self_Driving_Car_Data", "7558422012+track3")
 
@@ -157,6 +157,12 @@ def main(argv=None) -> None:
     p.add_argument("--min-tau", type=float, default=0.0, metavar="S",
                    help="stateful and control: every LTC neuron's leak time constant at least S seconds "
                         "(bidil-train --min-tau; default 0: no floor)")
+    p.add_argument("--max-frame-step", type=int, default=2, metavar="K",
+                   help="stateful and control: their runs at a lower rate take every k-th frame, k from 2 to K "
+                        "(bidil-train --max-frame-step; default 2)")
+    p.add_argument("--ncp-scale", type=float, default=1.0, metavar="F",
+                   help="stateful and control: fresh NCPs with F times the inter and command neurons over the "
+                        "twin's trunk (bidil-train --ncp-scale; default 1: the twin's own NCPs)")
     p.add_argument("--fps", nargs="+", type=float, default=[], metavar="RATE",
                    help="also score each model at these frame rates (frames per simulated second)")
     p.add_argument("--recorded-speed", action="store_true",
@@ -166,6 +172,8 @@ def main(argv=None) -> None:
         p.error("--seq-len and --carry must be at least 1")
     if not a.min_tau >= 0:
         p.error("--min-tau must be >= 0 (seconds)")
+    if a.max_frame_step < 2 or not a.ncp_scale > 0:
+        p.error("--max-frame-step must be at least 2 and --ncp-scale > 0")
     if not a.smooth_s >= 0:
         p.error("--smooth-s must be >= 0 (seconds)")
     if any(not f > 0 for f in a.fps):
@@ -219,8 +227,10 @@ def main(argv=None) -> None:
                                    for d in r.get("drives", []) if d["written"]}
                     model = own_rounds(twin, [Source(q, t) for q, t in train_logs], twin_drives, fold, recipe,
                                        recipe == "stateful", seed, 1, a.dagger_frames, 20, {},
-                                       seq_len=a.seq_len, carry=a.carry, min_tau=a.min_tau)
-                    extra = {"seq_len": a.seq_len, "carry": a.carry, "min_tau_s": a.min_tau}
+                                       seq_len=a.seq_len, carry=a.carry, min_tau=a.min_tau,
+                                       max_frame_step=a.max_frame_step, ncp_scale=a.ncp_scale)
+                    extra = {"seq_len": a.seq_len, "carry": a.carry, "min_tau_s": a.min_tau,
+                             "max_frame_step": a.max_frame_step, "ncp_scale": a.ncp_scale}
                 elif recipe == "dagger":
                     base = train_recipe("recovery", [q for q, _ in train_logs], fold / "recovery.pt", seed, a.epochs,
                                         a.max_items, a.balance, weights, a.recovery_mph,

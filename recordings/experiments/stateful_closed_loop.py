@@ -77,7 +77,7 @@ def drives(model: Path, srcs: list, out: Path, frames: int, seed: int) -> dict[P
 
 def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: Path, stateful: bool, seed: int,
                 epochs: int, features: dict, seq_len: int = SEQ_LEN, carry: int = CARRY, lr: float = 1e-3,
-                camera_noise: str = "", min_tau: float = 0.0) -> Path:
+                camera_noise: str = "", min_tau: float = 0.0, max_frame_step: int = 2, ncp_scale: float = 1.0) -> Path:
     """The NCPs of `init` retrained over its frozen trunk on `logs` (their centre camera) and the
     `on_policy` drives (folder -> the recording driven), with the state carried (`stateful`) or
     every frame from zero (the control), each recording and its drives weighed as `init` was
@@ -93,7 +93,8 @@ def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: 
                       force=out.exists(),  # a stage stopped part way starts again: it keeps no optimiser state
                       seq_len=seq_len, carry=carry, epochs=epochs, batch=32, lr=lr, seed=seed, smooth_s=1.5,
                       init=str(init), freeze_trunk=True, recovery=True, on_policy=[str(p) for p in on_policy],
-                      camera_noise=camera_noise, min_tau=min_tau, log_weights=inherited_weights(init, logs, on_policy),
+                      camera_noise=camera_noise, min_tau=min_tau, max_frame_step=max_frame_step, ncp_scale=ncp_scale,
+                      log_weights=inherited_weights(init, logs, on_policy),
                       progress=False,
                       extra={"source": "recordings.experiments.stateful_closed_loop"})
     return train_ncps(cfg, features)
