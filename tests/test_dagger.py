@@ -163,6 +163,19 @@ def test_the_lodo_frame_rates_drive_the_same_simulated_time():
     assert slow["elapsed_s"] == fast["elapsed_s"] == 2.0
 
 
+def test_the_lodo_conditions_drive_irregular_frames_over_the_same_time_and_a_noisy_camera():
+    from models.defaults import DEFAULT_MODEL
+    from recordings.experiments.closed_loop_lodo import closed_loop, evaluate_condition
+
+    gaps = evaluate_condition(DEFAULT_MODEL, SAMPLE, "lake", 100, "gaps 2-8")
+    assert gaps["frames"] == 20  # 100 frames at 15 fps, each 2 to 8 periods apart: a fifth of them
+    assert 20 * 2 / 15 < gaps["elapsed_s"] < 20 * 8 / 15 and gaps["elapsed_s"] != pytest.approx(20 / 15, abs=0.5)
+    clean, noisy = closed_loop(DEFAULT_MODEL, SAMPLE, "lake", 30), evaluate_condition(DEFAULT_MODEL, SAMPLE, "lake",
+                                                                                      30, "gaussian:0.1")
+    assert noisy["frames"] == clean["frames"] == 30
+    assert noisy["steering_change_per_s"] != clean["steering_change_per_s"]  # the server saw other frames
+
+
 def test_the_lodo_scores_the_recorded_speed_over_the_same_rows():
     from models.defaults import DEFAULT_MODEL
     from recordings.experiments.closed_loop_lodo import evaluate, evaluate_recorded
@@ -186,21 +199,27 @@ def test_the_lodo_scores_only_the_frame_rates_a_result_lacks(tmp_path, monkeypat
     results = {"H|stateful|0": {"file": "m.pt", "fps": {"10": {"autonomy_pct": 80.0, "interventions": 2}}},
                "H|dagger|0": {}}  # scored before results kept the model's file
     out = tmp_path / "results.json"
-    lodo.add_rates(results, "H|stateful|0", [10.0, 30.0], Path("log"), "jungle", 2000, out)
+    lodo.add_conditions(results, "H|stateful|0", Path("log"), "jungle", 2000, out, [10.0, 30.0])
     assert asked == [(Path("m.pt"), 30.0)]
     assert results["H|stateful|0"]["fps"]["10"]["interventions"] == 2
     assert json.loads(out.read_text())["H|stateful|0"] == results["H|stateful|0"]
     monkeypatch.setattr(lodo, "evaluate_recorded", lambda model, log, track, frames: asked.append((model, "recorded"))
                         or {"autonomy_pct": 75.0, "interventions": 3})
+    monkeypatch.setattr(lodo, "evaluate_condition", lambda model, log, track, frames, condition:
+                        asked.append((model, condition)) or {"autonomy_pct": 60.0, "interventions": 4})
     for _ in range(2):  # the second time: nothing left to score
-        lodo.add_rates(results, "H|stateful|0", [10.0, 30.0], Path("log"), "jungle", 2000, out, recorded=True)
-    assert asked == [(Path("m.pt"), 30.0), (Path("m.pt"), "recorded")]
-    assert json.loads(out.read_text())["H|stateful|0"]["recorded_speed"]["interventions"] == 3
+        lodo.add_conditions(results, "H|stateful|0", Path("log"), "jungle", 2000, out, [10.0, 30.0], recorded=True,
+                            conditions=["blur:2"])
+    assert asked == [(Path("m.pt"), 30.0), (Path("m.pt"), "recorded"), (Path("m.pt"), "blur:2")]
+    kept = json.loads(out.read_text())["H|stateful|0"]
+    assert kept["recorded_speed"]["interventions"] == 3 and kept["conditions"]["blur:2"]["interventions"] == 4
     row = {**results["H|stateful|0"], "held_out": "H", "recipe": "stateful", "seed": 0}
-    table = lodo.markdown_fps({"H|stateful|0": row}, ["H"], ["stateful"], [10.0, 30.0], recorded=True)
-    assert "| recorded speed |" in table and "| H | stateful | 0 | 80.0% (2) | 90.0% (1) | 75.0% (3) |" in table
+    table = lodo.markdown_conditions({"H|stateful|0": row}, ["H"], ["stateful"], [10.0, 30.0], recorded=True,
+                                     conditions=["blur:2", "gaps 2-8"])
+    assert "| recorded speed | blur:2 | gaps 2-8 |" in table
+    assert "| H | stateful | 0 | 80.0% (2) | 90.0% (1) | 75.0% (3) | 60.0% (4) | - |" in table
     with pytest.raises(SystemExit, match="new --work"):
-        lodo.add_rates(results, "H|dagger|0", [10.0], Path("log"), "jungle", 2000, out)
+        lodo.add_conditions(results, "H|dagger|0", Path("log"), "jungle", 2000, out, [10.0])
     other = {"O|recovery|0": {"autonomy_pct": 70.0}}  # another fold's run into the same --work, started before
     lodo.save_result(out, other, "O|recovery|0")
     assert set(json.loads(out.read_text())) == {"H|stateful|0", "O|recovery|0"} == set(other)

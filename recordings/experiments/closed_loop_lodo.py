@@ -5,6 +5,7 @@
         [--dagger-rounds 2] [--dagger-keep best] [--dagger-frames 300] [--eval-frames 2000] [--balance P] [--jungle-share S]
         [--round-jungle-share S] [--recovery-mph MPH] [--recovery-heading-deg 10] [--smooth-s 1.5] [--seq-len 16]
         [--carry 4] [--min-tau 0] [--max-frame-step 2] [--ncp-scale 1] [--fps 10 15 30 60] [--recorded-speed]
+        [--conditions "gaps 2-8" gaussian:0.1 blur:2]
 
 Recordings: the public lake and jungle recordings (recordings.logs.public) and the two shared
 lake logs (always in training). For each held-out recording (default: 2 lake drivers and both
@@ -35,7 +36,10 @@ Each is scored on the held-out recording's first --eval-frames rows: closed-loop
 its recorded world at the server's set speed (road-relative, its track's road) and open-loop
 skill (1 - MSE / MSE(always 0)). With --fps, also the autonomy with the server told each of
 those frame periods, over the same simulated time (--eval-frames at 15 fps); with
---recorded-speed, also at the recorded speed over the same rows. Results go to
+--recorded-speed, also at the recorded speed over the same rows; with --conditions, also with
+irregular frames (each 2 to 8 frame periods after the last at 15 fps, the server reading the
+simulated clock, over the same simulated time) or under camera noise on every frame the server
+receives (Gaussian noise of variance 0.1 on [0, 1]; a 2 px blur). Results go to
 WORK/results.json as they come, with the options each was made with (a stopped run resumes; a
 result kept under other options is refused: give a new --work) and print as Markdown tables.
 """
@@ -49,7 +53,7 @@ from pathlib import Path
 
 from models.recovery import HEADING_DEG, check_ranges
 from recordings.expert import SMOOTH_S
-from recordings.experiments.stateful_closed_loop import CARRY, SEQ_LEN, frames_at
+from recordings.experiments.stateful_closed_loop import CARRY, SEQ_LEN, condition_world, frames_at
 from recordings.logs.public import track_share_weights, training_recordings
 
 RECIPES = ("sidecam", "recovery", "dagger", "stateful", "control")
@@ -60,6 +64,7 @@ _RECOVERY = _FRAME + ("recovery_mph", "recovery_heading_deg")
 _DAGGER = _RECOVERY + ("dagger_rounds", "dagger_keep", "dagger_frames", "round_jungle_share")
 _STAGE = _DAGGER + ("seq_len", "carry", "min_tau", "max_frame_step", "ncp_scale")
 OPTIONS = {"sidecam": _FRAME, "recovery": _RECOVERY, "dagger": _DAGGER, "stateful": _STAGE, "control": _STAGE}
+CONDITIONS = ("gaps 2-8", "gaussian:0.1", "blur:2")  # stateful_closed_loop's, beyond the speed and the rate
 DEFAULT_HOLD_OUT = ("2002Esala+Track2", "Chengal14+Track", "rmunoz78+Self_Driving_Car_Data", "7558422012+track3")
 
 
@@ -115,6 +120,16 @@ def evaluate_recorded(model: Path, log: Path, track: str, frames: int) -> dict:
     return closed_loop(model, log, track, frames, "recorded")
 
 
+def evaluate_condition(model: Path, log: Path, track: str, frames: int, condition: str) -> dict:
+    """Closed-loop figures at the set speed under one of CONDITIONS: irregular frames (the frames
+    of the simulated time of `frames` at 15 fps, each 2 to 8 periods after the last: a fifth of
+    them), or camera noise on every frame the server receives."""
+    mode, kw = condition_world(condition)
+    if "gaps" in kw:
+        frames = round(frames * 2 / sum(kw["gaps"]))  # the mean gap, (2 + 8) / 2 periods
+    return closed_loop(model, log, track, frames, mode, **kw)
+
+
 def main(argv=None) -> None:
     from recordings.dagger import Source, run_dagger
 
@@ -167,6 +182,9 @@ def main(argv=None) -> None:
                    help="also score each model at these frame rates (frames per simulated second)")
     p.add_argument("--recorded-speed", action="store_true",
                    help="also score each model at the recorded speed (one frame per row, the row's speed)")
+    p.add_argument("--conditions", nargs="+", choices=CONDITIONS, default=[], metavar="CONDITION",
+                   help=f"also score each model under these ({', '.join(CONDITIONS)}: irregular frames, "
+                        f"camera noise)")
     a = p.parse_args(argv)
     if a.seq_len < 1 or a.carry < 1:
         p.error("--seq-len and --carry must be at least 1")
@@ -212,7 +230,8 @@ def main(argv=None) -> None:
             for recipe in a.recipes:
                 key = f"{held}|{recipe}|{seed}"
                 if key in results:
-                    add_rates(results, key, a.fps, log, track, a.eval_frames, results_path, a.recorded_speed)
+                    add_conditions(results, key, log, track, a.eval_frames, results_path, a.fps, a.recorded_speed,
+                                   a.conditions)
                     continue
                 fold = a.work / held / f"seed{seed}"
                 print(f"{held} ({track}), {recipe}, seed {seed}", file=sys.stderr)
@@ -255,16 +274,18 @@ def main(argv=None) -> None:
                 results[key] = {"held_out": held, "track": track, "recipe": recipe, "seed": seed, "file": str(model),
                                 **evaluate(model, log, track, a.eval_frames), **extra, "options": made[recipe]}
                 save_result(results_path, results, key)
-                add_rates(results, key, a.fps, log, track, a.eval_frames, results_path, a.recorded_speed)
+                add_conditions(results, key, log, track, a.eval_frames, results_path, a.fps, a.recorded_speed,
+                               a.conditions)
     print(markdown(results, a.hold_out, a.recipes))
-    if a.fps or a.recorded_speed:
-        print(markdown_fps(results, a.hold_out, a.recipes, a.fps, a.recorded_speed))
+    if a.fps or a.recorded_speed or a.conditions:
+        print(markdown_conditions(results, a.hold_out, a.recipes, a.fps, a.recorded_speed, a.conditions))
 
 
-def add_rates(results: dict, key: str, rates: list[float], log: Path, track: str, frames: int, path: Path,
-              recorded: bool = False) -> None:
-    """results[key]["fps"][rate]: the model's closed-loop figures at each rate not yet scored;
-    with `recorded`, results[key]["recorded_speed"] at the recorded speed, if not yet scored."""
+def add_conditions(results: dict, key: str, log: Path, track: str, frames: int, path: Path, rates: list[float],
+                   recorded: bool = False, conditions: list[str] = ()) -> None:
+    """What results[key] lacks of: ["fps"][rate], the model's closed-loop figures at each rate;
+    with `recorded`, ["recorded_speed"] at the recorded speed; ["conditions"][name] under each of
+    `conditions` (CONDITIONS)."""
     def model(what: str) -> Path:
         if "file" not in results[key]:
             raise SystemExit(f"{key}: scored before results kept the model's file; rerun it in a new --work")
@@ -279,6 +300,11 @@ def add_rates(results: dict, key: str, rates: list[float], log: Path, track: str
     if recorded and "recorded_speed" not in results[key]:
         results[key]["recorded_speed"] = evaluate_recorded(model("the recorded speed"), log, track, frames)
         save_result(path, results, key)
+    done = results[key].setdefault("conditions", {}) if conditions else {}
+    for condition in conditions:
+        if condition not in done:
+            done[condition] = evaluate_condition(model(condition), log, track, frames, condition)
+            save_result(path, results, key)
 
 
 def save_result(path: Path, results: dict, key: str) -> None:
@@ -305,16 +331,18 @@ def markdown(results: dict, held: list[str], recipes: list[str]) -> str:
     return "\n".join(lines)
 
 
-def markdown_fps(results: dict, held: list[str], recipes: list[str], rates: list[float],
-                 recorded: bool = False) -> str:
-    """Autonomy (departures) per model at each frame rate (and at the recorded speed)."""
+def markdown_conditions(results: dict, held: list[str], recipes: list[str], rates: list[float],
+                        recorded: bool = False, conditions: list[str] = ()) -> str:
+    """Autonomy (departures) per model at each frame rate (and at the recorded speed, and under
+    each of `conditions`)."""
     names = [f"{r:g}" for r in rates]
-    heads = [f"{n} fps" for n in names] + (["recorded speed"] if recorded else [])
+    heads = [f"{n} fps" for n in names] + (["recorded speed"] if recorded else []) + list(conditions)
     lines = ["| held-out recording | recipe | seed | " + " | ".join(heads) + " |",
              "|---|---|---|" + "---|" * len(heads)]
     for v in results.values():
-        if v["held_out"] in held and v["recipe"] in recipes and ("fps" in v or "recorded_speed" in v):
-            cells = [v.get("fps", {}).get(n) for n in names] + ([v.get("recorded_speed")] if recorded else [])
+        if v["held_out"] in held and v["recipe"] in recipes and ({"fps", "recorded_speed", "conditions"} & set(v)):
+            cells = ([v.get("fps", {}).get(n) for n in names] + ([v.get("recorded_speed")] if recorded else [])
+                     + [v.get("conditions", {}).get(c) for c in conditions])
             lines.append(f"| {v['held_out']} | {v['recipe']} | {v['seed']} | " + " | ".join(
                 "-" if c is None else f"{c['autonomy_pct']:.1f}% ({c['interventions']})" for c in cells) + " |")
     return "\n".join(lines)

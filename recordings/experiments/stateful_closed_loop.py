@@ -121,15 +121,21 @@ def frames_at(frames: int, fps: float) -> int:
     return round(frames * fps / REFERENCE_FPS)
 
 
+def condition_world(condition: str) -> tuple[str, dict]:
+    """The speed mode and RecordedWorld keywords of one of CONDITIONS (its perturbation parsed)."""
+    from models.perturb import parse_perturbation
+
+    mode, kw = CONDITIONS[condition]
+    return mode, {**kw, **({"perturbation": parse_perturbation(kw["perturbation"])} if "perturbation" in kw else {})}
+
+
 def evaluate(model: Path, condition: str, frames: int, srcs: list) -> dict:
     """Pooled closed-loop figures of `model` over the held-out part of every source in `srcs`, per track:
     `frames` frames each, or at another frame rate the frames of the same simulated time as
     `frames` at 15 fps (so that every rate drives the same stretch of road)."""
-    from models.perturb import parse_perturbation
     from recordings.scoring import drive_logs, pooled
 
-    mode, kw = CONDITIONS[condition]
-    kw = {**kw, **({"perturbation": parse_perturbation(kw["perturbation"])} if "perturbation" in kw else {})}
+    mode, kw = condition_world(condition)
     if "fps" in kw and "gaps" not in kw:
         frames = frames_at(frames, kw["fps"])
     out = {}
