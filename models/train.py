@@ -29,6 +29,7 @@ from models.dataset import (DEFAULT_COMMA_SCALE_DEG, Joined, WindowDataset, bala
 from models.nets import ARCHITECTURES, DriveNet
 from models.policy import resolve_device
 from models.recovery import HEADING_DEG, check_ranges
+from models.stage_options import add_stage_options
 from models.train_ncps import train_ncps
 from models.training_run import (COLLAPSED, MODES, PRECISIONS, TrainConfig, init_provenance, initial_net, paths_for,
                                  plot_losses, resolve_precision, write_metrics, zero_mse)
@@ -326,15 +327,7 @@ def main(argv=None) -> None:
     p.add_argument("--camera-noise", default="", metavar="KIND:X",
                    help="--freeze-trunk: a share (30%%) of the training runs read the centre camera perturbed by "
                         "KIND:X (gaussian:0.1, blur:2, brightness:0.2; models/perturb.py), with clean labels")
-    p.add_argument("--min-tau", type=float, default=0.0, metavar="S",
-                   help="--freeze-trunk: keep every LTC neuron's leak time constant (cm / gleak, how long it holds "
-                        "its potential while its synapses are quiet) at least S seconds (default 0: no floor)")
-    p.add_argument("--max-frame-step", type=int, default=2, metavar="K",
-                   help="--freeze-trunk: the quarter of the runs at a lower frame rate take every k-th frame, k drawn "
-                        "from 2 to K (default 2: every 2nd), so the LTCs learn at down to 1/K of the rate")
-    p.add_argument("--ncp-scale", type=float, default=1.0, metavar="F",
-                   help="--freeze-trunk: train fresh NCPs with F times the architecture's inter and command neurons "
-                        "in place of --init's (default 1: --init's own NCPs)")
+    add_stage_options(p, "--freeze-trunk")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--force", action="store_true", help="replace an existing --out")
     a = vars(p.parse_args(argv))

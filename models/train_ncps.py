@@ -56,6 +56,7 @@ from models.dataset import Recording, Segment, elapsed_dt, load_recordings, nomi
 from models.nets import DriveNet, scaled_wirings
 from models.perturb import Perturbation, parse_perturbation
 from models.preprocess import preprocess
+from models.stage_options import check_stage_options
 from models.training_run import initial_net, paths_for, plot_losses, write_metrics
 
 CAMERA_P = {"center": 0.6, "left": 0.2, "right": 0.2}  # as frame-mode augmentation draws them
@@ -196,12 +197,7 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     """
     if not cfg.init:
         raise ValueError("--freeze-trunk needs --init MODEL.pt (a frame-mode model)")
-    if not cfg.min_tau >= 0:
-        raise ValueError("--min-tau must be >= 0 (seconds)")
-    if cfg.max_frame_step < 2:
-        raise ValueError("--max-frame-step must be at least 2")
-    if not cfg.ncp_scale > 0:
-        raise ValueError("--ncp-scale must be > 0")
+    check_stage_options(cfg.min_tau, cfg.max_frame_step, cfg.ncp_scale)
     stateful = cfg.mode == "sequence"
     time_unit = "second" if stateful else "frame"
     out = Path(cfg.out)

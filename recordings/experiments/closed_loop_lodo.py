@@ -52,6 +52,7 @@ import sys
 from pathlib import Path
 
 from models.recovery import HEADING_DEG, check_ranges
+from models.stage_options import add_stage_options, check_stage_options
 from recordings.expert import SMOOTH_S
 from recordings.experiments.stateful_closed_loop import CARRY, SEQ_LEN, condition_world, frames_at
 from recordings.logs.public import track_share_weights, training_recordings
@@ -169,15 +170,7 @@ def main(argv=None) -> None:
     p.add_argument("--carry", type=int, default=CARRY,
                    help=f"stateful and control: steps a run carries its state through (default {CARRY}: runs of "
                         f"{SEQ_LEN * CARRY} frames)")
-    p.add_argument("--min-tau", type=float, default=0.0, metavar="S",
-                   help="stateful and control: every LTC neuron's leak time constant at least S seconds "
-                        "(bidil-train --min-tau; default 0: no floor)")
-    p.add_argument("--max-frame-step", type=int, default=2, metavar="K",
-                   help="stateful and control: their runs at a lower rate take every k-th frame, k from 2 to K "
-                        "(bidil-train --max-frame-step; default 2)")
-    p.add_argument("--ncp-scale", type=float, default=1.0, metavar="F",
-                   help="stateful and control: fresh NCPs with F times the inter and command neurons over the "
-                        "twin's trunk (bidil-train --ncp-scale; default 1: the twin's own NCPs)")
+    add_stage_options(p, "stateful and control")
     p.add_argument("--fps", nargs="+", type=float, default=[], metavar="RATE",
                    help="also score each model at these frame rates (frames per simulated second)")
     p.add_argument("--recorded-speed", action="store_true",
@@ -188,16 +181,13 @@ def main(argv=None) -> None:
     a = p.parse_args(argv)
     if a.seq_len < 1 or a.carry < 1:
         p.error("--seq-len and --carry must be at least 1")
-    if not a.min_tau >= 0:
-        p.error("--min-tau must be >= 0 (seconds)")
-    if a.max_frame_step < 2 or not a.ncp_scale > 0:
-        p.error("--max-frame-step must be at least 2 and --ncp-scale > 0")
     if not a.smooth_s >= 0:
         p.error("--smooth-s must be >= 0 (seconds)")
     if any(not f > 0 for f in a.fps):
         p.error("--fps rates must be > 0 (frames per simulated second)")
     try:
         check_ranges(a.recovery_mph, a.recovery_heading_deg)
+        check_stage_options(a.min_tau, a.max_frame_step, a.ncp_scale)
     except ValueError as e:
         p.error(str(e))
     if a.jungle_share and not 0 < a.jungle_share < 1:
