@@ -172,12 +172,11 @@ def whole_segment_mse(net: DriveNet, segs: list[tuple[Segment, dict]], nominal_d
     return sq / n if n else float("nan")
 
 
-def with_fresh_ncps(net: DriveNet, scale: float, dt_s: float | None) -> DriveNet:
-    """`net`'s trunk and features layer under fresh NCPs of `scale` times its architecture's inter
-    and command neurons (drawn from torch's generator); with `dt_s` (a stateful stage, in seconds)
-    their capacitance scaled by the frame period, as initial_net converts a frame model's."""
-    wide = DriveNet(net.arch, net.input_hw, scaled_wirings(net.arch, scale), net.ncps[0].ode_unfolds,
-                    net.ncps[0].epsilon)
+def with_fresh_ncps(net: DriveNet, wirings: list, dt_s: float | None) -> DriveNet:
+    """`net`'s trunk and features layer under fresh NCPs of `wirings` (drawn from torch's
+    generator); with `dt_s` (a stateful stage, in seconds) their capacitance scaled by the frame
+    period, as initial_net converts a frame model's."""
+    wide = DriveNet(net.arch, net.input_hw, wirings, net.ncps[0].ode_unfolds, net.ncps[0].epsilon)
     wide.trunk.load_state_dict(net.trunk.state_dict())
     wide.features.load_state_dict(net.features.state_dict())
     if dt_s is not None:
@@ -214,8 +213,9 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     net = initial_net(cfg.init, cfg.arch, spec, time_unit, dt0)
     if not net.ncps:
         raise ValueError("--freeze-trunk trains NCPs; the cnn architecture has none")
-    if cfg.ncp_scale != 1 and [w.units for w in net.wirings] != [w.units for w in scaled_wirings(cfg.arch, cfg.ncp_scale)]:
-        net = with_fresh_ncps(net, cfg.ncp_scale, dt0 if stateful else None)  # a later round keeps its own
+    wide = scaled_wirings(cfg.arch, cfg.ncp_scale) if cfg.ncp_scale != 1 else None
+    if wide and [w.units for w in net.wirings] != [w.units for w in wide]:  # a later round keeps its own
+        net = with_fresh_ncps(net, wide, dt0 if stateful else None)
     min_tau = cfg.min_tau if stateful else cfg.min_tau / dt0  # seconds; the control counts frames
     net.apply_weight_constraints(min_tau)  # the floor holds from the first step
     t0 = time.perf_counter()
