@@ -139,7 +139,7 @@ def test_a_round_weighs_a_recording_and_its_drives_as_its_init_did(tmp_path):
                           (["--recovery-mph", "-9"], "--recovery-mph"),
                           (["--recovery-heading-deg", "0"], "--recovery-heading-deg"),
                           (["--smooth-s", "-1"], "--smooth-s"), (["--max-frame-step", "1"], "--max-frame-step"),
-                          (["--ncp-scale", "0"], "--ncp-scale"))),
+                          (["--ncp-scale", "0"], "--ncp-scale"), (["--stage-rounds", "0"], "--stage-rounds"))),
     ("stateful_closed_loop", ((["--carry", "0"], "--carry"), (["--epochs", "0"], "--epochs"),
                               (["--min-tau", "-0.1"], "--min-tau"))),
 ])

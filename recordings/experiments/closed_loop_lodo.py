@@ -4,7 +4,8 @@
         [--recipes sidecam recovery dagger stateful control] [--epochs 2] [--max-items 10000]
         [--dagger-rounds 2] [--dagger-keep best] [--dagger-frames 300] [--eval-frames 2000] [--balance P] [--jungle-share S]
         [--round-jungle-share S] [--recovery-mph MPH] [--recovery-heading-deg 10] [--smooth-s 1.5] [--seq-len 16]
-        [--carry 4] [--min-tau 0] [--max-frame-step 2] [--ncp-scale 1] [--fps 10 15 30 60] [--recorded-speed]
+        [--carry 4] [--stage-rounds 1] [--min-tau 0] [--max-frame-step 2] [--ncp-scale 1] [--fps 10 15 30 60]
+        [--recorded-speed]
         [--conditions "gaps 2-8" gaussian:0.1 blur:2]
 
 Recordings: the public lake and jungle recordings (recordings.logs.public) and the two shared
@@ -21,9 +22,9 @@ where the machine computes it natively, labels smoothed over --smooth-s seconds 
   the held-out driver; last keeps every round);
 - ``stateful`` and its ``control``: the dagger model's NCPs retrained over its frozen trunk on
   the training recordings and its rounds' drives, the state carried (or, the control, every
-  frame from zero), then one round of their own drives
-  (recordings/experiments/stateful_closed_loop.py; runs of --seq-len x --carry frames); the
-  stateful one keeps its state.
+  frame from zero), then --stage-rounds rounds of their own drives (default 1), each added and
+  fine-tuned on (recordings/experiments/stateful_closed_loop.py; runs of --seq-len x --carry
+  frames); the stateful one keeps its state.
 
 With --jungle-share S the jungle recordings are S of every recipe's draws (bidil-train
 --log-weight; the stateful and control stages weigh them as their dagger twin did). With
@@ -63,7 +64,7 @@ RECIPES = ("sidecam", "recovery", "dagger", "stateful", "control")
 _FRAME = ("epochs", "max_items", "balance", "jungle_share", "smooth_s", "eval_frames")
 _RECOVERY = _FRAME + ("recovery_mph", "recovery_heading_deg")
 _DAGGER = _RECOVERY + ("dagger_rounds", "dagger_keep", "dagger_frames", "round_jungle_share")
-_STAGE = _DAGGER + ("seq_len", "carry", "min_tau", "max_frame_step", "ncp_scale")
+_STAGE = _DAGGER + ("seq_len", "carry", "stage_rounds", "min_tau", "max_frame_step", "ncp_scale")
 OPTIONS = {"sidecam": _FRAME, "recovery": _RECOVERY, "dagger": _DAGGER, "stateful": _STAGE, "control": _STAGE}
 CONDITIONS = ("gaps 2-8", "gaussian:0.1", "blur:2")  # stateful_closed_loop's, beyond the speed and the rate
 DEFAULT_HOLD_OUT = ("2002Esala+Track2", "Chengal14+Track", "rmunoz78+Self_Driving_Car_Data", "7558422012+track3")
@@ -170,6 +171,9 @@ def main(argv=None) -> None:
     p.add_argument("--carry", type=int, default=CARRY,
                    help=f"stateful and control: steps a run carries its state through (default {CARRY}: runs of "
                         f"{SEQ_LEN * CARRY} frames)")
+    p.add_argument("--stage-rounds", type=int, default=1, metavar="N",
+                   help="stateful and control: rounds of their own drives after the stage, each added and "
+                        "fine-tuned on (default 1)")
     add_stage_options(p, "stateful and control")
     p.add_argument("--fps", nargs="+", type=float, default=[], metavar="RATE",
                    help="also score each model at these frame rates (frames per simulated second)")
@@ -179,8 +183,8 @@ def main(argv=None) -> None:
                    help=f"also score each model under these ({', '.join(CONDITIONS)}: irregular frames, "
                         f"camera noise)")
     a = p.parse_args(argv)
-    if a.seq_len < 1 or a.carry < 1:
-        p.error("--seq-len and --carry must be at least 1")
+    if a.seq_len < 1 or a.carry < 1 or a.stage_rounds < 1:
+        p.error("--seq-len, --carry and --stage-rounds must be at least 1")
     if not a.smooth_s >= 0:
         p.error("--smooth-s must be >= 0 (seconds)")
     if any(not f > 0 for f in a.fps):
@@ -235,10 +239,11 @@ def main(argv=None) -> None:
                                    for r in json.loads((fold / "dagger" / "rounds.json").read_text())["rounds"]
                                    for d in r.get("drives", []) if d["written"]}
                     model = own_rounds(twin, [Source(q, t) for q, t in train_logs], twin_drives, fold, recipe,
-                                       recipe == "stateful", seed, 1, a.dagger_frames, 20, {},
+                                       recipe == "stateful", seed, a.stage_rounds, a.dagger_frames, 20, {},
                                        seq_len=a.seq_len, carry=a.carry, min_tau=a.min_tau,
                                        max_frame_step=a.max_frame_step, ncp_scale=a.ncp_scale)
-                    extra = {"seq_len": a.seq_len, "carry": a.carry, "min_tau_s": a.min_tau,
+                    extra = {"seq_len": a.seq_len, "carry": a.carry, "stage_rounds": a.stage_rounds,
+                             "min_tau_s": a.min_tau,
                              "max_frame_step": a.max_frame_step, "ncp_scale": a.ncp_scale}
                 elif recipe == "dagger":
                     base = train_recipe("recovery", [q for q, _ in train_logs], fold / "recovery.pt", seed, a.epochs,
