@@ -291,3 +291,37 @@ def test_a_stopped_experiment_trains_again_what_it_had_not_finished(tmp_path, mo
     write_metrics(paths_for(stage)["metrics"], [{"epoch": 1, "val_mse": 0.1}, {"epoch": 2, "val_mse": 0.1}])
     train_stage(model_file, [SAMPLE], {}, stage, True, 0, 2, {})     # finished: kept
     assert asked == [("train", False, False), ("train", False, True), ("train", True, False), ("stage", True)]
+
+
+def test_the_lodo_stage_drives_the_rounds_it_is_given_each_over_the_last(tmp_path, monkeypatch, capsys):
+    """--stage-rounds N: the stage, then N rounds, each driving the last round's model and
+    fine-tuning it on every drive so far (the twin's and its own), for half the epochs."""
+    from pathlib import Path
+
+    import recordings.experiments.closed_loop_lodo as lodo
+    import recordings.experiments.stateful_closed_loop as scl
+
+    trained = []
+    monkeypatch.setattr(scl, "drives", lambda model, srcs, out, frames, seed: {out: Path(model.name)})
+    monkeypatch.setattr(scl, "train_stage", lambda init, logs, on_policy, out, stateful, seed, epochs, features,
+                        **stage: trained.append((init.name, sorted(p.name for p in on_policy), out.name,
+                                                 epochs)) or out)
+    monkeypatch.setattr(lodo, "training_recordings", lambda: {"H": (SAMPLE, "jungle"), "L": (SAMPLE, "lake")})
+    monkeypatch.setattr(lodo, "evaluate", lambda model, log, track, frames: {"autonomy_pct": 90.0, "skill_pct": 40.0,
+                                                                              "file": str(model)})
+    work = tmp_path / "w"
+    (work / "H" / "seed0" / "dagger").mkdir(parents=True)
+    (work / "H" / "seed0" / "dagger" / "model.pt").write_bytes(b"")
+    (work / "H" / "seed0" / "dagger" / "rounds.json").write_text(json.dumps(
+        {"rounds": [{"drives": [{"dir": "twin_drive", "source": str(SAMPLE), "written": True}]}]}))
+    lodo.main(["--work", str(work), "--hold-out", "H", "--recipes", "stateful", "--stage-rounds", "3"])
+    twin, own = ["twin_drive"], [f"drives-stateful_r{r}" for r in (1, 2, 3)]
+    assert trained == [("model.pt", twin, "stateful_r0.pt", 20),
+                       ("stateful_r0.pt", own[:1] + twin, "stateful_r1.pt", 10),
+                       ("stateful_r1.pt", own[:2] + twin, "stateful_r2.pt", 10),
+                       ("stateful_r2.pt", own + twin, "stateful_r3.pt", 10)]
+    kept = json.loads((work / "results.json").read_text())["H|stateful|0"]
+    assert kept["stage_rounds"] == 3 and kept["options"]["stage_rounds"] == 3 and kept["file"].endswith("r3.pt")
+    with pytest.raises(SystemExit):  # a result made with 3 rounds is not another's
+        lodo.main(["--work", str(work), "--hold-out", "H", "--recipes", "stateful"])
+    assert "made with --stage-rounds 3" in capsys.readouterr().err
