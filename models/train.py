@@ -132,14 +132,12 @@ def train(cfg: TrainConfig) -> Path:
     ds_train = WindowDataset(train_segs, run_len, cfg.stride, time_unit, dt0, cfg.augment_p, cfg.seed, cfg.recovery,
                              cfg.recovery_mph, cfg.recovery_heading_deg)
     ds_val = WindowDataset(val_segs, run_len, run_len, time_unit, dt0)
-    if cfg.on_policy:
-        if cfg.mode != "frame":
-            raise ValueError("--on-policy drives are for frame mode")
+    if cfg.on_policy:  # in sequence mode, windows of the drives with their simulated dt
         drives = load_recordings(cfg.on_policy, ("center",), weights=cfg.log_weights)
         if {r.spec["name"] for r in drives} != {spec["name"]}:
             raise ValueError("--on-policy drives need the recordings' preprocessing")
-        ds_train = Joined([ds_train, WindowDataset([s for r in drives for s in segments(r, 0, len(r))], 1, 1, time_unit,
-                                                   dt0)])
+        ds_train = Joined([ds_train, WindowDataset([s for r in drives for s in segments(r, 0, len(r))], run_len,
+                                                   cfg.stride, time_unit, dt0)])
     if len(ds_train) == 0 or len(ds_val) == 0:
         raise ValueError(f"not enough frames for {run_len}-frame windows: {len(ds_train)} train, {len(ds_val)} val")
 
@@ -313,8 +311,9 @@ def main(argv=None) -> None:
                    help=f"--recovery: the synthesised views' heading errors are drawn from +-DEG degrees "
                         f"(default {HEADING_DEG:g})")
     p.add_argument("--on-policy", nargs="+", default=[], metavar="DIR",
-                   help="frame mode or --freeze-trunk: also train on these logs of frames a model reached closed "
-                        "loop, as labelled (the DAgger rounds of bidil-dagger), in full: no split, no augmentation")
+                   help="also train on these logs of frames a model reached closed loop, as labelled (the DAgger "
+                        "rounds of bidil-dagger), in full: no split, no augmentation (sequence mode: windows of "
+                        "them, with the simulated dt)")
     p.add_argument("--init", default="", metavar="MODEL.pt",
                    help="start from this model file's weights (same architecture); a frame-mode model that starts "
                         "--mode sequence keeps its per-frame behaviour at the nominal frame rate")

@@ -52,7 +52,7 @@ class TrainConfig:
     balance: float = 0.0      # draw items with weight count(|label| bin)^-balance (0: uniform; 1: a flat histogram)
     log_weights: dict = field(default_factory=dict)  # a log or --on-policy drive (as given) -> how often each of its
                                                       # items is drawn, relative to the others' 1 (with replacement)
-    on_policy: list[str] = field(default_factory=list)  # frame mode: logs of frames a model reached closed loop, with
+    on_policy: list[str] = field(default_factory=list)  # logs of frames a model reached closed loop, with
                                                          # their return-to-path labels (DAgger, recordings.dagger):
                                                          # trained on in full, as labelled, never validated
     init: str = ""            # a model file to start from (same architecture), e.g. a frame-mode twin

@@ -48,7 +48,7 @@ def test_a_drive_writes_every_frame_it_sent_with_labels_back_to_the_path(tmp_pat
 
 
 @pytest.mark.slow
-def test_bidil_train_trains_on_the_on_policy_drives_in_full(tmp_path, model_file, capsys):
+def test_bidil_train_trains_on_the_on_policy_drives_in_full_frames_or_windows(tmp_path, model_file, capsys):
     runs = collect(model_file, [Source(SAMPLE)], tmp_path / "round-1", 30, seed=0, speed_modes=("server",),
                    progress=False)
     assert len(runs) == 1 and 0 < runs[0]["written"] <= 30
@@ -58,9 +58,12 @@ def test_bidil_train_trains_on_the_on_policy_drives_in_full(tmp_path, model_file
     assert r.returncode == 0, r.stderr[-2000:]
     assert f"{120 + runs[0]['written']} train / 30 val items" in r.stderr  # 80% of the sample's rows, plus all driven
     assert read_record(out)["provenance"]["on_policy"] == [runs[0]["dir"]]
-    code, err = run_main(train_main, [str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(tmp_path / "s.pt"), "--mode",
-                                      "sequence", "--on-policy", runs[0]["dir"]], capsys)
-    assert code == 2 and "frame mode" in err
+    capsys.readouterr()
+    train_main([str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(tmp_path / "s.pt"), "--mode", "sequence",
+                "--seq-len", "4", "--epochs", "1", "--max-items", "5", "--init", str(out), "--on-policy", runs[0]["dir"]])
+    err = capsys.readouterr().err  # the whole network on windows of the recordings and of the drive:
+    assert f"{117 + runs[0]['written'] - 3} train / 7 val items" in err  # every 4-frame window; val: 30 rows / 4
+    assert read_record(tmp_path / "s.pt")["provenance"]["on_policy"] == [runs[0]["dir"]]
 
 
 @pytest.mark.slow
