@@ -60,7 +60,8 @@ def test_bidil_train_trains_on_the_on_policy_drives_in_full_frames_or_windows(tm
     assert read_record(out)["provenance"]["on_policy"] == [runs[0]["dir"]]
     capsys.readouterr()
     train_main([str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(tmp_path / "s.pt"), "--mode", "sequence",
-                "--seq-len", "4", "--epochs", "1", "--max-items", "5", "--init", str(out), "--on-policy", runs[0]["dir"]])
+                "--seq-len", "4", "--epochs", "1", "--max-items", "5", "--init", str(out),
+                "--on-policy", runs[0]["dir"]])
     err = capsys.readouterr().err  # the whole network on windows of the recordings and of the drive:
     assert f"{117 + runs[0]['written'] - 3} train / 7 val items" in err  # every 4-frame window; val: 30 rows / 4
     assert read_record(tmp_path / "s.pt")["provenance"]["on_policy"] == [runs[0]["dir"]]
@@ -328,3 +329,43 @@ def test_the_lodo_stage_drives_the_rounds_it_is_given_each_over_the_last(tmp_pat
     with pytest.raises(SystemExit):  # a result made with 3 rounds is not another's
         lodo.main(["--work", str(work), "--hold-out", "H", "--recipes", "stateful"])
     assert "made with --stage-rounds 3" in capsys.readouterr().err
+    tuned = []  # the end-to-end recipes: over the stage's last round, on every drive its rounds trained on
+    monkeypatch.setattr(scl, "end_to_end", lambda init, logs, on_policy, out, stateful, seed, frames, **kw:
+                        tuned.append((init.name, sorted(p.name for p in on_policy), out.name, stateful, frames)) or out)
+    lodo.main(["--work", str(work), "--hold-out", "H", "--recipes", "stateful_e2e", "control_e2e",
+               "--stage-rounds", "3", "--max-items", "15000"])
+    assert tuned[0] == ("stateful_r3.pt", own + twin, "stateful_e2e.pt", True, 15000)
+    assert tuned[1] == ("control_r3.pt", [f"drives-control_r{r}" for r in (1, 2, 3)] + twin, "control_e2e.pt", False,
+                        15000)
+
+
+def test_the_end_to_end_fine_tune_trains_the_whole_network_with_the_state_or_without(tmp_path, model_file):
+    """stateful_closed_loop.end_to_end: runs of seq_len x carry frames with the state carried in
+    seconds (or, the control, frames from zero), the same frames an epoch, trunk and NCPs both
+    moved; a finished run is kept, not trained again."""
+    from pathlib import Path
+
+    import torch
+
+    from models.checkpoint import load_model
+    from models.training_run import paths_for
+    from recordings.experiments.stateful_closed_loop import end_to_end
+
+    drive = collect(model_file, [Source(SAMPLE)], tmp_path / "round", 20, seed=0, speed_modes=("server",),
+                    progress=False)[0]["dir"]
+    before, _ = load_model(model_file)
+    for stateful, mode, unit, items in ((True, "sequence", "second", 2), (False, "frame", "frame", 16)):
+        out = end_to_end(model_file, [SAMPLE], {Path(drive): SAMPLE}, tmp_path / f"{mode}.pt", stateful, 0, 16,
+                         epochs=1, seq_len=4, carry=2)
+        net, rec = load_model(out)
+        prov = rec["provenance"]
+        assert (rec["time_unit"], prov["mode"], prov["max_items"], prov["lr"]) == (unit, mode, items, 1e-4)
+        assert (prov["carry"], prov["augment_p"], prov["on_policy"]) == (2 if stateful else 1, 0.0, [drive])
+        assert prov["batch"] == (8 if stateful else 32)  # the control's batch: a stateful batch's frames
+        moved = [k for k, v in before.state_dict().items() if not torch.equal(v, net.state_dict()[k])]
+        assert any(k.startswith("trunk.") for k in moved) and any(k.startswith("ncps.") and "cm" not in k
+                                                                   for k in moved)
+        stamp = out.stat().st_mtime_ns
+        assert end_to_end(model_file, [SAMPLE], {Path(drive): SAMPLE}, out, stateful, 0, 16, epochs=1,
+                          seq_len=4, carry=2) == out and out.stat().st_mtime_ns == stamp
+        assert paths_for(out)["metrics"].exists()

@@ -1,7 +1,7 @@
 """Leave one driver out, closed loop: which recipe drives other drivers' roads?
 
     python -m recordings.experiments.closed_loop_lodo --work DIR [--hold-out NAME...] [--seeds 0]
-        [--recipes sidecam recovery dagger stateful control] [--epochs 2] [--max-items 10000]
+        [--recipes sidecam recovery dagger stateful control stateful_e2e control_e2e] [--epochs 2] [--max-items 10000]
         [--dagger-rounds 2] [--dagger-keep best] [--dagger-frames 300] [--eval-frames 2000] [--balance P] [--jungle-share S]
         [--round-jungle-share S] [--recovery-mph MPH] [--recovery-heading-deg 10] [--smooth-s 1.5] [--seq-len 16]
         [--carry 4] [--stage-rounds 1] [--min-tau 0] [--max-frame-step 2] [--ncp-scale 1] [--fps 10 15 30 60]
@@ -24,7 +24,12 @@ where the machine computes it natively, labels smoothed over --smooth-s seconds 
   the training recordings and its rounds' drives, the state carried (or, the control, every
   frame from zero), then --stage-rounds rounds of their own drives (default 1), each added and
   fine-tuned on (recordings/experiments/stateful_closed_loop.py; runs of --seq-len x --carry
-  frames); the stateful one keeps its state.
+  frames); the stateful one keeps its state;
+- ``stateful_e2e`` and ``control_e2e``: that stage's last model, its whole network (trunk and
+  NCPs) fine-tuned on the training recordings' centre camera and every drive its rounds trained
+  on, for 2 epochs of --max-items frames at 1e-4 (stateful_closed_loop.end_to_end): the stateful
+  one on runs of --seq-len x --carry frames, the state carried, the real dt; the control one
+  frame at a time from zero.
 
 With --jungle-share S the jungle recordings are S of every recipe's draws (bidil-train
 --log-weight; the stateful and control stages weigh them as their dagger twin did). With
@@ -58,14 +63,15 @@ from recordings.expert import SMOOTH_S
 from recordings.experiments.stateful_closed_loop import CARRY, SEQ_LEN, condition_world, frames_at
 from recordings.logs.public import track_share_weights, training_recordings
 
-RECIPES = ("sidecam", "recovery", "dagger", "stateful", "control")
+RECIPES = ("sidecam", "recovery", "dagger", "stateful", "control", "stateful_e2e", "control_e2e")
+STAGES = ("stateful", "control", "stateful_e2e", "control_e2e")  # over the dagger recipe's model
 # the options each recipe's result is made with (a stage's include its twin's): a result kept in
 # WORK is reused only under the same ones
 _FRAME = ("epochs", "max_items", "balance", "jungle_share", "smooth_s", "eval_frames")
 _RECOVERY = _FRAME + ("recovery_mph", "recovery_heading_deg")
 _DAGGER = _RECOVERY + ("dagger_rounds", "dagger_keep", "dagger_frames", "round_jungle_share")
 _STAGE = _DAGGER + ("seq_len", "carry", "stage_rounds", "min_tau", "max_frame_step", "ncp_scale")
-OPTIONS = {"sidecam": _FRAME, "recovery": _RECOVERY, "dagger": _DAGGER, "stateful": _STAGE, "control": _STAGE}
+OPTIONS = {"sidecam": _FRAME, "recovery": _RECOVERY, "dagger": _DAGGER, **{r: _STAGE for r in STAGES}}
 CONDITIONS = ("gaps 2-8", "gaussian:0.1", "blur:2")  # stateful_closed_loop's, beyond the speed and the rate
 DEFAULT_HOLD_OUT = ("2002Esala+Track2", "Chengal14+Track", "rmunoz78+Self_Driving_Car_Data", "7558422012+track3")
 
@@ -229,8 +235,8 @@ def main(argv=None) -> None:
                     continue
                 fold = a.work / held / f"seed{seed}"
                 print(f"{held} ({track}), {recipe}, seed {seed}", file=sys.stderr)
-                if recipe in ("stateful", "control"):
-                    from recordings.experiments.stateful_closed_loop import own_rounds
+                if recipe in STAGES:
+                    from recordings.experiments.stateful_closed_loop import end_to_end, own_rounds
 
                     twin = fold / "dagger" / "model.pt"
                     if not twin.exists():
@@ -238,10 +244,14 @@ def main(argv=None) -> None:
                     twin_drives = {Path(d["dir"]): Path(d["source"])  # every round's drives, kept or not
                                    for r in json.loads((fold / "dagger" / "rounds.json").read_text())["rounds"]
                                    for d in r.get("drives", []) if d["written"]}
-                    model = own_rounds(twin, [Source(q, t) for q, t in train_logs], twin_drives, fold, recipe,
-                                       recipe == "stateful", seed, a.stage_rounds, a.dagger_frames, 20, {},
-                                       seq_len=a.seq_len, carry=a.carry, min_tau=a.min_tau,
-                                       max_frame_step=a.max_frame_step, ncp_scale=a.ncp_scale)
+                    kind = recipe.removesuffix("_e2e")
+                    model, trained_on = own_rounds(twin, [Source(q, t) for q, t in train_logs], twin_drives, fold,
+                                                   kind, kind == "stateful", seed, a.stage_rounds, a.dagger_frames,
+                                                   20, {}, seq_len=a.seq_len, carry=a.carry, min_tau=a.min_tau,
+                                                   max_frame_step=a.max_frame_step, ncp_scale=a.ncp_scale)
+                    if recipe != kind:
+                        model = end_to_end(model, [q for q, _ in train_logs], trained_on, fold / f"{recipe}.pt",
+                                           kind == "stateful", seed, a.max_items, seq_len=a.seq_len, carry=a.carry)
                     extra = {"seq_len": a.seq_len, "carry": a.carry, "stage_rounds": a.stage_rounds,
                              "min_tau_s": a.min_tau,
                              "max_frame_step": a.max_frame_step, "ncp_scale": a.ncp_scale}

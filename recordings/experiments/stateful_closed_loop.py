@@ -41,6 +41,7 @@ from pathlib import Path
 FRAME_TWIN = Path(__file__).resolve().parents[2] / "models" / "pretrained" / "cnn_dncp_v2_frame.pt"
 SEQ_LEN, CARRY = 16, 4  # the NCP stage's runs: CARRY steps of SEQ_LEN frames, the state carried between them
 REFERENCE_FPS = 15.0  # another frame rate drives the simulated time of the frames asked for at this rate
+E2E_EPOCHS, E2E_LR, E2E_BATCH = 2, 1e-4, 8  # the end-to-end fine-tune over a stage: epochs, Adam's rate, runs a batch
 
 CONDITIONS = {  # name -> (speed mode, RecordedWorld keywords)
     "set speed": ("server", {}),
@@ -101,18 +102,46 @@ def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: 
 
 
 def own_rounds(twin: Path, srcs: list, twin_drives: dict[Path, Path], work: Path, name: str, stateful: bool, seed: int,
-               rounds: int, drive_frames: int, epochs: int, features: dict, **stage) -> Path:
+               rounds: int, drive_frames: int, epochs: int, features: dict, **stage) -> tuple[Path, dict[Path, Path]]:
     """Round 0: the NCP stage over `twin` on the recordings and the twin's drives; each later
     round drives the model it made (its state kept if `stateful`), adds those drives and
-    fine-tunes for half the epochs. Returns the last round's model."""
+    fine-tunes for half the epochs. Returns the last round's model and the drives it trained on."""
     logs = [s.log for s in srcs]
     model = train_stage(twin, logs, twin_drives, work / f"{name}_r0.pt", stateful, seed, epochs, features, **stage)
-    own: dict[Path, Path] = {}
+    on_policy = dict(twin_drives)
     for r in range(1, rounds + 1):
-        own |= drives(model, srcs, work / f"drives-{name}_r{r}", drive_frames, seed * 100 + r)
-        model = train_stage(model, logs, twin_drives | own, work / f"{name}_r{r}.pt", stateful, seed,
+        on_policy |= drives(model, srcs, work / f"drives-{name}_r{r}", drive_frames, seed * 100 + r)
+        model = train_stage(model, logs, on_policy, work / f"{name}_r{r}.pt", stateful, seed,
                             max(1, epochs // 2), features, **stage)
-    return model
+    return model, on_policy
+
+
+def end_to_end(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: Path, stateful: bool, seed: int,
+               frames: int, epochs: int = E2E_EPOCHS, seq_len: int = SEQ_LEN, carry: int = CARRY,
+               lr: float = E2E_LR) -> Path:
+    """The whole network of a stage's model `init`, trunk and NCPs, fine-tuned on `logs` (their
+    centre camera, unaugmented, the labels smoothed as the stage's) and the `on_policy` drives,
+    weighed as `init` was: `stateful`, runs of seq_len x carry frames from the zero state, the
+    state carried between their windows, the real dt in seconds (bidil-train --mode sequence);
+    the control, frame mode, one frame at a time from zero. Either way `frames` frames an epoch
+    and the same optimiser steps (the control's batch holds a stateful batch's frames), Adam at
+    `lr`; the best epoch by validation MSE is kept."""
+    from models.train import train
+    from models.training_run import TrainConfig, epochs_done, paths_for
+    from recordings.dagger import inherited_weights
+
+    if epochs_done(out) >= epochs:
+        return out
+    resume = out.exists() and paths_for(out)["resume"].exists()  # a run stopped part way goes on
+    run = seq_len * carry if stateful else 1
+    cfg = TrainConfig([str(p) for p in logs], "cnn_dncp_v2", str(out), mode="sequence" if stateful else "frame",
+                      seq_len=seq_len if stateful else 16, carry=carry if stateful else 1, epochs=epochs,
+                      batch=E2E_BATCH if stateful else E2E_BATCH * seq_len, lr=lr, seed=seed, augment_p=0.0,
+                      smooth_s=1.5, max_items=max(1, frames // run), precision="auto", init=str(init),
+                      on_policy=[str(p) for p in on_policy], log_weights=inherited_weights(init, logs, on_policy),
+                      progress=False, resume=resume, force=out.exists() and not resume,
+                      extra={"source": "recordings.experiments.stateful_closed_loop end_to_end"})
+    return train(cfg)
 
 
 def frames_at(frames: int, fps: float) -> int:
@@ -185,10 +214,10 @@ def main(argv=None) -> None:
     models, features = {"twin": a.twin}, {}
     for seed in a.seeds:
         for kind in a.kinds:
-            models[f"{kind} s{seed}"] = own_rounds(a.twin, srcs, twin_drives, a.work, f"{kind}_s{seed}", kind == "stateful",
-                                                  seed, a.rounds, a.drive_frames, a.epochs, features,
-                                                  seq_len=a.seq_len, carry=a.carry, lr=a.lr, camera_noise=a.camera_noise,
-                                                  min_tau=a.min_tau)
+            models[f"{kind} s{seed}"], _ = own_rounds(a.twin, srcs, twin_drives, a.work, f"{kind}_s{seed}",
+                                                     kind == "stateful", seed, a.rounds, a.drive_frames, a.epochs,
+                                                     features, seq_len=a.seq_len, carry=a.carry, lr=a.lr,
+                                                     camera_noise=a.camera_noise, min_tau=a.min_tau)
     for condition in a.conditions:
         for name, model in models.items():
             if a.models and name not in a.models:
