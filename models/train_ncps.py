@@ -259,14 +259,16 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
                             "feature_dropout": dropout,
                             **({"camera_noise": cfg.camera_noise, "noise_p": NOISE_P} if noise else {}),
                             **({"min_tau_s": cfg.min_tau} if cfg.min_tau else {}),
+                            **({} if cfg.keep_init else {"keep_init": False}),
                             "val_frac": cfg.val_frac, "smooth_s": cfg.smooth_s, "torch": str(torch.__version__),
                             **cfg.extra})
-    best = whole_segment_mse(net, val_segs, dt0, stateful)
+    before = whole_segment_mse(net, val_segs, dt0, stateful)
+    best = before if cfg.keep_init else math.inf  # keep_init False: an epoch replaces the init, better or not
     how = "state carried" if stateful else "every frame from zero"
     print(f"{cfg.arch} NCPs over a frozen trunk ({how}): trunk output of {len(recordings)} recordings in "
-          f"{feature_s:.0f} s; {per_epoch} runs of {run_len} frames per epoch; validation MSE before: {best:.5f}",
+          f"{feature_s:.0f} s; {per_epoch} runs of {run_len} frames per epoch; validation MSE before: {before:.5f}",
           file=sys.stderr)
-    save_model(out, net, overwrite=True, metrics={"val_mse": best, "epoch": 0}, **meta)
+    save_model(out, net, overwrite=True, metrics={"val_mse": before, "epoch": 0}, **meta)
     rows = []
     for epoch in range(cfg.epochs):
         net.train()

@@ -62,6 +62,8 @@ class TrainConfig:
     min_tau: float = 0.0      # --freeze-trunk: floor on every LTC neuron's leak time constant cm/gleak, seconds
                               # (the control, which counts frames, at the nominal frame period; 0: none)
     max_frame_step: int = 2   # --freeze-trunk: runs at a lower rate take every k-th frame, k from 2 to this
+    keep_init: bool = True    # --freeze-trunk: the init's NCPs stay where no epoch beats them on validation
+                              # (False: the best epoch even so)
     ncp_scale: float = 1.0    # --freeze-trunk: fresh NCPs with this many times the inter and command neurons
                               # (1: the init's own NCPs)
     progress: bool = True

@@ -309,7 +309,7 @@ def test_the_lodo_stage_drives_the_rounds_it_is_given_each_over_the_last(tmp_pat
     monkeypatch.setattr(scl, "drives", lambda model, srcs, out, frames, seed: {out: Path(model.name)})
     monkeypatch.setattr(scl, "train_stage", lambda init, logs, on_policy, out, stateful, seed, epochs, features,
                         **stage: trained.append((init.name, sorted(p.name for p in on_policy), out.name,
-                                                 epochs)) or out)
+                                                 epochs, stage.get("keep_init"))) or out)
     monkeypatch.setattr(lodo, "training_recordings", lambda: {"H": (SAMPLE, "jungle"), "L": (SAMPLE, "lake")})
     monkeypatch.setattr(lodo, "evaluate", lambda model, log, track, frames: {"autonomy_pct": 90.0, "skill_pct": 40.0,
                                                                               "file": str(model)})
@@ -320,15 +320,21 @@ def test_the_lodo_stage_drives_the_rounds_it_is_given_each_over_the_last(tmp_pat
         {"rounds": [{"drives": [{"dir": "twin_drive", "source": str(SAMPLE), "written": True}]}]}))
     lodo.main(["--work", str(work), "--hold-out", "H", "--recipes", "stateful", "--stage-rounds", "3"])
     twin, own = ["twin_drive"], [f"drives-stateful_r{r}" for r in (1, 2, 3)]
-    assert trained == [("model.pt", twin, "stateful_r0.pt", 20),
-                       ("stateful_r0.pt", own[:1] + twin, "stateful_r1.pt", 10),
-                       ("stateful_r1.pt", own[:2] + twin, "stateful_r2.pt", 10),
-                       ("stateful_r2.pt", own + twin, "stateful_r3.pt", 10)]
+    assert trained == [("model.pt", twin, "stateful_r0.pt", 20, None),
+                       ("stateful_r0.pt", own[:1] + twin, "stateful_r1.pt", 10, True),
+                       ("stateful_r1.pt", own[:2] + twin, "stateful_r2.pt", 10, True),
+                       ("stateful_r2.pt", own + twin, "stateful_r3.pt", 10, True)]
     kept = json.loads((work / "results.json").read_text())["H|stateful|0"]
     assert kept["stage_rounds"] == 3 and kept["options"]["stage_rounds"] == 3 and kept["file"].endswith("r3.pt")
     with pytest.raises(SystemExit):  # a result made with 3 rounds is not another's
         lodo.main(["--work", str(work), "--hold-out", "H", "--recipes", "stateful"])
     assert "made with --stage-rounds 3" in capsys.readouterr().err
+    trained.clear()  # --stage-round-keep own: each round keeps its own best epoch, better than its init or not
+    (tmp_path / "own" / "H").mkdir(parents=True)
+    (tmp_path / "own" / "H" / "seed0").symlink_to(work / "H" / "seed0")  # the same twin
+    lodo.main(["--work", str(tmp_path / "own"), "--hold-out", "H", "--recipes", "stateful",
+               "--stage-round-keep", "own"])
+    assert [t[-1] for t in trained] == [None, False]
     tuned = []  # the end-to-end recipes: over the stage's last round, on every drive its rounds trained on
     monkeypatch.setattr(scl, "end_to_end", lambda init, logs, on_policy, out, stateful, seed, frames, **kw:
                         tuned.append((init.name, sorted(p.name for p in on_policy), out.name, stateful, frames)) or out)

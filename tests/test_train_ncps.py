@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from models.checkpoint import load_model, save_model
+from models.checkpoint import load_model, read_record, save_model
 from models.dataset import load_recordings, nominal_dt_s, segments
 from models.nets import DriveNet
 from models.train import main as train_main  # bidil-train, in process, for its refusals
@@ -111,6 +111,20 @@ def test_ncp_scale_trains_fresh_wider_ncps_over_the_frozen_trunk(tmp_path, frame
         train(TrainConfig([str(SAMPLE)], "cnn_dncp_v2", str(tmp_path / "x.pt"), ncp_scale=2.0))
     with pytest.raises(ValueError, match="--max-frame-step must be at least 2"):
         train_ncps(TrainConfig([str(SAMPLE)], "cnn_dncp_v2", str(tmp_path / "x.pt"), **{**cfg, "max_frame_step": 1}))
+
+
+def test_a_stage_keeps_its_init_unless_told_to_keep_its_own_best_epoch(tmp_path, frame_model):
+    """At lr 0 no epoch beats the init on validation: by default the init stays (epoch 0, as a
+    round whose drives do not help open loop); keep_init False saves the round's best epoch."""
+    cfg = dict(mode="sequence", seq_len=8, carry=2, epochs=2, max_items=8, batch=4, init=str(frame_model),
+               freeze_trunk=True, lr=0.0, progress=False)
+    features: dict = {}
+    for keep_init, epoch in ((True, 0), (False, 1)):
+        out = tmp_path / f"keep-{keep_init}.pt"
+        train_ncps(TrainConfig([str(SAMPLE)], "cnn_dncp_v2", str(out), keep_init=keep_init, **cfg), features)
+        rec = read_record(out)
+        assert rec["metrics"]["epoch"] == epoch
+        assert rec["provenance"].get("keep_init", True) is keep_init
 
 
 def test_train_ncps_keeps_the_trunk_and_learns_a_stateful_model(tmp_path, frame_model):

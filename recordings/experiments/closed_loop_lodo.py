@@ -1,11 +1,11 @@
 """Leave one driver out, closed loop: which recipe drives other drivers' roads?
 
     python -m recordings.experiments.closed_loop_lodo --work DIR [--hold-out NAME...] [--seeds 0]
-        [--recipes sidecam recovery dagger stateful control stateful_e2e control_e2e] [--epochs 2] [--max-items 10000]
-        [--dagger-rounds 2] [--dagger-keep best] [--dagger-frames 300] [--eval-frames 2000] [--balance P] [--jungle-share S]
-        [--round-jungle-share S] [--recovery-mph MPH] [--recovery-heading-deg 10] [--smooth-s 1.5] [--seq-len 16]
-        [--carry 4] [--stage-rounds 1] [--min-tau 0] [--max-frame-step 2] [--ncp-scale 1] [--fps 10 15 30 60]
-        [--recorded-speed]
+        [--recipes sidecam recovery dagger stateful control stateful_e2e control_e2e] [--epochs 2]
+        [--max-items 10000] [--dagger-rounds 2] [--dagger-keep best] [--dagger-frames 300] [--eval-frames 2000]
+        [--balance P] [--jungle-share S] [--round-jungle-share S] [--recovery-mph MPH] [--recovery-heading-deg 10]
+        [--smooth-s 1.5] [--seq-len 16] [--carry 4] [--stage-rounds 1] [--stage-round-keep best] [--min-tau 0]
+        [--max-frame-step 2] [--ncp-scale 1] [--fps 10 15 30 60] [--recorded-speed]
         [--conditions "gaps 2-8" gaussian:0.1 blur:2]
 
 Recordings: the public lake and jungle recordings (recordings.logs.public) and the two shared
@@ -24,7 +24,8 @@ where the machine computes it natively, labels smoothed over --smooth-s seconds 
   the training recordings and its rounds' drives, the state carried (or, the control, every
   frame from zero), then --stage-rounds rounds of their own drives (default 1), each added and
   fine-tuned on (recordings/experiments/stateful_closed_loop.py; runs of --seq-len x --carry
-  frames); the stateful one keeps its state;
+  frames; --stage-round-keep own: a round keeps its best epoch even where its init scores better
+  on the training recordings' held-out frames); the stateful one keeps its state;
 - ``stateful_e2e`` and ``control_e2e``: that stage's last model, its whole network (trunk and
   NCPs) fine-tuned on the training recordings' centre camera and every drive its rounds trained
   on, for 2 epochs of --max-items frames at 1e-4 (stateful_closed_loop.end_to_end): the stateful
@@ -70,7 +71,7 @@ STAGES = ("stateful", "control", "stateful_e2e", "control_e2e")  # over the dagg
 _FRAME = ("epochs", "max_items", "balance", "jungle_share", "smooth_s", "eval_frames")
 _RECOVERY = _FRAME + ("recovery_mph", "recovery_heading_deg")
 _DAGGER = _RECOVERY + ("dagger_rounds", "dagger_keep", "dagger_frames", "round_jungle_share")
-_STAGE = _DAGGER + ("seq_len", "carry", "stage_rounds", "min_tau", "max_frame_step", "ncp_scale")
+_STAGE = _DAGGER + ("seq_len", "carry", "stage_rounds", "stage_round_keep", "min_tau", "max_frame_step", "ncp_scale")
 OPTIONS = {"sidecam": _FRAME, "recovery": _RECOVERY, "dagger": _DAGGER, **{r: _STAGE for r in STAGES}}
 CONDITIONS = ("gaps 2-8", "gaussian:0.1", "blur:2")  # stateful_closed_loop's, beyond the speed and the rate
 DEFAULT_HOLD_OUT = ("2002Esala+Track2", "Chengal14+Track", "rmunoz78+Self_Driving_Car_Data", "7558422012+track3")
@@ -180,6 +181,10 @@ def main(argv=None) -> None:
     p.add_argument("--stage-rounds", type=int, default=1, metavar="N",
                    help="stateful and control: rounds of their own drives after the stage, each added and "
                         "fine-tuned on (default 1)")
+    p.add_argument("--stage-round-keep", choices=("best", "own"), default="best",
+                   help="stateful and control: a round's model is its best epoch on the training recordings' "
+                        "held-out frames, or its init where none beats it (best, the default), or its best epoch "
+                        "even so (own: its drives are always learned)")
     add_stage_options(p, "stateful and control")
     p.add_argument("--fps", nargs="+", type=float, default=[], metavar="RATE",
                    help="also score each model at these frame rates (frames per simulated second)")
@@ -247,12 +252,14 @@ def main(argv=None) -> None:
                     kind = recipe.removesuffix("_e2e")
                     model, trained_on = own_rounds(twin, [Source(q, t) for q, t in train_logs], twin_drives, fold,
                                                    kind, kind == "stateful", seed, a.stage_rounds, a.dagger_frames,
-                                                   20, {}, seq_len=a.seq_len, carry=a.carry, min_tau=a.min_tau,
-                                                   max_frame_step=a.max_frame_step, ncp_scale=a.ncp_scale)
+                                                   20, {}, a.stage_round_keep, seq_len=a.seq_len, carry=a.carry,
+                                                   min_tau=a.min_tau, max_frame_step=a.max_frame_step,
+                                                   ncp_scale=a.ncp_scale)
                     if recipe != kind:
                         model = end_to_end(model, [q for q, _ in train_logs], trained_on, fold / f"{recipe}.pt",
                                            kind == "stateful", seed, a.max_items, seq_len=a.seq_len, carry=a.carry)
                     extra = {"seq_len": a.seq_len, "carry": a.carry, "stage_rounds": a.stage_rounds,
+                             "stage_round_keep": a.stage_round_keep,
                              "min_tau_s": a.min_tau,
                              "max_frame_step": a.max_frame_step, "ncp_scale": a.ncp_scale}
                 elif recipe == "dagger":

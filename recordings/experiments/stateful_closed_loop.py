@@ -78,12 +78,14 @@ def drives(model: Path, srcs: list, out: Path, frames: int, seed: int) -> dict[P
 
 def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: Path, stateful: bool, seed: int,
                 epochs: int, features: dict, seq_len: int = SEQ_LEN, carry: int = CARRY, lr: float = 1e-3,
-                camera_noise: str = "", min_tau: float = 0.0, max_frame_step: int = 2, ncp_scale: float = 1.0) -> Path:
+                camera_noise: str = "", min_tau: float = 0.0, max_frame_step: int = 2, ncp_scale: float = 1.0,
+                keep_init: bool = True) -> Path:
     """The NCPs of `init` retrained over its frozen trunk on `logs` (their centre camera) and the
     `on_policy` drives (folder -> the recording driven), with the state carried (`stateful`) or
     every frame from zero (the control), each recording and its drives weighed as `init` was
     trained (--log-weight). `features`: the trunk's outputs, kept between the trainings that start
-    from one model file."""
+    from one model file. keep_init: `init` stays where no epoch beats it on validation (False: the
+    best epoch even so)."""
     from models.train_ncps import train_ncps
     from models.training_run import TrainConfig, epochs_done
     from recordings.dagger import inherited_weights
@@ -95,6 +97,7 @@ def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: 
                       seq_len=seq_len, carry=carry, epochs=epochs, batch=32, lr=lr, seed=seed, smooth_s=1.5,
                       init=str(init), freeze_trunk=True, recovery=True, on_policy=[str(p) for p in on_policy],
                       camera_noise=camera_noise, min_tau=min_tau, max_frame_step=max_frame_step, ncp_scale=ncp_scale,
+                      keep_init=keep_init,
                       log_weights=inherited_weights(init, logs, on_policy),
                       progress=False,
                       extra={"source": "recordings.experiments.stateful_closed_loop"})
@@ -102,17 +105,20 @@ def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: 
 
 
 def own_rounds(twin: Path, srcs: list, twin_drives: dict[Path, Path], work: Path, name: str, stateful: bool, seed: int,
-               rounds: int, drive_frames: int, epochs: int, features: dict, **stage) -> tuple[Path, dict[Path, Path]]:
+               rounds: int, drive_frames: int, epochs: int, features: dict, round_keep: str = "best",
+               **stage) -> tuple[Path, dict[Path, Path]]:
     """Round 0: the NCP stage over `twin` on the recordings and the twin's drives; each later
     round drives the model it made (its state kept if `stateful`), adds those drives and
-    fine-tunes for half the epochs. Returns the last round's model and the drives it trained on."""
+    fine-tunes for half the epochs, keeping its init where no epoch beats it on the recordings'
+    held-out frames (`round_keep` "best") or its own best epoch even so ("own"). Returns the last
+    round's model and the drives it trained on."""
     logs = [s.log for s in srcs]
     model = train_stage(twin, logs, twin_drives, work / f"{name}_r0.pt", stateful, seed, epochs, features, **stage)
     on_policy = dict(twin_drives)
     for r in range(1, rounds + 1):
         on_policy |= drives(model, srcs, work / f"drives-{name}_r{r}", drive_frames, seed * 100 + r)
         model = train_stage(model, logs, on_policy, work / f"{name}_r{r}.pt", stateful, seed,
-                            max(1, epochs // 2), features, **stage)
+                            max(1, epochs // 2), features, keep_init=round_keep == "best", **stage)
     return model, on_policy
 
 
