@@ -259,8 +259,7 @@ def main(argv=None) -> None:
                         model = end_to_end(model, [q for q, _ in train_logs], trained_on, fold / f"{recipe}.pt",
                                            kind == "stateful", seed, a.max_items, seq_len=a.seq_len, carry=a.carry)
                     extra = {"seq_len": a.seq_len, "carry": a.carry, "stage_rounds": a.stage_rounds,
-                             "stage_round_keep": a.stage_round_keep,
-                             "min_tau_s": a.min_tau,
+                             "stage_round_keep": a.stage_round_keep, "min_tau_s": a.min_tau,
                              "max_frame_step": a.max_frame_step, "ncp_scale": a.ncp_scale}
                 elif recipe == "dagger":
                     base = train_recipe("recovery", [q for q, _ in train_logs], fold / "recovery.pt", seed, a.epochs,
