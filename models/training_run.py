@@ -103,6 +103,14 @@ def paths_for(out: Path) -> dict[str, Path]:
             "resume": Path(f"{stem}.resume.pt")}
 
 
+def restart_flags(out: Path) -> dict[str, bool]:
+    """TrainConfig's resume and force for a run into `out` that an experiment may have started
+    before: one stopped part way (its resume file there) goes on; a model file without one is
+    trained again."""
+    resume = out.exists() and paths_for(out)["resume"].exists()
+    return {"resume": resume, "force": out.exists() and not resume}
+
+
 def initial_net(path: str, arch: str, spec: dict, time_unit: str, dt_s: float) -> DriveNet:
     """The network of model file `path`, to train on from there.
 

@@ -81,18 +81,16 @@ def train_recipe(recipe: str, logs: list[Path], out: Path, seed: int, epochs: in
                  balance: float = 0.0, log_weights: dict[str, float] | None = None, recovery_mph: float = 0.0,
                  recovery_heading_deg: float = HEADING_DEG, smooth_s: float = SMOOTH_S) -> Path:
     from models.train import train
-    from models.training_run import TrainConfig, epochs_done, paths_for
+    from models.training_run import TrainConfig, epochs_done, restart_flags
 
     if epochs_done(out) >= epochs:
         return out
-    resume = out.exists() and paths_for(out)["resume"].exists()  # a run stopped part way goes on
     cfg = TrainConfig(logs=[str(p) for p in logs], arch="cnn_dncp_v2", out=str(out), epochs=epochs,
                       max_items=max_items, lr=3e-4, precision="auto", smooth_s=smooth_s, seed=seed,
                       recovery=recipe == "recovery", **({"recovery_mph": recovery_mph,
                                                           "recovery_heading_deg": recovery_heading_deg}
                                                          if recipe == "recovery" else {}),
-                      balance=balance, log_weights=log_weights or {}, progress=False,
-                      resume=resume, force=out.exists() and not resume)
+                      balance=balance, log_weights=log_weights or {}, progress=False, **restart_flags(out))
     return train(cfg)
 
 

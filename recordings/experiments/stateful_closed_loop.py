@@ -133,19 +133,18 @@ def end_to_end(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: P
     and the same optimiser steps (the control's batch holds a stateful batch's frames), Adam at
     `lr`; the best epoch by validation MSE is kept."""
     from models.train import train
-    from models.training_run import TrainConfig, epochs_done, paths_for
+    from models.training_run import TrainConfig, epochs_done, restart_flags
     from recordings.dagger import inherited_weights
 
     if epochs_done(out) >= epochs:
         return out
-    resume = out.exists() and paths_for(out)["resume"].exists()  # a run stopped part way goes on
     run = seq_len * carry if stateful else 1
     cfg = TrainConfig([str(p) for p in logs], "cnn_dncp_v2", str(out), mode="sequence" if stateful else "frame",
                       seq_len=seq_len, carry=carry if stateful else 1, epochs=epochs,
                       batch=E2E_BATCH if stateful else E2E_BATCH * seq_len, lr=lr, seed=seed, augment_p=0.0,
                       smooth_s=1.5, max_items=max(1, frames // run), precision="auto", init=str(init),
                       on_policy=[str(p) for p in on_policy], log_weights=inherited_weights(init, logs, on_policy),
-                      progress=False, resume=resume, force=out.exists() and not resume,
+                      progress=False, **restart_flags(out),
                       extra={"source": "recordings.experiments.stateful_closed_loop end_to_end"})
     return train(cfg)
 
