@@ -14,8 +14,8 @@ from tests.conftest import UDACITY, need
 
 SECONDS = 30.0          # simulated seconds driven at each rate
 STEERING_TOLERANCE = 0.015  # mean |steering difference| at the same simulated times (normalised): measured
-                           # 0.0059 for session 10's default, 0.0098 for its frame twin (0.0044 to 0.0052 and
-                           # 0.0078 to 0.0085 for the default of sessions 7 to 9 and its twin)
+                           # 0.0084 for session 25's default, 0.0106 for its frame twin (session 10's: 0.0059
+                           # and 0.0098; sessions 7 to 9's: 0.0044 to 0.0052 and 0.0078 to 0.0085)
 
 
 def drive_at(model, log, fps: float):
