@@ -76,25 +76,37 @@ def drives(model: Path, srcs: list, out: Path, frames: int, seed: int) -> dict[P
     return {Path(r["dir"]): Path(r["source"]) for r in json.loads(done.read_text()) if r["written"]}
 
 
+def made_as(init: Path) -> tuple[str, float]:
+    """The architecture of the model file `init` and the label smoothing (seconds) it was trained
+    with (recordings.expert.SMOOTH_S where its provenance does not say): a stage or a fine-tune
+    over it keeps both."""
+    from models.checkpoint import read_record
+    from recordings.expert import SMOOTH_S
+
+    rec = read_record(init)
+    return rec["arch"], rec.get("provenance", {}).get("smooth_s", SMOOTH_S)
+
+
 def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: Path, stateful: bool, seed: int,
                 epochs: int, features: dict, seq_len: int = SEQ_LEN, carry: int = CARRY, lr: float = 1e-3,
                 camera_noise: str = "", min_tau: float = 0.0, max_frame_step: int = 2, ncp_scale: float = 1.0,
                 keep_init: bool = True) -> Path:
-    """The NCPs of `init` retrained over its frozen trunk on `logs` (their centre camera) and the
-    `on_policy` drives (folder -> the recording driven), with the state carried (`stateful`) or
-    every frame from zero (the control), each recording and its drives weighed as `init` was
-    trained (--log-weight). `features`: the trunk's outputs, kept between the trainings that start
-    from one model file. keep_init: `init` stays where no epoch beats it on validation (False: the
-    best epoch even so)."""
+    """The NCPs of `init` (its architecture and label smoothing kept: made_as) retrained over its
+    frozen trunk on `logs` (their centre camera) and the `on_policy` drives (folder -> the
+    recording driven), with the state carried (`stateful`) or every frame from zero (the control),
+    each recording and its drives weighed as `init` was trained (--log-weight). `features`: the
+    trunk's outputs, kept between the trainings that start from one model file. keep_init: `init`
+    stays where no epoch beats it on validation (False: the best epoch even so)."""
     from models.train_ncps import train_ncps
     from models.training_run import TrainConfig, epochs_done
     from recordings.dagger import inherited_weights
 
     if epochs_done(out) >= epochs:
         return out
-    cfg = TrainConfig([str(p) for p in logs], "cnn_dncp_v2", str(out), mode="sequence" if stateful else "frame",
+    arch, smooth_s = made_as(init)
+    cfg = TrainConfig([str(p) for p in logs], arch, str(out), mode="sequence" if stateful else "frame",
                       force=out.exists(),  # a stage stopped part way starts again: it keeps no optimiser state
-                      seq_len=seq_len, carry=carry, epochs=epochs, batch=32, lr=lr, seed=seed, smooth_s=1.5,
+                      seq_len=seq_len, carry=carry, epochs=epochs, batch=32, lr=lr, seed=seed, smooth_s=smooth_s,
                       init=str(init), freeze_trunk=True, recovery=True, on_policy=[str(p) for p in on_policy],
                       camera_noise=camera_noise, min_tau=min_tau, max_frame_step=max_frame_step, ncp_scale=ncp_scale,
                       keep_init=keep_init,
@@ -139,10 +151,11 @@ def end_to_end(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: P
     if epochs_done(out) >= epochs:
         return out
     run = seq_len * carry if stateful else 1
-    cfg = TrainConfig([str(p) for p in logs], "cnn_dncp_v2", str(out), mode="sequence" if stateful else "frame",
+    arch, smooth_s = made_as(init)
+    cfg = TrainConfig([str(p) for p in logs], arch, str(out), mode="sequence" if stateful else "frame",
                       seq_len=seq_len, carry=carry if stateful else 1, epochs=epochs,
                       batch=E2E_BATCH if stateful else E2E_BATCH * seq_len, lr=lr, seed=seed, augment_p=0.0,
-                      smooth_s=1.5, max_items=max(1, frames // run), precision="auto", init=str(init),
+                      smooth_s=smooth_s, max_items=max(1, frames // run), precision="auto", init=str(init),
                       on_policy=[str(p) for p in on_policy], log_weights=inherited_weights(init, logs, on_policy),
                       progress=False, **restart_flags(out),
                       extra={"source": "recordings.experiments.stateful_closed_loop end_to_end"})
