@@ -138,11 +138,11 @@ def end_to_end(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: P
                frames: int, epochs: int = E2E_EPOCHS, seq_len: int = SEQ_LEN, carry: int = CARRY,
                lr: float = E2E_LR, augment_p: float = 0.0) -> Path:
     """The whole network of a stage's model `init`, trunk and NCPs, fine-tuned on `logs` (their
-    centre camera, the labels smoothed as the stage's; `augment_p`: the share of runs drawn
-    augmented as bidil-train's, models.augment) and the `on_policy` drives,
-    weighed as `init` was: `stateful`, runs of seq_len x carry frames from the zero state, the
-    state carried between their windows, the real dt in seconds (bidil-train --mode sequence);
-    the control, frame mode, one frame at a time from zero. Either way `frames` frames an epoch
+    centre camera, the labels smoothed as the stage's; with `augment_p` > 0 that share of the runs
+    drawn augmented as bidil-train's, side cameras included: models.augment) and the `on_policy`
+    drives, weighed as `init` was: `stateful`, runs of seq_len x carry frames from the zero state,
+    the state carried between their windows, the real dt in seconds (bidil-train --mode
+    sequence); the control, frame mode, one frame at a time from zero. Either way `frames` frames an epoch
     and the same optimiser steps (the control's batch holds a stateful batch's frames), Adam at
     `lr`; the best epoch by validation MSE is kept."""
     from models.train import train
