@@ -27,6 +27,7 @@ import torch
 from tqdm import tqdm
 
 from models import augment, recovery
+from models.perturb import NOISE_P, Perturbation
 from models.policy import DT_RANGE_S
 from models.preprocess import COMMA_RGB, UDACITY_YUV, preprocess, read_image
 from recordings.logs.comma import read_comma
@@ -302,13 +303,14 @@ class WindowDataset(torch.utils.data.Dataset):
     synthesised at a random offset and heading with its return-to-path label (models.recovery)
     instead of a side camera and a pixel shift; flip, shadow and brightness stay. recovery_mph:
     the speed (mph) at which that label returns to the path in its time (0: the row's recorded speed);
-    recovery_heading_deg: the heading errors' range, +- degrees.
+    recovery_heading_deg: the heading errors' range, +- degrees. With `noise`, a share NOISE_P of
+    the windows (drawn likewise) has every frame perturbed by it (models.perturb), the labels clean.
     """
 
     def __init__(self, segs: list[Segment], seq_len: int = 1, stride: int | None = None,
                  time_unit: str = "frame", nominal_dt: float = 0.1, augment_p: float = 0.0, seed: int = 0,
                  recovery: bool = False, recovery_mph: float = 0.0,
-                 recovery_heading_deg: float = recovery.HEADING_DEG) -> None:
+                 recovery_heading_deg: float = recovery.HEADING_DEG, noise: Perturbation | None = None) -> None:
         if recovery and seq_len != 1:
             raise ValueError("recovery views are for frame mode (one frame per sample)")
         if recovery and any(seg.recording.spec["name"] != UDACITY_YUV["name"] for seg in segs):
@@ -316,7 +318,7 @@ class WindowDataset(torch.utils.data.Dataset):
         self.segs, self.seq_len, self.recovery = segs, seq_len, recovery
         self.return_mph, self.heading_deg = recovery_mph, recovery_heading_deg
         self.time_unit, self.nominal_dt = time_unit, nominal_dt
-        self.augment_p, self.seed, self.epoch = augment_p, seed, 0
+        self.augment_p, self.seed, self.epoch, self.noise = augment_p, seed, 0, noise
         self._paths: dict[int, object] = {}
         stride = stride or seq_len
         self.windows = [(k, s) for k, seg in enumerate(segs) for s in range(seg.lo, seg.hi - seq_len + 1, stride)]
@@ -350,6 +352,10 @@ class WindowDataset(torch.utils.data.Dataset):
             frames = rec.cameras[aug.camera]
             window, labels = np.stack([frames[int(rec.frame_index[r])] for r in rows]), rec.steering[rows]
         window = aug.apply(window)
+        if self.noise is not None:
+            noise_rng = np.random.default_rng((self.seed, self.epoch, i, 1))
+            if noise_rng.random() < NOISE_P:
+                window = np.stack([self.noise.apply(f, noise_rng) for f in window])
         x = np.stack([preprocess(f, rec.spec, np.uint8) for f in window])
         y = np.clip(aug.steering(labels), -1.0, 1.0).astype(np.float32)
         if self.time_unit == "frame":

@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 
 KINDS = ("gaussian", "brightness", "blur")
+NOISE_P = 0.3  # bidil-train --camera-noise: the share of training runs read perturbed
 
 
 @dataclass(frozen=True)

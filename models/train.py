@@ -27,6 +27,7 @@ from models.checkpoint import model_record, read_record, save_model
 from models.dataset import (DEFAULT_COMMA_SCALE_DEG, Joined, WindowDataset, balance_weights, load_recordings,
                             nominal_dt_s, resolved, segments, smoothed, split)
 from models.nets import ARCHITECTURES, DriveNet
+from models.perturb import NOISE_P, parse_perturbation
 from models.policy import resolve_device
 from models.recovery import HEADING_DEG, check_ranges
 from models.stage_options import add_stage_options
@@ -93,8 +94,6 @@ def train(cfg: TrainConfig) -> Path:
         raise ValueError(f"unknown architecture {cfg.arch!r}; choose from {', '.join(ARCHITECTURES)}")
     if cfg.mode not in MODES:
         raise ValueError(f"--mode must be one of {MODES}")
-    if cfg.camera_noise and not cfg.freeze_trunk:
-        raise ValueError("--camera-noise goes with --freeze-trunk")
     if cfg.min_tau and not cfg.freeze_trunk:
         raise ValueError("--min-tau goes with --freeze-trunk")
     if (cfg.max_frame_step != 2 or cfg.ncp_scale != 1) and not cfg.freeze_trunk:
@@ -105,6 +104,7 @@ def train(cfg: TrainConfig) -> Path:
     if (cfg.recovery_mph or cfg.recovery_heading_deg != HEADING_DEG) and (cfg.freeze_trunk or not cfg.recovery):
         raise ValueError("--recovery-mph and --recovery-heading-deg need --recovery in frame mode")
     check_ranges(cfg.recovery_mph, cfg.recovery_heading_deg)
+    noise = parse_perturbation(cfg.camera_noise) if cfg.camera_noise else None  # a bad one fails before any loading
     if cfg.freeze_trunk:
         return train_ncps(cfg)
     out = Path(cfg.out)
@@ -130,14 +130,14 @@ def train(cfg: TrainConfig) -> Path:
     time_unit = "second" if cfg.mode == "sequence" else "frame"
     dt0 = nominal_dt_s(recordings)
     ds_train = WindowDataset(train_segs, run_len, cfg.stride, time_unit, dt0, cfg.augment_p, cfg.seed, cfg.recovery,
-                             cfg.recovery_mph, cfg.recovery_heading_deg)
+                             cfg.recovery_mph, cfg.recovery_heading_deg, noise)
     ds_val = WindowDataset(val_segs, run_len, run_len, time_unit, dt0)
     if cfg.on_policy:  # in sequence mode, windows of the drives with their simulated dt
         drives = load_recordings(cfg.on_policy, ("center",), weights=cfg.log_weights)
         if {r.spec["name"] for r in drives} != {spec["name"]}:
             raise ValueError("--on-policy drives need the recordings' preprocessing")
         ds_train = Joined([ds_train, WindowDataset([s for r in drives for s in segments(r, 0, len(r))], run_len,
-                                                   cfg.stride, time_unit, dt0)])
+                                                   cfg.stride, time_unit, dt0, seed=cfg.seed, noise=noise)])
     if len(ds_train) == 0 or len(ds_val) == 0:
         raise ValueError(f"not enough frames for {run_len}-frame windows: {len(ds_train)} train, {len(ds_val)} val")
 
@@ -161,6 +161,7 @@ def train(cfg: TrainConfig) -> Path:
                             "seed": cfg.seed, "augment_p": cfg.augment_p, "val_frac": cfg.val_frac,
                             "precision": cfg.precision, "max_items": cfg.max_items, "smooth_s": cfg.smooth_s,
                             "recovery": cfg.recovery, **({"balance": cfg.balance} if cfg.balance else {}),
+                            **({"camera_noise": cfg.camera_noise, "noise_p": NOISE_P} if noise else {}),
                             **({"recovery_mph": cfg.recovery_mph} if cfg.recovery_mph else {}),
                             **({"recovery_heading_deg": cfg.recovery_heading_deg}
                                if cfg.recovery_heading_deg != HEADING_DEG else {}),
@@ -324,8 +325,8 @@ def main(argv=None) -> None:
                    help="--freeze-trunk: dropout on the frozen trunk's output while the NCPs train "
                         "(default: the trunk's own rate, 0.5, as stage one trained)")
     p.add_argument("--camera-noise", default="", metavar="KIND:X",
-                   help="--freeze-trunk: a share (30%%) of the training runs read the centre camera perturbed by "
-                        "KIND:X (gaussian:0.1, blur:2, brightness:0.2; models/perturb.py), with clean labels")
+                   help="a share (30%%) of the training runs read perturbed by KIND:X (gaussian:0.1, blur:2, "
+                        "brightness:0.2; models/perturb.py), with clean labels (--freeze-trunk: the centre camera's)")
     add_stage_options(p, "--freeze-trunk")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--force", action="store_true", help="replace an existing --out")

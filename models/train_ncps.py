@@ -54,7 +54,7 @@ from models.augment import Augmentation
 from models.checkpoint import read_record, save_model
 from models.dataset import Recording, Segment, elapsed_dt, load_recordings, nominal_dt_s, segments, smoothed, split
 from models.nets import DriveNet, scaled_wirings
-from models.perturb import Perturbation, parse_perturbation
+from models.perturb import NOISE_P, Perturbation, parse_perturbation
 from models.preprocess import preprocess
 from models.stage_options import check_stage_options
 from models.training_run import initial_net, paths_for, plot_losses, write_metrics
@@ -62,7 +62,6 @@ from models.training_run import initial_net, paths_for, plot_losses, write_metri
 CAMERA_P = {"center": 0.6, "left": 0.2, "right": 0.2}  # as frame-mode augmentation draws them
 MIRROR_P = 0.3
 RATE_P = 0.25  # share of runs at every 2nd frame (dt doubled)
-NOISE_P = 0.3  # with --camera-noise: share of runs read from the perturbed centre camera
 NOISY = "center+noise"  # the bank's camera name for those
 STAGE_SOURCE = "bidil-train --freeze-trunk"  # a stage's provenance source; its init is the frame twin
 

@@ -300,7 +300,7 @@ def test_a_stopped_experiment_trains_again_what_it_had_not_finished(tmp_path, mo
 def test_a_stage_and_its_fine_tune_keep_the_architecture_and_smoothing_of_the_model_they_start_from(tmp_path):
     """train_stage and end_to_end train the model file they are given as it was made: its
     architecture and the seconds its labels were smoothed over (its provenance), not the
-    default's; end_to_end augments as asked."""
+    default's; end_to_end augments and adds camera noise as asked."""
     import torch
 
     from models.checkpoint import read_record, save_model
@@ -310,11 +310,13 @@ def test_a_stage_and_its_fine_tune_keep_the_architecture_and_smoothing_of_the_mo
     torch.manual_seed(0)
     init = save_model(tmp_path / "ncp.pt", DriveNet("cnn_ncp").eval(), provenance={"smooth_s": 0.5})
     stage = train_stage(init, [SAMPLE], {}, tmp_path / "stage.pt", True, 0, 1, {}, seq_len=4, carry=2)
-    tuned = end_to_end(init, [SAMPLE], {}, tmp_path / "tuned.pt", False, 0, 16, epochs=1, augment_p=0.6)
+    tuned = end_to_end(init, [SAMPLE], {}, tmp_path / "tuned.pt", False, 0, 16, epochs=1, augment_p=0.6,
+                       camera_noise="gaussian:0.1")
     for out in (stage, tuned):
         rec = read_record(out)
         assert (rec["arch"], rec["provenance"]["smooth_s"]) == ("cnn_ncp", 0.5)
-    assert read_record(tuned)["provenance"]["augment_p"] == 0.6
+    prov = read_record(tuned)["provenance"]
+    assert (prov["augment_p"], prov["camera_noise"]) == (0.6, "gaussian:0.1")
 
 
 def test_the_lodo_stage_drives_the_rounds_it_is_given_each_over_the_last(tmp_path, monkeypatch, capsys):

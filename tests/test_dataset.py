@@ -51,6 +51,26 @@ def test_one_augmentation_per_window():
                                                        nominal_dt=0.05)[i][1]) for i in range(len(ds)))
 
 
+def test_camera_noise_perturbs_a_share_of_the_windows_every_frame_and_keeps_the_labels():
+    """WindowDataset(noise=...): about NOISE_P of the windows have every frame perturbed (seeded
+    by the window and the epoch), the others are the clean frames; the labels never change."""
+    from models.perturb import NOISE_P, parse_perturbation
+
+    r = recording(n=400, gap_at=400)
+    clean = WindowDataset(segments(r, 0, 400), seq_len=4, time_unit="second", nominal_dt=0.05)
+    noisy = WindowDataset(clean.segs, seq_len=4, time_unit="second", nominal_dt=0.05, seed=2,
+                          noise=parse_perturbation("gaussian:0.1"))
+    changed = []
+    for i in range(len(clean)):
+        (x, y, _), (xn, yn, _) = clean[i], noisy[i]
+        assert np.array_equal(y, yn)
+        moved = [not np.array_equal(x[t], xn[t]) for t in range(4)]
+        assert all(moved) or not any(moved)  # a window is perturbed whole or not at all
+        changed.append(moved[0])
+    assert abs(np.mean(changed) - NOISE_P) < 0.1
+    assert np.array_equal(noisy[3][0], noisy[3][0])  # seeded
+
+
 def test_comma_files_first_log_row_labels_and_preprocessing(tmp_path):
     n = 12
     frames = np.random.default_rng(0).integers(0, 255, (n, 3, 160, 320), dtype=np.uint8)

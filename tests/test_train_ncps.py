@@ -290,11 +290,10 @@ def test_camera_noise_adds_the_perturbed_centre_view_and_a_share_of_runs_reads_i
     assert r.returncode == 0, r.stderr[-2000:]
     prov = load_model(out)[1]["provenance"]
     assert prov["camera_noise"] == "gaussian:0.1" and prov["noise_p"] == NOISE_P
-    for bad in (["--camera-noise", "fog:1", "--freeze-trunk", "--init", str(frame_model), "--mode", "sequence"],
-                ["--camera-noise", "gaussian:0.1"]):
-        code, err = run_main(train_main, [str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(tmp_path / "bad.pt"), *bad],
-                             capsys)
-        assert code == 2 and "error:" in err
+    for bad in (["--freeze-trunk", "--init", str(frame_model), "--mode", "sequence"], []):
+        code, err = run_main(train_main, [str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(tmp_path / "bad.pt"),
+                                          "--camera-noise", "fog:1", *bad], capsys)
+        assert code == 2 and "fog:1" in err
 
 
 def test_min_tau_floors_every_neurons_leak_time_constant_from_the_first_step(tmp_path, frame_model):

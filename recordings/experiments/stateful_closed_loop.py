@@ -136,15 +136,16 @@ def own_rounds(twin: Path, srcs: list, twin_drives: dict[Path, Path], work: Path
 
 def end_to_end(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: Path, stateful: bool, seed: int,
                frames: int, epochs: int = E2E_EPOCHS, seq_len: int = SEQ_LEN, carry: int = CARRY,
-               lr: float = E2E_LR, augment_p: float = 0.0) -> Path:
+               lr: float = E2E_LR, augment_p: float = 0.0, camera_noise: str = "") -> Path:
     """The whole network of a stage's model `init`, trunk and NCPs, fine-tuned on `logs` (their
     centre camera, the labels smoothed as the stage's; with `augment_p` > 0 that share of the runs
-    drawn augmented as bidil-train's, side cameras included: models.augment) and the `on_policy`
-    drives, weighed as `init` was: `stateful`, runs of seq_len x carry frames from the zero state,
-    the state carried between their windows, the real dt in seconds (bidil-train --mode
-    sequence); the control, frame mode, one frame at a time from zero. Either way `frames` frames an epoch
-    and the same optimiser steps (the control's batch holds a stateful batch's frames), Adam at
-    `lr`; the best epoch by validation MSE is kept."""
+    drawn augmented as bidil-train's, side cameras included: models.augment; with `camera_noise`,
+    a share read perturbed so: bidil-train --camera-noise) and the `on_policy` drives, weighed as
+    `init` was: `stateful`, runs of seq_len x carry frames from the zero state, the state carried
+    between their windows, the real dt in seconds (bidil-train --mode sequence); the control,
+    frame mode, one frame at a time from zero. Either way `frames` frames an epoch and the same
+    optimiser steps (the control's batch holds a stateful batch's frames), Adam at `lr`; the best
+    epoch by validation MSE is kept."""
     from models.train import train
     from models.training_run import TrainConfig, epochs_done, restart_flags
     from recordings.dagger import inherited_weights
@@ -156,7 +157,8 @@ def end_to_end(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: P
     cfg = TrainConfig([str(p) for p in logs], arch, str(out), mode="sequence" if stateful else "frame",
                       seq_len=seq_len, carry=carry if stateful else 1, epochs=epochs,
                       batch=E2E_BATCH if stateful else E2E_BATCH * seq_len, lr=lr, seed=seed, augment_p=augment_p,
-                      smooth_s=smooth_s, max_items=max(1, frames // run), precision="auto", init=str(init),
+                      camera_noise=camera_noise, smooth_s=smooth_s, max_items=max(1, frames // run), precision="auto",
+                      init=str(init),
                       on_policy=[str(p) for p in on_policy], log_weights=inherited_weights(init, logs, on_policy),
                       progress=False, **restart_flags(out),
                       extra={"source": "recordings.experiments.stateful_closed_loop end_to_end"})
