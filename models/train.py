@@ -104,9 +104,9 @@ def train(cfg: TrainConfig) -> Path:
     if (cfg.recovery_mph or cfg.recovery_heading_deg != HEADING_DEG) and (cfg.freeze_trunk or not cfg.recovery):
         raise ValueError("--recovery-mph and --recovery-heading-deg need --recovery in frame mode")
     check_ranges(cfg.recovery_mph, cfg.recovery_heading_deg)
-    noise = parse_perturbation(cfg.camera_noise) if cfg.camera_noise else None  # a bad one fails before any loading
     if cfg.freeze_trunk:
         return train_ncps(cfg)
+    noise = parse_perturbation(cfg.camera_noise) if cfg.camera_noise else None  # a bad one fails before any loading
     out = Path(cfg.out)
     files = paths_for(out)
     if out.exists() and not (cfg.resume or cfg.force):
