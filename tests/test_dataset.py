@@ -68,7 +68,10 @@ def test_camera_noise_perturbs_a_share_of_the_windows_every_frame_and_keeps_the_
         assert all(moved) or not any(moved)  # a window is perturbed whole or not at all
         changed.append(moved[0])
     assert abs(np.mean(changed) - NOISE_P) < 0.1
-    assert np.array_equal(noisy[3][0], noisy[3][0])  # seeded
+    i = changed.index(True)
+    assert np.array_equal(noisy[i][0], noisy[i][0])  # seeded: a perturbed window is perturbed alike again
+    noisy.set_epoch(1)
+    assert [not np.array_equal(clean[j][0], noisy[j][0]) for j in range(len(clean))] != changed  # drawn afresh
 
 
 def test_comma_files_first_log_row_labels_and_preprocessing(tmp_path):
