@@ -1,14 +1,20 @@
 """The recorded path's driver: DAgger's expert, and driven itself, the recorded world's ceiling.
 
 It knows where the car is (no camera) and steers back to the recorded path from there: the
-human's steering at the nearest row, smoothed as the default recipe smooths its labels, plus
-the pure-pursuit correction from the car's offset and heading (models.recovery.return_steering,
-the label of the recovery augmentation). Its speed comes from the server's PI controller at the
-set speed (or the recording's, in the recorded speed mode).
+human's steering at the nearest row, smoothed over ``smooth_s`` seconds, plus the pure-pursuit
+correction from the car's offset and heading (models.recovery.return_steering, the label of the
+recovery augmentation). Its speed comes from the server's PI controller at the set speed (or the
+recording's, in the recorded speed mode).
 
-A world that charges this driver charges a car that follows the human's line: what it scores
-is the most a model can score in that world, and each of its interventions is the world's,
-not a model's.
+Two settings of it:
+- **DAgger's labeller** smooths as the default recipe smooths its labels (``SMOOTH_S``, 1.5 s):
+  driven, it scores what a model that learned those labels would.
+- **The world's ceiling** (``smooth_s=0``; bidil-replay --expert, ceiling.py) steers with the
+  human's own steering: it follows the human's line, within a metre, at any speed. A world that
+  charges it charges a car that drives where the human drove, so each of its interventions is
+  the world's, not a model's. (Smoothed over 1.5 s, a keyboard driver's one-frame full locks on
+  a hairpin become half locks: the labeller falls 1 to 3 m behind the path there and passes the
+  world's 30-degree heading limit, on the real jungle recordings.)
 """
 
 from __future__ import annotations
@@ -38,11 +44,14 @@ def smoothed_steering(frames, seconds: float = SMOOTH_S) -> np.ndarray:
 class PathExpert:
     """The steering (normalised, + right) that brings `world`'s car (a RecordedWorld) back to
     its recorded path from where it is now, aiming return_s seconds ahead (None: the recovery
-    labels' models.recovery.RETURN_S) at return_mph (None: the recorded speed, as those labels by default)."""
+    labels' models.recovery.RETURN_S) at return_mph (None: the recorded speed, as those labels by
+    default), from the human's steering smoothed over smooth_s seconds (0: as recorded)."""
 
-    def __init__(self, world, return_s: float | None = None, return_mph: float | None = None) -> None:
+    def __init__(self, world, return_s: float | None = None, return_mph: float | None = None,
+                 smooth_s: float = SMOOTH_S) -> None:
         self.world = world
-        self.base = smoothed_steering(world.todo)
+        self.base = (smoothed_steering(world.todo, smooth_s) if smooth_s > 0
+                     else np.array([f.steering for f in world.todo], float))
         self.return_s, self.return_mph = return_s, return_mph
 
     def steering(self) -> float:
@@ -57,12 +66,13 @@ class PathExpert:
 
 
 def expert_drive(world, set_speed_mph: float | None = None, return_s: float | None = None,
-                 return_mph: float | None = None):
+                 return_mph: float | None = None, smooth_s: float = SMOOTH_S):
     """Drive `world` with the PathExpert (no frames are rendered) at `set_speed_mph` (default:
-    bidil-drive's) through the server's PIController; returns the world, with its rows."""
+    bidil-drive's) through the server's PIController; returns the world, with its rows.
+    smooth_s: the labeller's 1.5 s (default), or 0 for the world's ceiling (the human's line)."""
     from server.controller import PIController
 
-    expert = PathExpert(world, return_s, return_mph)
+    expert = PathExpert(world, return_s, return_mph, smooth_s)
     speed = PIController() if set_speed_mph is None else PIController(set_speed_mph)
     while not world.done():
         steering = expert.steering()

@@ -317,8 +317,11 @@ def main(argv=None) -> None:
                         "(gaussian:VAR, brightness:DELTA, blur:SIGMA)")
     p.add_argument("--seed", type=int, default=0, help="with --gaps or --perturb: their random seed (default 0)")
     p.add_argument("--expert", action="store_true",
-                   help="with --closed-loop: drive with the recorded path's expert instead of a model (DAgger's "
-                        "labeller: its pose known, no camera, no server): what a model that learned its labels scores")
+                   help="with --closed-loop: drive with the recorded path's expert instead of a model (its pose "
+                        "known, no camera, no server; the human's own steering): the world's ceiling")
+    p.add_argument("--expert-smooth-s", type=float, default=0.0, metavar="S",
+                   help="with --expert: the human's steering smoothed over S s (default 0; 1.5: DAgger's labeller, "
+                        "what a model that learned its labels scores)")
     p.add_argument("--part", choices=("all", "val"), default="all",
                    help="with --closed-loop, val: only the held-out last --val-frac of the log, as bidil-train splits it")
     p.add_argument("--val-frac", type=float, default=0.2)
@@ -330,6 +333,8 @@ def main(argv=None) -> None:
         p.error("--gaps and --perturb go with --closed-loop")
     if a.expert and (not a.closed_loop or a.model is not None or a.realtime):
         p.error("--expert goes with --closed-loop, without --model or --realtime (it needs no server)")
+    if a.expert_smooth_s != 0.0 and not a.expert or a.expert_smooth_s < 0:
+        p.error("--expert-smooth-s takes S >= 0 and goes with --expert")
     if a.gaps and a.realtime:
         p.error("--gaps is simulated time; it does not go with --realtime")
     try:
@@ -362,7 +367,8 @@ def main(argv=None) -> None:
             from recordings.expert import expert_drive
 
             start = time.perf_counter()
-            result = expert_drive(world, set_speed), len(world.rows) / max(time.perf_counter() - start, 1e-9)
+            world = expert_drive(world, set_speed, smooth_s=a.expert_smooth_s)
+            result = world, len(world.rows) / max(time.perf_counter() - start, 1e-9)
         elif a.model is not None:
             if not a.model.exists():
                 raise ReplayInputError(f"{a.model}: no such model file")

@@ -54,14 +54,15 @@ def drive_logs(model: Path, logs: list[Path], part: str, frames: int | None, spe
 
 def expert_logs(logs: list[Path], part: str, frames: int | None, speed_modes=("server", "recorded"),
                 val_frac: float = 0.2, track: str = "lake", return_s: float | None = None,
-                **world_kw) -> dict[str, list[dict]]:
-    """drive_logs for the recorded path's expert (recordings.expert, aiming
-    return_s seconds ahead): the most a model that learned its labels scores."""
+                smooth_s: float = 0.0, **world_kw) -> dict[str, list[dict]]:
+    """drive_logs for the recorded path's expert (recordings.expert, aiming return_s seconds
+    ahead, the human's steering smoothed over smooth_s): with smooth_s=0 the world's ceiling
+    (the human's line), with 1.5 s what a model that learned DAgger's labels scores."""
     from recordings.expert import expert_drive
 
     out: dict[str, list[dict]] = {m: [] for m in speed_modes}
     for world in log_worlds(logs, part, frames, speed_modes, val_frac, track, **world_kw):
-        out[world.speed_mode].append(expert_drive(world, return_s=return_s).summary())
+        out[world.speed_mode].append(expert_drive(world, return_s=return_s, smooth_s=smooth_s).summary())
     return out
 
 

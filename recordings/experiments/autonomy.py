@@ -4,7 +4,7 @@ interventions.
 
     python -m recordings.experiments.autonomy MODEL.pt... --log DIR... [--part val] [--frames 400]
                                               [--track lake|jungle] [--names ...] [--json OUT.json]
-                                              [--expert [--expert-return-s S]]
+                                              [--expert [--expert-return-s S] [--expert-smooth-s S]]
 
 For each model, one bidil-drive (told the simulated frame period) drives every log's recorded
 world twice: speed from the server's throttle (bidil-drive's default 9 mph) and the recorded
@@ -12,8 +12,9 @@ speed. Pooled over the logs: autonomy (NVIDIA's formula on the summed interventi
 time), interventions charged where the car would leave the road, the 1 m-from-the-path count
 beside it, and the mean |offset from the estimated centre line|. Prints a Markdown table; with
 --expert its first row is the recorded path's expert (recordings/expert.py: its
-pose known, no camera, aiming --expert-return-s ahead as the recovery labels do): what a model
-that learned DAgger's labels perfectly would score.
+pose known, no camera, aiming --expert-return-s ahead as the recovery labels do), with the
+human's own steering: the world's ceiling on those frames. With --expert-smooth-s 1.5 it is
+DAgger's labeller: what a model that learned those labels perfectly would score.
 """
 
 from __future__ import annotations
@@ -37,10 +38,15 @@ def main(argv=None) -> None:
     p.add_argument("--track", choices=("lake", "jungle"), default="lake", help="the Udacity track the logs are of")
     p.add_argument("--names", nargs="+", help="row names (default: the model files' stems)")
     p.add_argument("--json", type=Path, help="write every run's summary here")
-    p.add_argument("--expert", action="store_true", help="a first row: the recorded path's expert (DAgger's labeller)")
+    p.add_argument("--expert", action="store_true", help="a first row: the recorded path's expert (the world's ceiling)")
     p.add_argument("--expert-return-s", type=float, metavar="S",
                    help="the expert aims S seconds ahead (default: the recovery labels' 2 s)")
+    p.add_argument("--expert-smooth-s", type=float, default=0.0, metavar="S",
+                   help="the expert's steering: the human's smoothed over S s (default 0, the human's own; 1.5: "
+                        "DAgger's labeller)")
     a = p.parse_args(argv)
+    if a.expert_smooth_s < 0:
+        p.error("--expert-smooth-s must be >= 0")
     if not a.models and not a.expert:
         p.error("give a model, or --expert")
     names = a.names or [m.stem for m in a.models]
@@ -50,10 +56,12 @@ def main(argv=None) -> None:
           "recorded speed: autonomy | interventions (road) | at 1 m from the path | mean abs centre offset m |")
     print("|---|---|---|---|---|---|---|---|---|")
     every = {}
-    expert = "the recorded path's expert" + ("" if a.expert_return_s is None else f", {a.expert_return_s:g} s ahead")
+    expert = "the recorded path's expert" + ("" if a.expert_return_s is None else f", {a.expert_return_s:g} s ahead") \
+        + (f", smoothed {a.expert_smooth_s:g} s" if a.expert_smooth_s else "")
     drivers = ([(expert, None)] if a.expert else []) + list(zip(names, a.models))
     for name, model in tqdm(drivers, desc="models", unit="model", file=sys.stderr):
-        runs = (expert_logs(a.log, a.part, a.frames, track=a.track, return_s=a.expert_return_s) if model is None
+        runs = (expert_logs(a.log, a.part, a.frames, track=a.track, return_s=a.expert_return_s,
+                            smooth_s=a.expert_smooth_s) if model is None
                 else drive_logs(model, a.log, a.part, a.frames, track=a.track))
         every[name] = runs
         cells = []

@@ -1,7 +1,7 @@
 """The public Udacity-simulator recordings that bidil-drive trains on: eight drivers' recordings of
-the lake track (issue 12) and two of the jungle track (issue 21).
+the lake track and three of the jungle track (../shared/data/public-recordings.tsv).
 
-From public GitHub repositories, pinned by commit: 41,578 lake rows and 8,018 jungle rows with
+From public GitHub repositories, pinned by commit: 41,578 lake rows and 15,129 jungle rows with
 centre, left and right cameras, recorded with the real simulator. They are not part of this
 repository (about 2 GB). Put each one's folder under one root, as
 ``ROOT/<owner>+<name>/<folder>`` (``git archive COMMIT FOLDER | tar -x -C ROOT/<owner>+<name>``),
@@ -52,6 +52,8 @@ JUNGLE_RECORDINGS = (
     PublicRecording("rmunoz78/Self_Driving_Car_Data", "929e57519c48c19d88ee36543f71047c3d819413", "Track_2", 4805,
                     "analogue steering"),
     PublicRecording("7558422012/track3", "0bb6ff0ee22ed94ffa9ce4ec4e6954456908049c", "", 3213, "keyboard steering"),
+    PublicRecording("nicholas-necyk/self-driving-car-project", "9b1225b533e56ed0e2854924d1c417d9ab3fddad", "track2", 7111,
+                    "keyboard steering; bare file names; a slow driver (12.7 mph)"),
 )
 TRACKS = {"lake": PUBLIC_RECORDINGS, "jungle": JUNGLE_RECORDINGS}
 

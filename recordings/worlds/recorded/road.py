@@ -4,10 +4,13 @@ the road's width measured from the camera images.
 - **The recorded path** is recordings.logs.path.
 - **The centre line.** Human drivers wander from the road's centre; over a few seconds they come
   back. The centre line is the recorded path low-passed over distance: at each row, a quadratic
-  fitted (least squares) to the path's points within ``window_m`` of it along the path, in x and
-  in y. A quadratic follows a bend of constant curvature exactly, so the estimate does not cut
-  corners as a plain moving average would. The human's offset from the centre line (m, + left)
-  is the path's signed distance from the fit at that row. The other estimate
+  fitted (least squares) to the path's points within ``window_m`` (30 m) of it along the path, in
+  x and in y. A quadratic follows a gentle bend, so the estimate does not cut corners as a plain
+  moving average would; it cannot follow a hairpin, where the path turns by 90 to 280 degrees
+  within those 60 m (the real jungle). So the window shrinks where the path's heading spans more
+  than ``CENTRE_MAX_TURN_DEG`` (60 degrees) within it, to no less than 5 m (centre_windows):
+  a tight bend is fitted over the part of it a quadratic can follow. The human's offset from the
+  centre line (m, + left) is the path's signed distance from the fit at that row. The other estimate
   (``Road(centre="images")``, ``bidil-replay --centre images``) measures it in the images
   (image_centre_offsets): each frame's road edges where both are in view and as far apart as
   the road is wide, met with the path of the rows ahead. On bidil-sim's clean roads it is ten
@@ -42,7 +45,9 @@ from recordings.logs.camera import CameraGeometry
 from recordings.logs.path import RecordedPath
 
 CAR_HALF_WIDTH_M = 0.0   # the rule is the car's centre, as bidil-sim counts off the road
-CENTRE_WINDOW_M = 30.0   # the half-window of the centre line's low-pass, m along the path
+CENTRE_WINDOW_M = 30.0   # the half-window of the centre line's low-pass, m along the path,
+CENTRE_MAX_TURN_DEG = 60.0  # shrunk where the path turns more than this across it,
+CENTRE_MIN_WINDOW_M = 5.0   # to no less than this
 BRIDGE_M = 0.6           # gaps narrower than this between road cells count as road
 MARKING_LUMA = 45.0      # paint: this much brighter (grey levels) than the asphalt ahead,
 PAINT_MAX_M = 0.4        # and at most this wide
@@ -62,6 +67,7 @@ class Road:
     half_width_m: float
     car_half_width_m: float = CAR_HALF_WIDTH_M
     centre_window_m: float = CENTRE_WINDOW_M
+    centre_max_turn_deg: float = CENTRE_MAX_TURN_DEG  # the window shrinks where the path turns more (360: never)
     centre: str = "path"     # the centre line from the path's low-pass (centre_offsets) or the images (image_centre_offsets)
     note: str = ""
 
@@ -85,20 +91,41 @@ ROADS = {
 }
 
 
-def centre_offsets(path: RecordedPath, window_m: float = CENTRE_WINDOW_M) -> np.ndarray:
+def centre_windows(path: RecordedPath, window_m: float = CENTRE_WINDOW_M,
+                   max_turn_deg: float = CENTRE_MAX_TURN_DEG, min_window_m: float = CENTRE_MIN_WINDOW_M) -> np.ndarray:
+    """Each row's half-window (m along the path) for the centre line's fit: `window_m`, shrunk
+    where the path's heading spans more than `max_turn_deg` within the window (a tight bend, or
+    an S of two: a quadratic in distance follows a circle only over part of it), to no less than
+    `min_window_m`. A keyboard driver's zigzag on a straight spans a few degrees: it keeps the
+    whole window."""
+    out = np.full(len(path.s), float(window_m))
+    turn = math.radians(max_turn_deg)
+    for lo, hi in path.segments:
+        s, h = path.s[lo:hi], path.heading[lo:hi]
+        for i in range(hi - lo):
+            w = float(window_m)
+            while w > min_window_m:
+                a, b = int(np.searchsorted(s, s[i] - w, "left")), int(np.searchsorted(s, s[i] + w, "right"))
+                if np.ptp(h[a:b]) <= turn:
+                    break
+                w = max(min_window_m, 0.8 * w)
+            out[lo + i] = w
+    return out
+
+
+def centre_offsets(path: RecordedPath, window_m: float = CENTRE_WINDOW_M,
+                   max_turn_deg: float = CENTRE_MAX_TURN_DEG) -> np.ndarray:
     """The human's offset from the estimated centre line at each row (m, + left; see the module's
     docstring). Rows of segments shorter than 10 m get 0."""
     out = np.zeros(len(path.s))
+    windows = centre_windows(path, window_m, max_turn_deg)
     for lo, hi in path.segments:
         s = path.s[lo:hi]
         if hi - lo < 5 or s[-1] < 10.0:
             continue
-        a = b = 0
         for i in range(hi - lo):
-            while s[a] < s[i] - window_m:
-                a += 1
-            while b < len(s) and s[b] <= s[i] + window_m:
-                b += 1
+            w = windows[lo + i]
+            a, b = int(np.searchsorted(s, s[i] - w, "left")), int(np.searchsorted(s, s[i] + w, "right"))
             u = s[a:b] - s[i]
             if len(u) < 3 or np.ptp(u) < 1.0:
                 continue

@@ -2,8 +2,8 @@
 (Bojarski et al. 2016) and MIT's VISTA (Amini et al. 2020).
 
 - **The road.** The recording is a path (recordings.logs.path: distance, curvature and speed per
-  row), with a centre line estimated from it and the road's half-width
-  (recordings.worlds.recorded.road).
+  row), with a centre line estimated from it (a low-pass that narrows in tight bends) and the
+  road's half-width (recordings.worlds.recorded.road).
 - **The car.** The virtual car drives along that path by distance, with the steering and throttle
   that come back, through bidil-sim's car (recordings.worlds.car): its speed follows the throttle
   (``speed_mode="server"``, the default) or is the recorded speed at its position
@@ -131,7 +131,7 @@ class RecordedWorld:
         self.path = recorded_path(rows)
         if self.path.s[-1] <= 0 and all(hi - lo < 2 for lo, hi in self.path.segments):
             raise ValueError(f"{self.log.root}: the recording does not move")
-        self.centre = centre_offsets(self.path, self.road.centre_window_m)
+        self.centre = centre_offsets(self.path, self.road.centre_window_m, self.road.centre_max_turn_deg)
         if self.road.centre == "images":
             self.centre = image_centre_offsets(rows, self.path, self.geometry, self.road.half_width_m, fallback=self.centre)
         self.row_locked = self.speed_mode == "recorded" and self.fps is None  # one frame per recorded row

@@ -1,0 +1,121 @@
+"""The recorded world's ceiling: does it judge the human's own line as on the road?
+
+    python -m recordings.experiments.ceiling [LOG_DIR...] [--out FILE.json] [--plots DIR] [--check]
+
+Each recording (default: every training recording found, recordings.logs.public: the two shared
+lake logs and the public lake and jungle ones), every frame, is driven in the recorded world of
+its track by the recorded path's expert with the human's own steering (recordings/expert.py,
+smooth_s=0: it follows the human's line), at the server's 9 mph and at the recorded speed. A
+world that charges it charges a car that drives where the human drove: each of its departures
+is the world's. A recording where it scores under 98% (``MIN_AUTONOMY``) is one the world cannot
+judge; no model figure should be quoted on it. Each departure is named by its cause: ``edge``
+(the car's centre past the road's edge, within a metre of the human's line: the road model)
+or ``tracking`` (the expert over 1 m from the human's line, or past the 30-degree heading limit).
+
+--check exits 1 when any recording is under the ceiling; --out writes the table as JSON (with
+the commit, date, machine and command); --plots writes each drive's offset.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+MIN_AUTONOMY = 98.0
+SPEED_MODES = ("server", "recorded")
+TRACKING_M = 1.0   # a departure more than this from the human's line is the expert's own tracking
+
+
+def causes(world) -> dict[str, int]:
+    """The world's departures by cause: edge (the road model) or tracking (the expert's own)."""
+    out = {"edge": 0, "tracking": 0}
+    for r in world.rows:
+        if r.intervention:
+            off = abs(r.offset_m) > TRACKING_M or abs(r.heading_deg) >= world.max_heading_deg - 1e-6
+            out["tracking" if off else "edge"] += 1
+    return out
+
+
+def ceiling(logs: dict[str, tuple[Path, str]], speed_modes=SPEED_MODES, smooth_s: float = 0.0,
+            plots: Path | None = None, progress: bool = True) -> list[dict]:
+    """name -> (folder, track) of recordings: one row per recording with the expert's summary at
+    each speed mode (autonomy %, departures, elapsed s, their causes) and whether it reaches
+    MIN_AUTONOMY at every one."""
+    from tqdm import tqdm
+
+    from recordings.expert import expert_drive
+    from recordings.worlds.recorded.road import ROADS
+    from recordings.worlds.recorded.world import RecordedWorld, plot_offsets
+
+    rows = []
+    for name, (folder, track) in tqdm(logs.items(), desc="ceiling", unit="recording", disable=not progress):
+        row = {"recording": name, "track": track}
+        for mode in speed_modes:
+            world = expert_drive(RecordedWorld.from_dir(folder, road=ROADS[track], speed_mode=mode), smooth_s=smooth_s)
+            s = world.summary()
+            row[mode] = {"autonomy_pct": s["autonomy_pct"], "interventions": s["interventions"],
+                         "elapsed_s": s["elapsed_s"], "frames": s["frames"], "max_abs_offset_m": s["max_abs_offset_m"],
+                         "human_past_edge_pct": s["human_past_edge_pct"], **causes(world)}
+            if plots is not None:
+                plots.mkdir(parents=True, exist_ok=True)
+                plot_offsets(world, plots / f"{name}.{mode}.offset.png")
+        row["rows"] = len(world.log.frames)
+        row["ok"] = all(row[m]["autonomy_pct"] >= MIN_AUTONOMY for m in speed_modes)
+        rows.append(row)
+    return rows
+
+
+def table(rows: list[dict], speed_modes=SPEED_MODES) -> str:
+    head = {"server": "9 mph", "recorded": "recorded speed"}
+    lines = ["| recording | track | rows | " + " | ".join(f"{head[m]}: autonomy (departures in s; edge / tracking)"
+                                                         for m in speed_modes) + f" | >= {MIN_AUTONOMY:g}% |",
+             "|---|---|---|" + "---|" * len(speed_modes) + "---|"]
+    for r in rows:
+        cells = [f"{r[m]['autonomy_pct']:.1f}% ({r[m]['interventions']} in {r[m]['elapsed_s']:.0f} s; "
+                 f"{r[m]['edge']} / {r[m]['tracking']})" for m in speed_modes]
+        lines.append(f"| {r['recording']} | {r['track']} | {r['rows']} | " + " | ".join(cells)
+                     + f" | {'yes' if r['ok'] else 'no'} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from recordings.logs.public import training_recordings
+    from recordings.experiments.results import write_results
+    from recordings.worlds.recorded.road import ROADS
+
+    p = argparse.ArgumentParser(prog="python -m recordings.experiments.ceiling", description=__doc__.split("\n\n")[0])
+    p.add_argument("logs", nargs="*", type=Path, help="recordings (default: every training recording found)")
+    p.add_argument("--track", choices=sorted(ROADS), default="lake", help="the track of the LOG_DIRs given (default lake)")
+    p.add_argument("--speed-modes", nargs="+", choices=SPEED_MODES, default=list(SPEED_MODES))
+    p.add_argument("--smooth-s", type=float, default=0.0,
+                   help="the expert's steering smoothed over this many seconds (default 0: the human's own; "
+                        "1.5: DAgger's labeller)")
+    p.add_argument("--out", type=Path, help="write the rows as JSON here (never overwritten)")
+    p.add_argument("--plots", type=Path, help="write each drive's offset.png into this folder")
+    p.add_argument("--check", action="store_true", help=f"exit 1 when a recording is under {MIN_AUTONOMY:g}%%")
+    a = p.parse_args(argv)
+    if a.smooth_s < 0 or not math.isfinite(a.smooth_s):
+        p.error("--smooth-s must be >= 0")
+    if a.out is not None and a.out.exists():
+        p.error(f"{a.out} exists; remove it or choose another file")
+    logs = {d.name if d.name not in ("track", "data", "Data") else f"{d.parent.name}/{d.name}": (d, a.track)
+            for d in a.logs} or training_recordings()
+    if not logs:
+        p.error("no recordings given and none found (see recordings/logs/public.py)")
+    missing = [str(d) for d, _ in logs.values() if not (Path(d) / "driving_log.csv").is_file()]
+    if missing:
+        p.error(f"no driving_log.csv in {', '.join(missing)}")
+    rows = ceiling(logs, a.speed_modes, a.smooth_s, a.plots)
+    print(table(rows, a.speed_modes))
+    below = [r["recording"] for r in rows if not r["ok"]]
+    print(f"{len(rows) - len(below)} of {len(rows)} recordings at or above {MIN_AUTONOMY:g}%"
+          + (f"; below: {', '.join(below)}" if below else ""))
+    if a.out is not None:
+        write_results(a.out, {"min_autonomy_pct": MIN_AUTONOMY, "smooth_s": a.smooth_s, "rows": rows}, argv)
+    return 1 if a.check and below else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
