@@ -29,13 +29,14 @@ def by_frame_period(model: Path, worlds: list):
 
 def log_worlds(logs: list[Path], part: str, frames: int | None, speed_modes=("server", "recorded"),
                val_frac: float = 0.2, track: str = "lake", **world_kw) -> list:
-    """The recorded world of each log at each speed mode (`track`'s road; part: val, the
-    held-out last val_frac of the rows, or all; world_kw: RecordedWorld's fps, gaps,
-    perturbation, seed)."""
+    """The recorded world of each log at each speed mode (`track`'s road, or world_kw's road;
+    part: val, the held-out last val_frac of the rows, or all; world_kw: RecordedWorld's fps,
+    gaps, perturbation, seed, road)."""
     from recordings.replay import recorded_world
     from recordings.worlds.recorded.road import ROADS
 
-    return [recorded_world(log, frames, val_frac if part == "val" else None, speed_mode=m, road=ROADS[track],
+    road = world_kw.pop("road", None) or ROADS[track]
+    return [recorded_world(log, frames, val_frac if part == "val" else None, speed_mode=m, road=road,
                            **world_kw) for m in speed_modes for log in logs]
 
 
