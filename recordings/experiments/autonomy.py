@@ -6,6 +6,7 @@ interventions.
                                               [--track lake|jungle] [--names ...] [--json OUT.json]
                                               [--speeds server recorded] [--centre-max-turn-deg DEG]
                                               [--expert [--expert-return-s S] [--expert-smooth-s S]]
+                                              [--against NAME]
 
 For each model, one bidil-drive (told the simulated frame period) drives every log's recorded
 world twice: speed from the server's throttle (bidil-drive's default 9 mph) and the recorded
@@ -17,7 +18,8 @@ beside it, and the mean |offset from the estimated centre line|. --speeds keeps 
 --expert its first row is the recorded path's expert (recordings/expert.py: its
 pose known, no camera, aiming --expert-return-s ahead as the recovery labels do), with the
 human's own steering: the world's ceiling on those frames. With --expert-smooth-s 1.5 it is
-DAgger's labeller: what a model that learned those labels perfectly would score.
+DAgger's labeller: what a model that learned those labels perfectly would score. --against
+NAME compares every row with that one, log by log (recordings/experiments/compare.py).
 """
 
 from __future__ import annotations
@@ -25,8 +27,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+from dataclasses import asdict
 from pathlib import Path
 
+from recordings.experiments.compare import paired_difference, runs_units
 from recordings.experiments.results import write_results
 from recordings.scoring import drive_logs, expert_logs, pooled
 from recordings.worlds.recorded.road import CENTRE_MAX_TURN_DEG, ROADS
@@ -44,6 +48,10 @@ def main(argv=None) -> None:
     p.add_argument("--names", nargs="+", help="row names (default: the model files' stems)")
     p.add_argument("--json", type=Path, help="write every run's summary here, stamped with the commit, date, machine "
                                               "and command (never overwritten)")
+    p.add_argument("--against", metavar="NAME",
+                   help="after the table, each row against this one (a --names name, or 'expert'): the paired "
+                        "difference in departures per 100 s over the logs, its 95%% bootstrap interval and the verdict "
+                        "(recordings/experiments/compare.py)")
     p.add_argument("--speeds", nargs="+", choices=("server", "recorded"), default=["server", "recorded"],
                    help="the speed modes driven (default both)")
     p.add_argument("--centre-max-turn-deg", type=float, metavar="DEG",
@@ -67,6 +75,8 @@ def main(argv=None) -> None:
     names = a.names or [m.stem for m in a.models]
     if len(names) != len(a.models):
         p.error("--names needs one name per model")
+    if a.against and a.against not in names and not (a.against == "expert" and a.expert):
+        p.error(f"--against {a.against}: not a row of the table ({', '.join(names + ['expert'] * a.expert)})")
     head = {"server": "set speed", "recorded": "recorded speed"}
     print("| model | " + " | ".join(f"{head[m]}: autonomy | interventions (road) | at 1 m from the path | "
                                    "mean abs centre offset m" for m in a.speeds) + " |")
@@ -86,6 +96,14 @@ def main(argv=None) -> None:
             cells += [f"{s['autonomy_pct']:.1f}% ({s['elapsed_s']:.0f} s, {s['mean_speed_mph']:.0f} mph)",
                       str(s["interventions"]), str(s["interventions_path"]), f"{s['mean_abs_centre_offset_m']:.2f}"]
         print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
+    if a.against:
+        base = expert if a.against == "expert" else a.against
+        for mode in a.speeds:
+            for name in every:
+                if name != base:
+                    c = paired_difference(runs_units(every[name][mode]["runs"]), runs_units(every[base][mode]["runs"]))
+                    every[name][mode][f"against {base}"] = asdict(c)
+                    print(f"{name} against {base} ({mode} speed): {c}")
     if a.json:
         write_results(a.json, {"track": a.track, "part": a.part, "frames": a.frames,
                                "centre_max_turn_deg": road.centre_max_turn_deg, "models": every}, argv)

@@ -1,0 +1,65 @@
+"""Deciding between two drivers with confidence: the paired difference in road departures per
+100 s, with a 95% bootstrap interval over the units they were both scored on (seeds, folds,
+recordings), and the word it licenses.
+
+A unit is one drive of each driver on the same frames: (departures, elapsed s) for A and for B.
+The difference is pooled as NVIDIA pools autonomy (departures summed over elapsed time summed),
+A minus B, per 100 s: negative means A leaves the road less often. The interval resamples the
+units with replacement (``N_BOOT`` times, seeded) and takes the percentiles. The verdict is
+``better`` when the whole interval is below 0, ``worse`` when it is above, ``tie`` otherwise;
+one unit gets no verdict. With few units the interval is wide, and says so.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+N_BOOT = 10_000
+LEVEL = 0.95
+MIN_UNITS = 2      # one unit has no spread to resample: no verdict
+
+Unit = tuple[float, float]  # (departures, elapsed s)
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """A minus B in departures per 100 s, its bootstrap interval, the verdict, the unit count."""
+
+    difference: float
+    low: float
+    high: float
+    verdict: str
+    units: int
+
+    def __str__(self) -> str:
+        return (f"{self.difference:+.2f} departures per 100 s [{self.low:+.2f}, {self.high:+.2f}] "
+                f"({LEVEL:.0%} interval over {self.units} units): {self.verdict}")
+
+
+def rate_per_100s(units: np.ndarray) -> np.ndarray:
+    """Pooled departures per 100 s of unit arrays shaped (..., n, 2)."""
+    return 100.0 * units[..., 0].sum(axis=-1) / units[..., 1].sum(axis=-1)
+
+
+def paired_difference(a: Sequence[Unit], b: Sequence[Unit], n_boot: int = N_BOOT, seed: int = 0,
+                      level: float = LEVEL) -> Comparison:
+    """A against B over paired units (a[i] and b[i]: the same seed, fold or recording)."""
+    ua, ub = np.asarray(a, float).reshape(-1, 2), np.asarray(b, float).reshape(-1, 2)
+    if len(ua) != len(ub) or not len(ua):
+        raise ValueError(f"paired units needed: {len(ua)} against {len(ub)}")
+    if (ua[:, 1] <= 0).any() or (ub[:, 1] <= 0).any() or (ua[:, 0] < 0).any() or (ub[:, 0] < 0).any():
+        raise ValueError("each unit needs departures >= 0 and elapsed s > 0")
+    diff = float(rate_per_100s(ua) - rate_per_100s(ub))
+    pick = np.random.default_rng(seed).integers(0, len(ua), size=(n_boot, len(ua)))
+    boot = rate_per_100s(ua[pick]) - rate_per_100s(ub[pick])
+    low, high = (float(np.percentile(boot, q)) for q in (50 * (1 - level), 50 * (1 + level)))
+    verdict = ("too few units" if len(ua) < MIN_UNITS else "better" if high < 0 else "worse" if low > 0 else "tie")
+    return Comparison(round(diff, 3), round(low, 3), round(high, 3), verdict, len(ua))
+
+
+def runs_units(runs: list[dict]) -> list[Unit]:
+    """Units from recorded-world summaries (RecordedWorld.summary), one per drive."""
+    return [(float(r["interventions"]), float(r["elapsed_s"])) for r in runs]

@@ -1,0 +1,48 @@
+"""Deciding with confidence (recordings/experiments/compare.py): the paired difference in
+departures per 100 s, its bootstrap interval, and the verdict."""
+
+import pytest
+
+from recordings.experiments.compare import paired_difference, runs_units
+from recordings.experiments.autonomy import main as autonomy_main
+from tests.conftest import SAMPLE
+
+
+def test_fewer_departures_on_every_unit_is_better_and_the_reverse_worse():
+    a = [(1, 100.0), (2, 100.0), (0, 100.0), (1, 100.0)]
+    b = [(5, 100.0), (6, 100.0), (4, 100.0), (7, 100.0)]
+    c = paired_difference(a, b)
+    assert c.difference == pytest.approx(-4.5) and c.high < 0 and c.verdict == "better" and c.units == 4
+    assert paired_difference(b, a).verdict == "worse"
+
+
+def test_mixed_units_are_a_tie_and_the_interval_covers_the_difference():
+    a = [(1, 100.0), (6, 100.0), (0, 100.0), (5, 100.0)]
+    b = [(4, 100.0), (2, 100.0), (3, 100.0), (2, 100.0)]
+    c = paired_difference(a, b)
+    assert c.verdict == "tie" and c.low < 0 < c.high and c.low <= c.difference <= c.high
+
+
+def test_pooling_weights_units_by_their_time():
+    c = paired_difference([(10, 1000.0), (0, 10.0)], [(0, 1000.0), (1, 10.0)])
+    assert c.difference == pytest.approx(100 * (10 / 1010 - 1 / 1010), abs=1e-3)  # not the mean of the two rates (-4.0)
+
+
+def test_one_unit_gets_no_verdict_and_unpaired_or_bad_units_are_refused():
+    assert paired_difference([(0, 50.0)], [(3, 50.0)]).verdict == "too few units"
+    with pytest.raises(ValueError):
+        paired_difference([(0, 50.0)], [(3, 50.0), (1, 50.0)])
+    with pytest.raises(ValueError):
+        paired_difference([(0, 0.0)], [(3, 50.0)])
+    assert runs_units([{"interventions": 2, "elapsed_s": 30.5}]) == [(2.0, 30.5)]
+
+
+def test_the_autonomy_table_compares_its_rows(tmp_path, capsys):
+    out = tmp_path / "a.json"
+    autonomy_main(["--expert", "--log", str(SAMPLE), str(SAMPLE), "--part", "all", "--speeds", "server",
+                   "--against", "expert", "--json", str(out)])
+    assert "| the recorded path's expert | 100.0%" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        autonomy_main(["--expert", "--log", str(SAMPLE), "--against", "nobody"])
+    with pytest.raises(SystemExit):
+        autonomy_main(["--expert", "--log", str(SAMPLE), "--json", str(out)])  # exists: never overwritten
