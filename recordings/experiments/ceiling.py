@@ -1,6 +1,7 @@
 """The recorded world's ceiling: does it judge the human's own line as on the road?
 
-    python -m recordings.experiments.ceiling [LOG_DIR...] [--out FILE.json] [--plots DIR] [--check]
+    python -m recordings.experiments.ceiling [LOG_DIR...] [--track lake|jungle] [--out FILE.json]
+                                             [--plots DIR] [--check] [--smooth-s S] [--centre-max-turn-deg DEG]
 
 Each recording (default: every training recording found, recordings.logs.public: the two shared
 lake logs and the public lake and jungle ones), every frame, is driven in the recorded world of
@@ -13,7 +14,9 @@ judge; no model figure should be quoted on it. Each departure is named by its ca
 or ``tracking`` (the expert over 1 m from the human's line, or past the 30-degree heading limit).
 
 --check exits 1 when any recording is under the ceiling; --out writes the table as JSON (with
-the commit, date, machine and command); --plots writes each drive's offset.png.
+the commit, date, machine and command); --plots writes each drive's offset.png. --smooth-s 1.5
+drives DAgger's labeller instead; --centre-max-turn-deg 360 judges in the world as it was before
+2026-12-23 (the centre line's 30 m fit everywhere).
 """
 
 from __future__ import annotations
@@ -39,10 +42,13 @@ def causes(world) -> dict[str, int]:
 
 
 def ceiling(logs: dict[str, tuple[Path, str]], speed_modes=SPEED_MODES, smooth_s: float = 0.0,
-            plots: Path | None = None, progress: bool = True) -> list[dict]:
+            plots: Path | None = None, progress: bool = True, centre_max_turn_deg: float | None = None) -> list[dict]:
     """name -> (folder, track) of recordings: one row per recording with the expert's summary at
     each speed mode (autonomy %, departures, elapsed s, their causes) and whether it reaches
-    MIN_AUTONOMY at every one."""
+    MIN_AUTONOMY at every one. centre_max_turn_deg: the road's (None: its track's; 360: the fixed
+    30 m fit of the world before 2026-12-23)."""
+    import dataclasses
+
     from tqdm import tqdm
 
     from recordings.expert import expert_drive
@@ -52,8 +58,10 @@ def ceiling(logs: dict[str, tuple[Path, str]], speed_modes=SPEED_MODES, smooth_s
     rows = []
     for name, (folder, track) in tqdm(logs.items(), desc="ceiling", unit="recording", disable=not progress):
         row = {"recording": name, "track": track}
+        road = ROADS[track] if centre_max_turn_deg is None else \
+            dataclasses.replace(ROADS[track], centre_max_turn_deg=centre_max_turn_deg)
         for mode in speed_modes:
-            world = expert_drive(RecordedWorld.from_dir(folder, road=ROADS[track], speed_mode=mode), smooth_s=smooth_s)
+            world = expert_drive(RecordedWorld.from_dir(folder, road=road, speed_mode=mode), smooth_s=smooth_s)
             s = world.summary()
             row[mode] = {"autonomy_pct": s["autonomy_pct"], "interventions": s["interventions"],
                          "elapsed_s": s["elapsed_s"], "frames": s["frames"], "max_abs_offset_m": s["max_abs_offset_m"],
@@ -92,6 +100,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--smooth-s", type=float, default=0.0,
                    help="the expert's steering smoothed over this many seconds (default 0: the human's own; "
                         "1.5: DAgger's labeller)")
+    p.add_argument("--centre-max-turn-deg", type=float, metavar="DEG",
+                   help="the centre line's fit narrows where the path turns more than DEG within it (default: the "
+                        "track's, 60; 360: never, the world before 2026-12-23)")
     p.add_argument("--out", type=Path, help="write the rows as JSON here (never overwritten)")
     p.add_argument("--plots", type=Path, help="write each drive's offset.png into this folder")
     p.add_argument("--check", action="store_true", help=f"exit 1 when a recording is under {MIN_AUTONOMY:g}%%")
@@ -107,13 +118,15 @@ def main(argv: list[str] | None = None) -> int:
     missing = [str(d) for d, _ in logs.values() if not (Path(d) / "driving_log.csv").is_file()]
     if missing:
         p.error(f"no driving_log.csv in {', '.join(missing)}")
-    rows = ceiling(logs, a.speed_modes, a.smooth_s, a.plots)
+    rows = ceiling(logs, a.speed_modes, a.smooth_s, a.plots, centre_max_turn_deg=a.centre_max_turn_deg)
     print(table(rows, a.speed_modes))
     below = [r["recording"] for r in rows if not r["ok"]]
     print(f"{len(rows) - len(below)} of {len(rows)} recordings at or above {MIN_AUTONOMY:g}%"
           + (f"; below: {', '.join(below)}" if below else ""))
     if a.out is not None:
-        write_results(a.out, {"min_autonomy_pct": MIN_AUTONOMY, "smooth_s": a.smooth_s, "rows": rows}, argv)
+        turn = a.centre_max_turn_deg if a.centre_max_turn_deg is not None else ROADS["lake"].centre_max_turn_deg
+        write_results(a.out, {"min_autonomy_pct": MIN_AUTONOMY, "smooth_s": a.smooth_s, "centre_max_turn_deg": turn,
+                              "rows": rows}, argv)
     return 1 if a.check and below else 0
 
 
