@@ -31,7 +31,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from recordings.experiments.compare import paired_difference, runs_units
-from recordings.experiments.results import write_results
+from recordings.experiments.results import stamp, write_results
 from recordings.scoring import drive_logs, expert_logs, pooled
 from recordings.worlds.recorded.road import CENTRE_MAX_TURN_DEG, ROADS
 
@@ -64,6 +64,7 @@ def main(argv=None) -> None:
                    help="the expert's steering: the human's smoothed over S s (default 0, the human's own; 1.5: "
                         "DAgger's labeller)")
     a = p.parse_args(argv)
+    started = stamp(argv)
     if a.expert_smooth_s < 0:
         p.error("--expert-smooth-s must be >= 0")
     if a.json is not None and a.json.exists():
@@ -106,7 +107,7 @@ def main(argv=None) -> None:
                     print(f"{name} against {base} ({mode} speed): {c}")
     if a.json:
         write_results(a.json, {"track": a.track, "part": a.part, "frames": a.frames,
-                               "centre_max_turn_deg": road.centre_max_turn_deg, "models": every}, argv)
+                               "centre_max_turn_deg": road.centre_max_turn_deg, "models": every}, started)
 
 
 if __name__ == "__main__":

@@ -90,7 +90,7 @@ def table(rows: list[dict], speed_modes=SPEED_MODES) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     from recordings.logs.public import training_recordings
-    from recordings.experiments.results import write_results
+    from recordings.experiments.results import stamp, write_results
     from recordings.worlds.recorded.road import ROADS
 
     p = argparse.ArgumentParser(prog="python -m recordings.experiments.ceiling", description=__doc__.split("\n\n")[0])
@@ -107,6 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--plots", type=Path, help="write each drive's offset.png into this folder")
     p.add_argument("--check", action="store_true", help=f"exit 1 when a recording is under {MIN_AUTONOMY:g}%%")
     a = p.parse_args(argv)
+    started = stamp(argv)
     if a.smooth_s < 0 or not math.isfinite(a.smooth_s):
         p.error("--smooth-s must be >= 0")
     if a.out is not None and a.out.exists():
@@ -126,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.out is not None:
         turn = a.centre_max_turn_deg if a.centre_max_turn_deg is not None else ROADS["lake"].centre_max_turn_deg
         write_results(a.out, {"min_autonomy_pct": MIN_AUTONOMY, "smooth_s": a.smooth_s, "centre_max_turn_deg": turn,
-                              "rows": rows}, argv)
+                              "rows": rows}, started)
     return 1 if a.check and below else 0
 
 

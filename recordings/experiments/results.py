@@ -49,12 +49,13 @@ def stamp(argv: list[str] | None = None) -> dict:
             "command": " ".join([prog, *args])}
 
 
-def write_results(path: Path, results: dict, argv: list[str] | None = None) -> Path:
-    """`results` with the run's stamp, as JSON at `path`; an existing file is never overwritten
-    (the caller picks a new name or removes it)."""
+def write_results(path: Path, results: dict, started: dict | None = None) -> Path:
+    """`results` with the run's stamp (`started`: stamp() taken when the run began, as its code
+    and command were then; default: now), as JSON at `path`; an existing file is never
+    overwritten (the caller picks a new name or removes it)."""
     path = Path(path)
     if path.exists():
         raise FileExistsError(f"{path} exists; remove it or choose another file")
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({**stamp(argv), **results}, indent=1) + "\n")
+    path.write_text(json.dumps({**(started or stamp()), **results}, indent=1) + "\n")
     return path
