@@ -193,7 +193,7 @@ def main(argv=None) -> None:
     p.add_argument("--report", type=Path, help="folder for eval.csv, eval.md and the plots")
     p.add_argument("--perturb", nargs="+", default=[], metavar="KIND:X",
                    help="also evaluate under these camera perturbations: gaussian:VAR (on [0, 1] images), "
-                        "brightness:DELTA, blur:SIGMA (pixels)")
+                        "brightness:DELTA, blur:SIGMA (pixels), gamma:G, jpeg:QUALITY")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbation noise (default 0)")
     p.add_argument("--reset-every", type=int, default=0, metavar="N",
                    help="also reset the state every N frames (default 0: only at recording pauses); a stateful "

@@ -314,7 +314,7 @@ def main(argv=None) -> None:
                         "bidil-drive that --model starts reads it (--sim-clock)")
     p.add_argument("--perturb", metavar="KIND:X",
                    help="with --closed-loop: camera noise on every frame sent, as bidil-eval --perturb "
-                        "(gaussian:VAR, brightness:DELTA, blur:SIGMA)")
+                        "(gaussian:VAR, brightness:DELTA, blur:SIGMA, gamma:G, jpeg:QUALITY)")
     p.add_argument("--seed", type=int, default=0, help="with --gaps or --perturb: their random seed (default 0)")
     p.add_argument("--expert", action="store_true",
                    help="with --closed-loop: drive with the recorded path's expert instead of a model (its pose "

@@ -44,7 +44,7 @@ def test_every_console_script_is_named_in_the_readme():
 
 def test_the_readme_is_short_and_its_images_exist():
     readme = (ROOT / "README.md").read_text()
-    assert len(readme.splitlines()) <= 160
+    assert len(readme.splitlines()) <= 120
     images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", readme)
     assert images and all((ROOT / i).stat().st_size > 10_000 for i in images)
 

@@ -55,9 +55,22 @@ def test_brightness_and_blur():
     assert np.array_equal(Perturbation("blur", 0).apply(img, rng), img)
 
 
-@pytest.mark.parametrize("bad", ["gaussian", "noise:0.1", "gaussian:-1", "blur:x", "brightness:nan"])
+def test_gamma_and_jpeg_perturbations():
+    rng = np.random.default_rng(0)
+    img = rng.integers(60, 200, (160, 320, 3), dtype=np.uint8)
+    dark = parse_perturbation("gamma:2").apply(img, rng)
+    assert dark.mean() < img.mean() - 20 and (dark <= img).all()  # x ** 2 on [0, 1]: every pixel darker or equal
+    assert np.abs(parse_perturbation("gamma:1").apply(img, rng).astype(int) - img).max() <= 1
+    low = parse_perturbation("jpeg:20").apply(img, rng)
+    high = parse_perturbation("jpeg:95").apply(img, rng)
+    assert low.shape == img.shape and low.dtype == np.uint8
+    assert np.abs(low.astype(int) - img).mean() > np.abs(high.astype(int) - img).mean() + 5  # quality 20 loses more
+
+
+@pytest.mark.parametrize("bad", ["gaussian", "noise:0.1", "gaussian:-1", "blur:x", "brightness:nan", "gamma:0",
+                                 "jpeg:0", "jpeg:101"])
 def test_bad_perturbations_are_refused(bad):
-    with pytest.raises(ValueError, match="--perturb takes|non-negative"):
+    with pytest.raises(ValueError, match="--perturb takes|non-negative|positive|quality"):
         parse_perturbation(bad)
 
 
