@@ -6,7 +6,7 @@ the road's width measured from the camera images.
   back. The centre line is the recorded path low-passed over distance: at each row, a quadratic
   fitted (least squares) to the path's points within ``window_m`` (30 m) of it along the path, in
   x and in y. A quadratic follows a gentle bend, so the estimate does not cut corners as a plain
-  moving average would; it cannot follow a hairpin, where the path turns by 90 to 280 degrees
+  moving average would; it cannot follow a hairpin, where the path turns by up to 260 degrees
   within those 60 m (the real jungle). So the window shrinks where the path's heading spans more
   than ``CENTRE_MAX_TURN_DEG`` (60 degrees) within it, to no less than 5 m (centre_windows):
   a tight bend is fitted over the part of it a quadratic can follow. The human's offset from the
