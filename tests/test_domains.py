@@ -32,6 +32,7 @@ def test_the_table_drives_its_cells_keeps_them_and_continues(tmp_path, capsys):
     again = json.loads((work / "results.json").read_text())
     assert set(again["sim"]["default"]) == {"lake/day/0", "lake/night/0", "lake/day/1", "lake/night/1"}
     assert again["sim"]["default"]["lake/day/0"] == day
+    assert again["command"] == saved["command"] and "--seeds 0 1" in again["continued"][0]["command"]
 
 
 def test_bad_groups_and_models_are_refused_before_any_drive(tmp_path):

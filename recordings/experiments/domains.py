@@ -17,7 +17,8 @@
    recorded path's expert) on the same frames.
 
 Results go to WORK/results.json as each cell ends (a stopped run continues where it was), with
-the commit, date, machine and command; the tables print at the end.
+the commit, date, machine and command (and under "continued" those of each later command that
+added to it); the tables print at the end.
 """
 
 from __future__ import annotations
@@ -74,6 +75,8 @@ def run(models: dict[str, Path], work: Path, tracks, weathers, seeds, speed_mph:
     work.mkdir(parents=True, exist_ok=True)
     saved = work / "results.json"
     results = json.loads(saved.read_text()) if saved.exists() else {**started, "sim": {}, "recorded": {}}
+    if results["command"] != started["command"] or results["commit"] != started["commit"]:
+        results.setdefault("continued", []).append(started)  # every command that added to it, with its commit
 
     def save() -> None:
         tmp = saved.with_suffix(".part")
