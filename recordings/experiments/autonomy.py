@@ -25,7 +25,6 @@ NAME compares every row with that one, log by log (recordings/experiments/compar
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from dataclasses import asdict
 from pathlib import Path
@@ -33,7 +32,7 @@ from pathlib import Path
 from recordings.experiments.compare import paired_difference, runs_units
 from recordings.experiments.results import stamp, write_results
 from recordings.scoring import drive_logs, expert_logs, pooled
-from recordings.worlds.recorded.road import CENTRE_MAX_TURN_DEG, ROADS
+from recordings.worlds.recorded.road import CENTRE_MAX_TURN_DEG, track_road
 
 
 def main(argv=None) -> None:
@@ -69,8 +68,7 @@ def main(argv=None) -> None:
         p.error("--expert-smooth-s must be >= 0")
     if a.json is not None and a.json.exists():
         p.error(f"{a.json} exists; remove it or choose another file")
-    road = ROADS[a.track] if a.centre_max_turn_deg is None else \
-        dataclasses.replace(ROADS[a.track], centre_max_turn_deg=a.centre_max_turn_deg)
+    road = track_road(a.track, a.centre_max_turn_deg)
     if not a.models and not a.expert:
         p.error("give a model, or --expert")
     names = a.names or [m.stem for m in a.models]

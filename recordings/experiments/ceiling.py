@@ -47,19 +47,17 @@ def ceiling(logs: dict[str, tuple[Path, str]], speed_modes=SPEED_MODES, smooth_s
     each speed mode (autonomy %, departures, elapsed s, their causes) and whether it reaches
     MIN_AUTONOMY at every one. centre_max_turn_deg: the road's (None: its track's; 360: the fixed
     30 m fit of the world before 2026-12-23)."""
-    import dataclasses
 
     from tqdm import tqdm
 
     from recordings.expert import expert_drive
-    from recordings.worlds.recorded.road import ROADS
+    from recordings.worlds.recorded.road import track_road
     from recordings.worlds.recorded.world import RecordedWorld, plot_offsets
 
     rows = []
     for name, (folder, track) in tqdm(logs.items(), desc="ceiling", unit="recording", disable=not progress):
         row = {"recording": name, "track": track}
-        road = ROADS[track] if centre_max_turn_deg is None else \
-            dataclasses.replace(ROADS[track], centre_max_turn_deg=centre_max_turn_deg)
+        road = track_road(track, centre_max_turn_deg)
         for mode in speed_modes:
             world = expert_drive(RecordedWorld.from_dir(folder, road=road, speed_mode=mode), smooth_s=smooth_s)
             s = world.summary()
@@ -91,7 +89,7 @@ def table(rows: list[dict], speed_modes=SPEED_MODES) -> str:
 def main(argv: list[str] | None = None) -> int:
     from recordings.logs.public import training_recordings
     from recordings.experiments.results import stamp, write_results
-    from recordings.worlds.recorded.road import ROADS
+    from recordings.worlds.recorded.road import ROADS, track_road
 
     p = argparse.ArgumentParser(prog="python -m recordings.experiments.ceiling", description=__doc__.split("\n\n")[0])
     p.add_argument("logs", nargs="*", type=Path, help="recordings (default: every training recording found)")
@@ -125,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{len(rows) - len(below)} of {len(rows)} recordings at or above {MIN_AUTONOMY:g}%"
           + (f"; below: {', '.join(below)}" if below else ""))
     if a.out is not None:
-        turn = a.centre_max_turn_deg if a.centre_max_turn_deg is not None else ROADS["lake"].centre_max_turn_deg
+        turn = track_road(a.track, a.centre_max_turn_deg).centre_max_turn_deg
         write_results(a.out, {"min_autonomy_pct": MIN_AUTONOMY, "smooth_s": a.smooth_s, "centre_max_turn_deg": turn,
                               "rows": rows}, started)
     return 1 if a.check and below else 0

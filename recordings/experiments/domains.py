@@ -28,16 +28,17 @@ import json
 import sys
 from pathlib import Path
 
-TRACKS = ("lake", "jungle", "desert")
+from recordings.worlds.synthetic.track import TRACKS as SIM_TRACKS
+from recordings.worlds.synthetic.world import FRAME_HZ  # bidil-sim's frame rate
+
+TRACKS = tuple(SIM_TRACKS)
 PERTURBATIONS = ("brightness:0.3", "brightness:-0.3", "gamma:2", "blur:2", "gaussian:0.1", "jpeg:20")
-FRAME_HZ = 15.0
 
 
 def sim_cell(server_url: str, track: str, weather: str, seed: int, max_time_s: float) -> dict:
     """One bidil-sim drive through the server at `server_url`: its summary, and whether it held."""
     from recordings.driver import server_control
     from recordings.sim_client import SimulatorClient
-    from recordings.worlds.synthetic.track import TRACKS as SIM_TRACKS
     from recordings.worlds.synthetic.world import drive_track
 
     with SimulatorClient(server_url) as client:

@@ -33,12 +33,12 @@ from pathlib import Path
 import numpy as np
 
 from models.defaults import DEFAULT_MODEL
+from recordings.worlds.synthetic.world import FRAME_HZ  # bidil-sim's frame rate
 
 PRETRAINED = DEFAULT_MODEL.parent
 SHIPPED = ("cnn", "cnn_ncp", "cnn_dncp", "cnn_dncp_v2", "cnn_dncp_v3", "cnn_dncp_v4", "sim_cnn_dncp_v2")
 AUTHORS = ("cnn", "cnn_ncp", "cnn_dncp_v2")
 SHARED = Path(__file__).resolve().parents[3] / "shared"
-FRAME_HZ = 15.0
 EXPERT_SPEED_MPH = 12.0
 SET_SPEED_MPH = 9.0
 MIN_AUTONOMY = 95.0

@@ -35,6 +35,7 @@ the public jungle recordings' drivers straddle it: its figure is the whole road'
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -89,6 +90,13 @@ ROADS = {
     "jungle": Road(2.5, note="Udacity jungle track: the two public jungle recordings together, the whole road "
                              "(their drivers straddle the centre line, so no lane is kept)"),
 }
+
+
+def track_road(track: str, centre_max_turn_deg: float | None = None) -> Road:
+    """ROADS[track], with its centre line's fit narrowing past `centre_max_turn_deg` (None: the
+    track's own, CENTRE_MAX_TURN_DEG; 360: never, the world before 2026-12-23)."""
+    road = ROADS[track]
+    return road if centre_max_turn_deg is None else dataclasses.replace(road, centre_max_turn_deg=centre_max_turn_deg)
 
 
 def centre_windows(path: RecordedPath, window_m: float = CENTRE_WINDOW_M,
