@@ -46,3 +46,21 @@ def test_the_autonomy_table_compares_its_rows(tmp_path, capsys):
         autonomy_main(["--expert", "--log", str(SAMPLE), "--against", "nobody"])
     with pytest.raises(SystemExit):
         autonomy_main(["--expert", "--log", str(SAMPLE), "--json", str(out)])  # exists: never overwritten
+
+
+def test_the_command_pairs_drives_log_by_log_across_result_files(tmp_path, capsys):
+    import json
+
+    from recordings.experiments.compare import main as compare_main
+
+    def runs(deps):
+        return {"server": {"runs": [{"log": f"log{i}", "interventions": d, "elapsed_s": 100.0} for i, d in deps]}}
+
+    (tmp_path / "a.json").write_text(json.dumps({"models": {"A": runs([(0, 1), (1, 0), (2, 2)])}}))
+    (tmp_path / "b.json").write_text(json.dumps({"models": {"B": runs([(2, 6), (0, 5), (1, 4), (3, 9)])}}))
+    compare_main(["A", "B", str(tmp_path / "a.json"), str(tmp_path / "b.json")])
+    out = capsys.readouterr().out
+    # paired on log0..log2 (B's log3 has no partner): A 3 in 300 s, B 15 in 300 s
+    assert "(server speed, 3 logs): -4.00 departures per 100 s" in out and out.strip().endswith("better")
+    with pytest.raises(SystemExit):
+        compare_main(["A", "C", str(tmp_path / "a.json"), str(tmp_path / "b.json")])

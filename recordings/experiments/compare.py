@@ -63,3 +63,33 @@ def paired_difference(a: Sequence[Unit], b: Sequence[Unit], n_boot: int = N_BOOT
 def runs_units(runs: list[dict]) -> list[Unit]:
     """Units from recorded-world summaries (RecordedWorld.summary), one per drive."""
     return [(float(r["interventions"]), float(r["elapsed_s"])) for r in runs]
+
+
+def main(argv: list[str] | None = None) -> None:
+    """python -m recordings.experiments.compare A B RESULTS.json... [--speed server]: A against B,
+    paired log by log, over the drives of the autonomy table's JSON files (autonomy --json; a
+    row may come from one file and its partner from another)."""
+    import argparse
+    import json
+    from pathlib import Path
+
+    p = argparse.ArgumentParser(prog="python -m recordings.experiments.compare", description=main.__doc__)
+    p.add_argument("a")
+    p.add_argument("b")
+    p.add_argument("results", nargs="+", type=Path)
+    p.add_argument("--speed", choices=("server", "recorded"), default="server")
+    args = p.parse_args(argv)
+    drives: dict[str, dict[str, dict]] = {args.a: {}, args.b: {}}  # name -> log -> summary
+    for path in args.results:
+        for name, modes in json.loads(path.read_text())["models"].items():
+            if name in drives and args.speed in modes:
+                drives[name].update({r["log"]: r for r in modes[args.speed]["runs"]})
+    logs = [log for log in drives[args.a] if log in drives[args.b]]
+    if not logs:
+        p.error(f"no log with {args.speed}-speed drives of both {args.a} and {args.b} in {', '.join(map(str, args.results))}")
+    c = paired_difference(runs_units([drives[args.a][g] for g in logs]), runs_units([drives[args.b][g] for g in logs]))
+    print(f"{args.a} against {args.b} ({args.speed} speed, {len(logs)} logs): {c}")
+
+
+if __name__ == "__main__":
+    main()
