@@ -153,6 +153,8 @@ def train(cfg: TrainConfig) -> Path:
         net.load_state_dict(state["model"]["state_dict"])
         opt.load_state_dict(state["optimizer"])
         start_epoch, best, rows = state["epoch"] + 1, state["best_val"], state["metrics"]
+        if "torch_rng" in state:  # dropout draws on from where the finished epoch left them: a resumed run
+            torch.set_rng_state(state["torch_rng"].cpu())  # equals one that was never stopped
     model = torch.nn.parallel.DistributedDataParallel(net) if ddp.world > 1 else net
     meta = dict(preprocess=spec, time_unit=time_unit, steering=recordings[0].steering_note, nominal_dt_s=dt0,
                 provenance={"source": "bidil-train", "logs": [str(p) for p in cfg.logs], "mode": cfg.mode,
@@ -176,6 +178,10 @@ def train(cfg: TrainConfig) -> Path:
               f"{len(ds_val)} val items from {len(recordings)} recordings, {ddp.world} process(es) on {ddp.device}, "
               f"{torch.get_num_threads()} intra-op CPU thread(s) each",
               file=sys.stderr)
+    drawn_per_epoch = cfg.max_items or len(ds_train)
+    per_epoch = (drawn_per_epoch if drawn else min(drawn_per_epoch, len(ds_train))) // ddp.world  # items a rank
+    bar = tqdm(total=(cfg.epochs - start_epoch) * per_epoch * run_len, desc=cfg.progress_label or "train",
+               unit="frame", disable=not (cfg.progress and ddp.main), file=sys.stderr, leave=False)
     for epoch in range(start_epoch, cfg.epochs):
         ds_train.set_epoch(epoch)
         rng = np.random.default_rng((cfg.seed, epoch))
@@ -188,8 +194,7 @@ def train(cfg: TrainConfig) -> Path:
         order = order[: len(order) // ddp.world * ddp.world][ddp.rank :: ddp.world]  # equal shares
         model.train()
         t0, seen, loss_sum = time.perf_counter(), 0, 0.0
-        bar = tqdm(total=len(order) * run_len, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="frame",
-                   disable=not (cfg.progress and ddp.main), file=sys.stderr, leave=False)
+        bar.set_description(f"{cfg.progress_label or 'train'}: epoch {epoch + 1}/{cfg.epochs}")
         for x_run, y_run, dt_run in batches(ds_train, cfg.batch, order, cfg.workers):
             state = None  # each item starts from the zero state; with --carry its windows pass it on
             for c in range(0, run_len, seq_len):  # truncated back-propagation through time
@@ -206,7 +211,6 @@ def train(cfg: TrainConfig) -> Path:
                 loss_sum += loss.item() * y.numel()
                 bar.update(y.numel())
                 bar.set_postfix(loss=f"{loss_sum / seen:.4f}", fps=f"{seen / (time.perf_counter() - t0):.0f}")
-        bar.close()
         train_time = time.perf_counter() - t0
         loss_sum, seen = ddp.sum(loss_sum, seen)
         val_mse, _ = evaluate_windows(net, ds_val, cfg.batch, ddp, cfg.workers)
@@ -220,11 +224,12 @@ def train(cfg: TrainConfig) -> Path:
                 save_model(out, net, overwrite=True,
                            metrics={"val_mse": best, "epoch": epoch + 1, "val_mse_zero": val_zero_mse}, **meta)
             torch.save({"epoch": epoch, "best_val": best, "metrics": rows, "optimizer": opt.state_dict(),
-                        "model": model_record(net, **meta)}, files["resume"])
+                        "torch_rng": torch.get_rng_state(), "model": model_record(net, **meta)}, files["resume"])
             write_metrics(files["metrics"], rows)
-            print(f"epoch {epoch + 1}/{cfg.epochs}: train MSE {row['train_mse']:.5f}, val MSE {val_mse:.5f}"
-                  f"{' (best, saved)' if improved else ''}, {row['train_frames_per_s']:.0f} frames/s",
-                  file=sys.stderr)
+            tqdm.write(f"epoch {epoch + 1}/{cfg.epochs}: train MSE {row['train_mse']:.5f}, val MSE {val_mse:.5f}"
+                       f"{' (best, saved)' if improved else ''}, {row['train_frames_per_s']:.0f} frames/s",
+                       file=sys.stderr)
+    bar.close()
     if ddp.main and best >= COLLAPSED * val_zero_mse:
         print(f"warning: the best validation MSE {best:.5f} is within {1 - COLLAPSED:.0%} of always predicting 0 "
               f"({val_zero_mse:.5f}): the network learned nothing (collapsed). Try another --seed or a lower --lr.",
@@ -260,8 +265,14 @@ def parse_log_weight(text: str) -> tuple[str, float]:
 
 
 def main(argv=None) -> None:
+    if any(x == "--recipe" or x.startswith("--recipe=") for x in (sys.argv[1:] if argv is None else argv)):  # the shipped recipe's stages, one after another
+        from recordings.recipe import main as recipe_main
+
+        return recipe_main(argv)
     p = argparse.ArgumentParser(prog="bidil-train", fromfile_prefix_chars="@",
-                                description="Train a model on Udacity recordings or comma.ai files (@LIST reads paths from a file).")
+                                description="Train a model on Udacity recordings or comma.ai files (@LIST reads paths from a file).",
+                                epilog="bidil-train LOG... --recipe default --out MODEL.pt runs every stage of the shipped "
+                                       "default's recipe instead (bidil-train --recipe default -h)")
     p.add_argument("logs", nargs="+", help="recording folders, comma.ai camera/*.h5 files or comma.ai roots")
     p.add_argument("--arch", required=True, choices=list(ARCHITECTURES))
     p.add_argument("--out", required=True, help="model file to write (.pt)")

@@ -34,8 +34,8 @@ init that has NCPs of that size, a stage's earlier round, keeps its own).
 
 ``--min-tau S`` keeps every neuron's leak time constant (cm / gleak) at least S seconds, from the
 first step on. Trained freely, the stage drives 18 to 41% of the neurons' cm to zero (the shipped
-default and session 10's fold models; its control none), and a neuron without capacitance holds
-nothing from one frame to the next.
+default and the fold models of 9486e9d, 2026-12-17; its control none), and a neuron without
+capacitance holds nothing from one frame to the next.
 """
 
 from __future__ import annotations
@@ -221,7 +221,7 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     cache = {} if feature_cache is None else feature_cache
     trunk, banks = trunk_digest(net), []
     for k, (path, r) in enumerate(zip(tqdm([*cfg.logs, *cfg.on_policy], desc="trunk features", unit="recording",
-                                           file=sys.stderr), [*recordings, *drives])):
+                                           file=sys.stderr, disable=not cfg.progress), [*recordings, *drives])):
         noise_seed = (cfg.seed * 1000 + k) if noise else 0
         key = (trunk, str(path), cfg.camera_noise, noise_seed)
         if key not in cache:
@@ -269,11 +269,12 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
           file=sys.stderr)
     save_model(out, net, overwrite=True, metrics={"val_mse": before, "epoch": 0}, **meta)
     rows = []
+    bar = tqdm(total=cfg.epochs * per_epoch * run_len, unit="frame", disable=not cfg.progress, file=sys.stderr,
+               leave=False)  # one bar for the stage, with its ETA
     for epoch in range(cfg.epochs):
         net.train()
         t1, seen, loss_sum = time.perf_counter(), 0, 0.0
-        bar = tqdm(total=per_epoch * run_len, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="frame",
-                   disable=not cfg.progress, file=sys.stderr, leave=False)
+        bar.set_description(f"{cfg.progress_label or 'NCPs'}: epoch {epoch + 1}/{cfg.epochs}")
         for b in range(0, per_epoch, cfg.batch):
             x_run, y_run, dt_run = runs.draw(min(cfg.batch, per_epoch - b))
             state = None
@@ -296,7 +297,6 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
                 seen, loss_sum = seen + n, loss_sum + loss.item() * n
                 bar.update(n)
                 bar.set_postfix(loss=f"{loss_sum / seen:.4f}")
-        bar.close()
         val = whole_segment_mse(net.eval(), val_segs, dt0, stateful)
         row = {"epoch": epoch + 1, "train_mse": loss_sum / seen, "val_mse": val,
                "train_frames_per_s": seen / (time.perf_counter() - t1), "seconds": time.perf_counter() - t1}
@@ -306,8 +306,9 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
             best = val
             save_model(out, net, overwrite=True, metrics={"val_mse": best, "epoch": epoch + 1}, **meta)
         write_metrics(paths_for(out)["metrics"], rows)
-        print(f"epoch {epoch + 1}/{cfg.epochs}: train MSE {row['train_mse']:.5f}, val MSE {val:.5f}"
-              f"{' (best, saved)' if improved else ''}", file=sys.stderr)
+        tqdm.write(f"epoch {epoch + 1}/{cfg.epochs}: train MSE {row['train_mse']:.5f}, val MSE {val:.5f}"
+                   f"{' (best, saved)' if improved else ''}", file=sys.stderr)
+    bar.close()
     if rows and math.isfinite(rows[0]["val_mse"]):
         plot_losses(rows, paths_for(out)["plot"], f"{cfg.arch}, NCPs over a frozen trunk")
     return out

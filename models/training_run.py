@@ -67,6 +67,7 @@ class TrainConfig:
     ncp_scale: float = 1.0    # --freeze-trunk: fresh NCPs with this many times the inter and command neurons
                               # (1: the init's own NCPs)
     progress: bool = True
+    progress_label: str = ""  # the progress bar's name (default "train"): one bar for the run, with its ETA
     extra: dict = field(default_factory=dict)  # more provenance for the model file (e.g. the data's origin)
 
 

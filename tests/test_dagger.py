@@ -328,7 +328,7 @@ def test_the_lodo_stage_drives_the_rounds_it_is_given_each_over_the_last(tmp_pat
     import recordings.experiments.stateful_closed_loop as scl
 
     trained = []
-    monkeypatch.setattr(scl, "drives", lambda model, srcs, out, frames, seed: {out: Path(model.name)})
+    monkeypatch.setattr(scl, "drives", lambda model, srcs, out, frames, seed, progress=False: {out: Path(model.name)})
     monkeypatch.setattr(scl, "train_stage", lambda init, logs, on_policy, out, stateful, seed, epochs, features,
                         **stage: trained.append((init.name, sorted(p.name for p in on_policy), out.name,
                                                  epochs, stage.get("keep_init"))) or out)

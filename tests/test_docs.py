@@ -60,3 +60,41 @@ def test_every_python_dash_m_in_the_docs_names_a_runnable_module():
         assert spec is not None and spec.origin and spec.origin.endswith(".py"), name
         source = Path(spec.origin).read_text()
         assert '__name__ == "__main__"' in source or spec.origin.endswith("__main__.py"), f"{name} has no main"
+
+
+def test_every_docs_page_is_a_reference_of_at_most_500_lines():
+    long = {p.name: n for p in PAGES[1:] if (n := len(p.read_text().splitlines())) > 500}
+    assert not long and (ROOT / "docs" / "experiments.md").read_text().count("\n") <= 400, long
+
+
+def test_no_figure_is_named_by_a_session():
+    """A figure is named by its date, commit and command; the words "session N" trace to nothing.
+    Every text file of the repository is read, and the provenance of every shipped model file."""
+    from models.checkpoint import read_record
+
+    word = re.compile(r"\bsessions?" + r"\s+[0-9]", re.IGNORECASE)
+    skip = {".git", ".venv", "sample", "__pycache__", "bidil_drive.egg-info"}
+    found = []
+    for path in ROOT.rglob("*"):
+        if skip & set(path.relative_to(ROOT).parts) or not path.is_file() or path.suffix in {".pt", ".png", ".jpg"}:
+            continue
+        try:
+            text = path.read_text()
+        except (UnicodeDecodeError, OSError):
+            continue
+        found += [f"{path.relative_to(ROOT)}: {m.group(0)!r}" for m in word.finditer(text)]
+
+    def strings(value):
+        if isinstance(value, dict):
+            for v in value.values():
+                yield from strings(v)
+        elif isinstance(value, list):
+            for v in value:
+                yield from strings(v)
+        elif isinstance(value, str):
+            yield value
+
+    for model in sorted((ROOT / "models" / "pretrained").glob("*.pt")):
+        found += [f"{model.name}: {s[:80]!r}" for s in strings(read_record(model).get("provenance", {}))
+                  if word.search(s)]
+    assert not found, found

@@ -14,8 +14,9 @@ from tests.conftest import UDACITY, need
 
 SECONDS = 30.0          # simulated seconds driven at each rate
 STEERING_TOLERANCE = 0.015  # mean |steering difference| at the same simulated times (normalised): measured
-                           # 0.0084 for session 25's default, 0.0106 for its frame twin (session 10's: 0.0059
-                           # and 0.0098; sessions 7 to 9's: 0.0044 to 0.0052 and 0.0078 to 0.0085)
+                           # 0.0084 for the default shipped at 9070e02 (2026-12-21), 0.0106 for its frame twin (the
+                           # default of 9486e9d: 0.0059 and 0.0098; of f1f2170 to 3c51336: 0.0044 to 0.0052 and 0.0078
+                           # to 0.0085)
 
 
 def drive_at(model, log, fps: float):

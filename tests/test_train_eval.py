@@ -149,7 +149,7 @@ def test_carry_passes_the_state_from_window_to_window(tmp_path, monkeypatch, cap
 @pytest.mark.slow
 def test_train_and_eval_on_the_shared_lake_logs(tmp_path):
     """The real data (skipped without ../shared): 2 frame-mode epochs of cnn_dncp_v2 on both lake
-    logs, then the held-out parts replayed; the model must beat always predicting 0 (session 15,
+    logs, then the held-out parts replayed; the model must beat always predicting 0 (2026-12-18 at 1e4ccec,
     2 epochs: 0.83 of its MSE)."""
     logs = [str(need(UDACITY / name)) for name in ("lake_curves", "lake_recover")]
     out = tmp_path / "lake.pt"

@@ -64,14 +64,18 @@ def sources():
     return [Source(p, t) for p, t in training_recordings().values()]
 
 
-def drives(model: Path, srcs: list, out: Path, frames: int, seed: int) -> dict[Path, Path]:
+def drives(model: Path, srcs: list, out: Path, frames: int, seed: int, progress: bool = False) -> dict[Path, Path]:
     """`model`'s closed-loop drives over the training part of every source in `srcs`, at both
-    speeds (recordings.dagger.collect; cached in `out`): drive folder -> the recording it drove."""
+    speeds (recordings.dagger.collect; cached in `out`, where a collection cut short is driven
+    again): drive folder -> the recording it drove."""
+    import shutil
+
     from recordings.dagger import collect
 
     done = out / "drives.json"
     if not done.exists():
-        runs = collect(model, srcs, out, frames, seed, progress=False)
+        shutil.rmtree(out, ignore_errors=True)
+        runs = collect(model, srcs, out, frames, seed, progress=progress)
         done.write_text(json.dumps(runs, indent=1))
     return {Path(r["dir"]): Path(r["source"]) for r in json.loads(done.read_text()) if r["written"]}
 
@@ -90,7 +94,7 @@ def made_as(init: Path) -> tuple[str, float]:
 def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: Path, stateful: bool, seed: int,
                 epochs: int, features: dict, seq_len: int = SEQ_LEN, carry: int = CARRY, lr: float = 1e-3,
                 camera_noise: str = "", min_tau: float = 0.0, max_frame_step: int = 2, ncp_scale: float = 1.0,
-                keep_init: bool = True) -> Path:
+                keep_init: bool = True, progress: bool = False) -> Path:
     """The NCPs of `init` (its architecture and label smoothing kept: made_as) retrained over its
     frozen trunk on `logs` (their centre camera) and the `on_policy` drives (folder -> the
     recording driven), with the state carried (`stateful`) or every frame from zero (the control),
@@ -111,32 +115,33 @@ def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: 
                       camera_noise=camera_noise, min_tau=min_tau, max_frame_step=max_frame_step, ncp_scale=ncp_scale,
                       keep_init=keep_init,
                       log_weights=inherited_weights(init, logs, on_policy),
-                      progress=False,
+                      progress=progress, progress_label=out.stem,
                       extra={"source": "recordings.experiments.stateful_closed_loop"})
     return train_ncps(cfg, features)
 
 
 def own_rounds(twin: Path, srcs: list, twin_drives: dict[Path, Path], work: Path, name: str, stateful: bool, seed: int,
                rounds: int, drive_frames: int, epochs: int, features: dict, round_keep: str = "best",
-               **stage) -> tuple[Path, dict[Path, Path]]:
+               progress: bool = False, **stage) -> tuple[Path, dict[Path, Path]]:
     """Round 0: the NCP stage over `twin` on the recordings and the twin's drives; each later
     round drives the model it made (its state kept if `stateful`), adds those drives and
     fine-tunes for half the epochs, keeping its init where no epoch beats it on the recordings'
     held-out frames (`round_keep` "best") or its own best epoch even so ("own"). Returns the last
     round's model and the drives it trained on."""
     logs = [s.log for s in srcs]
-    model = train_stage(twin, logs, twin_drives, work / f"{name}_r0.pt", stateful, seed, epochs, features, **stage)
+    model = train_stage(twin, logs, twin_drives, work / f"{name}_r0.pt", stateful, seed, epochs, features,
+                        progress=progress, **stage)
     on_policy = dict(twin_drives)
     for r in range(1, rounds + 1):
-        on_policy |= drives(model, srcs, work / f"drives-{name}_r{r}", drive_frames, seed * 100 + r)
+        on_policy |= drives(model, srcs, work / f"drives-{name}_r{r}", drive_frames, seed * 100 + r, progress)
         model = train_stage(model, logs, on_policy, work / f"{name}_r{r}.pt", stateful, seed,
-                            max(1, epochs // 2), features, keep_init=round_keep == "best", **stage)
+                            max(1, epochs // 2), features, keep_init=round_keep == "best", progress=progress, **stage)
     return model, on_policy
 
 
 def end_to_end(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: Path, stateful: bool, seed: int,
                frames: int, epochs: int = E2E_EPOCHS, seq_len: int = SEQ_LEN, carry: int = CARRY,
-               lr: float = E2E_LR, augment_p: float = 0.0, camera_noise: str = "") -> Path:
+               lr: float = E2E_LR, augment_p: float = 0.0, camera_noise: str = "", progress: bool = False) -> Path:
     """The whole network of a stage's model `init`, trunk and NCPs, fine-tuned on `logs` (their
     centre camera, the labels smoothed as the stage's; with `augment_p` > 0 that share of the runs
     drawn augmented as bidil-train's, side cameras included: models.augment; with `camera_noise`,
@@ -160,7 +165,7 @@ def end_to_end(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: P
                       camera_noise=camera_noise, smooth_s=smooth_s, max_items=max(1, frames // run), precision="auto",
                       init=str(init),
                       on_policy=[str(p) for p in on_policy], log_weights=inherited_weights(init, logs, on_policy),
-                      progress=False, **restart_flags(out),
+                      progress=progress, progress_label=out.stem, **restart_flags(out),
                       extra={"source": "recordings.experiments.stateful_closed_loop end_to_end"})
     return train(cfg)
 

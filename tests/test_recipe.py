@@ -1,0 +1,186 @@
+"""bidil-train --recipe (recordings/recipe.py): the shipped recipe's every stage in one command,
+refusing what it cannot use before any stage, and resuming a stopped run to the same model."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from models.checkpoint import read_record
+from models.train import main as train_main  # bidil-train, in process: --recipe goes to recordings.recipe
+from recordings.recipe import SETTINGS, STAGES, load_recipe
+from tests.conftest import ROOT, SAMPLE, run_main
+
+# the default recipe's stages at a budget a test can run in seconds on the 150-frame sample
+TINY = """arch = "cnn_dncp_v2"
+seed = 0
+smooth_s = 1.5
+val_frac = 0.2
+jungle_share = 0.5
+[frame]
+epochs = 4
+max_items = 96
+lr = 3e-4
+[dagger]
+rounds = 1
+frames = 20
+epochs = 1
+max_items = 16
+val_frames = 20
+[stateful]
+epochs = 2
+lr = 1e-3
+seq_len = 4
+carry = 2
+rounds = 1
+drive_frames = 20
+[end_to_end]
+epochs = 2
+frames = 32
+lr = 1e-4
+seq_len = 4
+carry = 2
+[report]
+frames = 0
+"""
+
+
+@pytest.fixture
+def tiny(tmp_path) -> Path:
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    return path
+
+
+def recording_like_sample(dst: Path, edit, images: bool = True) -> Path:
+    """A copy of the sample recording with its CSV rows passed through `edit` (a list of rows ->
+    rows, each a list of 7 strings); `images` False: without its IMG folder."""
+    shutil.copytree(SAMPLE, dst)
+    if not images:
+        shutil.rmtree(dst / "IMG")
+    rows = [line.split(",") for line in (dst / "driving_log.csv").read_text().splitlines()]
+    (dst / "driving_log.csv").write_text("\n".join(",".join(r) for r in edit(rows)) + "\n")
+    return dst
+
+
+def test_the_default_recipe_file_holds_every_setting_and_is_what_the_shipped_default_was_made_with():
+    recipe = load_recipe("default")
+    assert recipe.file == "models/recipes/default.toml"
+    assert {t: set(recipe.settings[t]) for t in SETTINGS} == SETTINGS
+    prov = read_record(ROOT / "models" / "pretrained" / "cnn_dncp_v2.pt")["provenance"]
+    assert prov["recipe_file"]["file"] == recipe.file and prov["recipe_file"]["settings"] == recipe.settings
+    e2e, stage = prov, prov["init"]["provenance"]   # end to end, over the stage's own round
+    stage0 = stage["init"]["provenance"]            # the stage's round 0, over the DAgger twin
+    twin = stage0["init"]["provenance"]             # the DAgger round's fine-tune, over the frame stage
+    frame = twin["init"]["provenance"]
+    s = recipe.settings
+    assert (frame["epochs"], frame["max_items"], frame["lr"], frame["recovery"], frame["smooth_s"]) == (
+        s["frame"]["epochs"], s["frame"]["max_items"], s["frame"]["lr"], True, s[""]["smooth_s"])
+    assert (twin["epochs"], twin["max_items"]) == (s["dagger"]["epochs"], s["dagger"]["max_items"])
+    assert (stage0["epochs"], stage0["lr"], stage0["seq_len"], stage0["carry"]) == (
+        s["stateful"]["epochs"], s["stateful"]["lr"], s["stateful"]["seq_len"], s["stateful"]["carry"])
+    assert stage["epochs"] == s["stateful"]["epochs"] // 2  # its own round: half the epochs
+    assert (e2e["epochs"], e2e["lr"], e2e["seq_len"], e2e["carry"]) == (
+        s["end_to_end"]["epochs"], s["end_to_end"]["lr"], s["end_to_end"]["seq_len"], s["end_to_end"]["carry"])
+    assert e2e["max_items"] * e2e["seq_len"] * e2e["carry"] == pytest.approx(s["end_to_end"]["frames"], rel=0.01)
+
+
+def test_a_recording_or_recipe_it_cannot_use_is_refused_before_any_stage(tmp_path, tiny, capsys):
+    out = tmp_path / "m.pt"
+    cases = {
+        "no images": recording_like_sample(tmp_path / "noimg", lambda rows: rows, images=False),
+        "1 frame(s) with images": recording_like_sample(tmp_path / "one", lambda rows: rows[:1]),
+        "no steering": recording_like_sample(tmp_path / "flat", lambda rows: [[*r[:3], "0", *r[4:]] for r in rows]),
+        "lack a left or right image": recording_like_sample(tmp_path / "sides", lambda rows: [[r[0], "", "", *r[3:]]
+                                                                                             for r in rows]),
+        "stands still": recording_like_sample(tmp_path / "still", lambda rows: [[*r[:6], "0"] for r in rows]),
+    }
+    for why, log in cases.items():
+        code, err = run_main(train_main, [str(SAMPLE), str(log), "--recipe", str(tiny), "--out", str(out)], capsys)
+        assert code == 2 and why in err and str(log) in err, (why, err)
+    bad = tmp_path / "bad.toml"
+    bad.write_text(TINY.replace("lr = 3e-4", "lr = 3e-4\nlearning_rate = 1"))
+    for recipe, why in (("nonesuch", "no recipe 'nonesuch'"), (str(bad), "unknown: learning_rate")):
+        code, err = run_main(train_main, [str(SAMPLE), "--recipe", recipe, "--out", str(out)], capsys)
+        assert code == 2 and why in err, err
+    code, err = run_main(train_main, ["--recipe", str(tiny), "--out", str(out)], capsys)
+    assert code == 2 and "no recordings" in err
+    out.write_bytes(b"mine")
+    code, err = run_main(train_main, [str(SAMPLE), "--recipe", str(tiny), "--out", str(out)], capsys)
+    assert code == 2 and "exists" in err and out.read_bytes() == b"mine"  # nothing overwritten without --force
+    work = tmp_path / "w"
+    work.mkdir()
+    (work / "recipe.json").write_text(json.dumps({"recipe": "another"}))
+    code, err = run_main(train_main, [str(SAMPLE), "--recipe", str(tiny), "--out", str(tmp_path / "n.pt"),
+                                      "--work", str(work)], capsys)
+    assert code == 2 and "other settings" in err and not (tmp_path / "n.pt").exists()
+    assert [p for p in tmp_path.rglob("*.pt")] == [out]  # no stage ran
+
+
+def recipe_command(tiny: Path, out: Path) -> list[str]:
+    return [str(Path(sys.executable).parent / "bidil-train"), str(SAMPLE), "--recipe", str(tiny), "--out", str(out)]
+
+
+def interrupt_when(cmd: list[str], ready, timeout_s: float = 300) -> subprocess.CompletedProcess:
+    """Run `cmd` and press Ctrl-C (SIGINT) as soon as `ready()` holds."""
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t0 = time.monotonic()
+    while proc.poll() is None and not ready() and time.monotonic() - t0 < timeout_s:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+
+
+def metrics_rows(path: Path) -> int:
+    return max(0, len(path.read_text().splitlines()) - 1) if path.exists() else 0
+
+
+def stages_done(work: Path) -> list[str]:
+    try:
+        return list(json.loads((work / "stages.json").read_text()))
+    except (OSError, ValueError):
+        return []
+
+
+@pytest.mark.slow
+def test_the_recipe_stopped_mid_stage_and_between_stages_resumes_to_the_uninterrupted_model(tmp_path, tiny):
+    whole = tmp_path / "whole.pt"
+    r = subprocess.run(recipe_command(tiny, whole), cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    for k, name in enumerate(STAGES, 1):  # a line when each stage ends, with its figure
+        assert f"stage {k}/{len(STAGES)}: {name} done in" in r.stderr
+    first = r.stderr.split("stage 1/4: frame\n")[1].split("stage 1/4: frame done")[0]
+    assert re.search(r"frame: epoch 4/4: .*\[\d\d:\d\d<\d\d:\d\d", first)  # one bar for the stage, its ETA after <
+    report = json.loads(whole.with_suffix(".report.json").read_text())
+    (row,) = report["rows"]
+    assert row["recording"] == str(SAMPLE) and row["track"] == "lake" and row["seconds"] > 0
+    assert 0 <= row["autonomy_pct"] <= 100 and row["expert_autonomy_pct"] == 100.0 and row["skill_pct"] < 100
+    assert "| recordings/sample |" in r.stdout or f"| {SAMPLE} |" in r.stdout
+    prov = read_record(whole)["provenance"]
+    assert prov["recipe_file"]["file"] == str(tiny.resolve()) and prov["recipe_file"]["settings"] == load_recipe(
+        str(tiny)).settings
+
+    cut = tmp_path / "cut.pt"
+    work = cut.with_suffix(".work")
+    r = interrupt_when(recipe_command(tiny, cut), lambda: metrics_rows(work / "frame.metrics.csv") >= 1)
+    assert r.returncode == 130 and "interrupted" in r.stderr, r.stderr[-2000:]
+    assert stages_done(work) == [] and not cut.exists()  # stopped inside the frame stage, after an epoch
+    r = interrupt_when(recipe_command(tiny, cut), lambda: "dagger" in stages_done(work))
+    assert r.returncode == 130, r.stderr[-2000:]
+    assert "epoch 1/4" not in r.stderr  # went on from the frame stage's last finished epoch
+    assert stages_done(work)[:2] == ["frame", "dagger"] and "end_to_end" not in stages_done(work)
+    r = subprocess.run(recipe_command(tiny, cut), cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0 and "resuming" in r.stderr and "stage 1/4: frame\n" not in r.stderr, r.stderr[-2000:]
+    a, b = read_record(whole)["state_dict"], read_record(cut)["state_dict"]
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)  # the same model, bit for bit
+    assert json.loads(cut.with_suffix(".report.json").read_text())["rows"] == report["rows"]
