@@ -98,3 +98,22 @@ def test_no_figure_is_named_by_a_session():
         found += [f"{model.name}: {s[:80]!r}" for s in strings(read_record(model).get("provenance", {}))
                   if word.search(s)]
     assert not found, found
+
+
+def test_every_generated_table_equals_what_its_result_files_give():
+    """The tables between <!-- table: NAME --> markers are recordings.experiments.tables' output
+    from docs/results/ (rewrite them with `python -m recordings.experiments.tables --write`)."""
+    from recordings.experiments import tables
+
+    used = []
+    for page in PAGES:
+        text = page.read_text()
+        used += [m.group(2) for m in tables.BLOCK.finditer(text)]
+        _, changed = tables.regenerate(text)
+        assert not changed, f"{page.name}: {changed} differ from their files"
+    assert sorted(used) == sorted(tables.TABLES)  # each generated table is in the docs, once
+    # a figure edited by hand in a generated table is caught
+    page = (ROOT / "README.md").read_text()
+    block = next(tables.BLOCK.finditer(page)).group(0)
+    _, changed = tables.regenerate(block.replace("97.1%", "99.9%", 1))
+    assert changed == ["readme-default"]

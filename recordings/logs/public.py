@@ -51,9 +51,11 @@ PUBLIC_RECORDINGS = (
 JUNGLE_RECORDINGS = (
     PublicRecording("rmunoz78/Self_Driving_Car_Data", "929e57519c48c19d88ee36543f71047c3d819413", "Track_2", 4805,
                     "analogue steering"),
-    PublicRecording("7558422012/track3", "0bb6ff0ee22ed94ffa9ce4ec4e6954456908049c", "", 3213, "keyboard steering"),
+    PublicRecording("7558422012/track3", "0bb6ff0ee22ed94ffa9ce4ec4e6954456908049c", "", 3213,
+                    "keyboard steering, some recovery from the cliffs"),
     PublicRecording("nicholas-necyk/self-driving-car-project", "9b1225b533e56ed0e2854924d1c417d9ab3fddad", "track2", 7111,
-                    "keyboard steering; bare file names; a slow driver (12.7 mph)"),
+                    "keyboard steering; bare file names; a slow driver (12.7 mph); listed since 2026-12-23: no "
+                    "shipped model trained on it"),
 )
 TRACKS = {"lake": PUBLIC_RECORDINGS, "jungle": JUNGLE_RECORDINGS}
 

@@ -1,0 +1,252 @@
+"""The docs' tables of figures, generated from the result files under docs/results/.
+
+    python -m recordings.experiments.tables            # which generated tables differ from their files
+    python -m recordings.experiments.tables --write    # rewrite them
+
+A generated table sits in a page between ``<!-- table: NAME -->`` and ``<!-- /table -->``; NAME
+is one of TABLES below, each a function of the result files it names. tests/test_docs.py checks
+that every one in the docs equals what its files give.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from functools import lru_cache
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+RESULTS = REPO / "docs" / "results"
+PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
+BLOCK = re.compile(r"(<!-- table: ([\w-]+) -->\n)(.*?)(<!-- /table -->)", re.DOTALL)
+EXPERT = "the recorded path's expert"  # the autonomy table's name for the world's ceiling
+
+
+@lru_cache(maxsize=None)
+def results(name: str) -> dict:
+    return json.loads((RESULTS / f"{name}.json").read_text())
+
+
+def cell(figures: dict) -> str:
+    """Autonomy and departures, as every closed-loop table writes them: "70.1% (16)"."""
+    return f"{figures['autonomy_pct']:.1f}% ({figures['interventions']})"
+
+
+def autonomy(file: str, model: str) -> dict:
+    """The pooled figures at the server's speed of `model` in an autonomy-table result file."""
+    return results(file)["models"][model]["server"]["pooled"]
+
+
+def seconds(file: str) -> str:
+    """The simulated seconds the default drove in an autonomy-table result file."""
+    return f"{autonomy(file, 'default')['elapsed_s']:,.0f} s"
+
+
+def markdown(head: list[str], rows: list[list[str]]) -> str:
+    return "\n".join(["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+                     + ["| " + " | ".join(r) + " |" for r in rows]) + "\n"
+
+
+def sim_cells(file: str, model: str, track: str | None = None, seeds=(0,)) -> tuple[int, int]:
+    cells = [c for k, c in results(file)["sim"][model].items()
+             if (track is None or k.split("/")[0] == track) and int(k.split("/")[2]) in seeds]
+    return sum(c["held"] for c in cells), len(cells)
+
+
+def held(file: str, model: str, track: str | None = None, seeds=(0,)) -> str:
+    return "{}/{}".format(*sim_cells(file, model, track, seeds))
+
+
+def readme_default() -> str:
+    """The README's table: the default, its twin and the authors' cnn beside the world's ceiling."""
+    link = "[autonomy](docs/closed-loop.md#the-jungle-judged-again)"
+    sim = lambda m: f"{held('domains', m)}; {held('domains', m, seeds=(0, 1, 2))}"  # noqa: E731
+    return markdown(
+        ["frames", "the default", "its frame twin", "the authors' cnn", "the world's ceiling", "command"],
+        [[f"lake, the 10 recordings' held-out parts ({seconds('lake-held-out')})",
+          cell(autonomy("lake-held-out", "default")).replace(")", " departures)"),
+          cell(autonomy("lake-held-out", "frame_twin")), cell(autonomy("lake-held-out-authors-cnn", "authors_cnn")),
+          cell(autonomy("lake-held-out", EXPERT)), link],
+         [f"jungle, the 2 recordings' held-out parts ({seconds('jungle-held-out')})",
+          *[cell(autonomy("jungle-held-out", m)) for m in ("default", "frame_twin", "authors_cnn", EXPERT)], link],
+         [f"jungle, a driver none trained on (nicholas-necyk, {seconds('jungle-unseen-driver')})",
+          *[cell(autonomy("jungle-unseen-driver", m)) for m in ("default", "frame_twin", "authors_cnn", EXPERT)],
+          "the same"],
+         ["bidil-sim, 3 tracks x 4 weathers, commanded 9 mph, 90 s: cells whose car never leaves the road "
+          "(seed 0; seeds 0-2)", sim("default"), sim("frame_twin"), sim("authors_cnn"), "",
+          "[domains](docs/generalisation.md)"]])
+
+
+def jungle_judged_again() -> str:
+    """docs/closed-loop.md: every shipped model and the authors' on the jungle, now and before."""
+    files = ("jungle-held-out", "jungle-held-out-before", "jungle-unseen-driver", "jungle-unseen-driver-before")
+    groups = [("**the world's ceiling** (the expert, the human's steering)", [EXPERT]),
+              ("default (cnn_dncp_v2.pt)", ["default"]), ("frame twin (cnn_dncp_v2_frame.pt)", ["frame_twin"]),
+              ("cnn / cnn_ncp / cnn_dncp (shipped)", ["cnn", "cnn_ncp", "cnn_dncp"]),
+              ("cnn_dncp_v3 / cnn_dncp_v4 (shipped)", ["cnn_dncp_v3", "cnn_dncp_v4"]),
+              ("sim_cnn_dncp_v2 (shipped, bidil-sim's lake only)", ["sim_cnn_dncp_v2"]),
+              ("authors' cnn", ["authors_cnn"]), ("authors' cnn_ncp / cnn_dncp", ["authors_cnn_ncp", "authors_cnn_dncp"]),
+              ("authors' cnn_dncp_v2", ["authors_cnn_dncp_v2"]),
+              ("authors' cnn_dncp_v3 / cnn_dncp_v4", ["authors_cnn_dncp_v3", "authors_cnn_dncp_v4"])]
+    rows = []
+    for label, names in groups:
+        row = [label]
+        for f in files:
+            have = [n for n in names if n in results(f)["models"]]
+            row.append(" / ".join(cell(autonomy(f, n)) for n in have) if len(have) == len(names) else "")
+        if names == [EXPERT]:
+            row = [label, *[f"**{c}**" if k % 2 == 0 else c for k, c in enumerate(row[1:])]]
+        rows.append(row)
+    return markdown(["driver", f"held-out jungle parts (rmunoz78, 7558422012: {seconds(files[0])})",
+                     "before (the fixed fit)", f"nicholas-necyk, a driver no model trained on ({seconds(files[2])})",
+                     "before"], rows)
+
+
+LOST_ORDER = ("lake", "jungle", "desert")
+
+
+def domains_cells() -> str:
+    """docs/generalisation.md: bidil-sim's cells, seed 0 by track and seeds 0 to 2."""
+    names = {"default": "default (cnn_dncp_v2.pt)", "frame_twin": "its frame twin", "authors_cnn": "the authors' cnn",
+             "authors_cnn_dncp_v2": "the authors' cnn_dncp_v2"}
+    rows = []
+    for model, label in names.items():
+        cells = results("domains")["sim"][model]
+        lost = {}
+        for key, c in cells.items():
+            track, weather, _ = key.split("/")
+            lost.setdefault((track, weather), []).append(not c["held"])
+        always = [(t, w) for (t, w), v in lost.items() if all(v)]
+        by_track = "; ".join(f"{t} " + ", ".join(w for tt, w in always if tt == t) for t in LOST_ORDER
+                             if any(tt == t for tt, _ in always))
+        by_track = by_track.replace("jungle day, dusk, night, rain", "every jungle cell")
+        rows.append([label, *[held("domains", model, t) for t in LOST_ORDER], held("domains", model),
+                     held("domains", model, seeds=(0, 1, 2)), by_track or "none"])
+    return markdown(["model", "seed 0: lake", "jungle", "desert", "all 12", "seeds 0 to 2: all 36",
+                     "cells lost (at every seed)"], rows)
+
+
+PERTURBATIONS = {"clean": "clean", "brightness:0.3": "brightness +0.3", "brightness:-0.3": "brightness -0.3",
+                 "gamma:2": "gamma 2", "blur:2": "blur 2 px", "gaussian:0.1": "Gaussian noise 0.1",
+                 "jpeg:20": "JPEG quality 20"}
+
+
+def domains_perturbations() -> str:
+    """docs/generalisation.md: the held-out jungle parts under each camera perturbation."""
+    rec = results("domains")["recorded"]
+    models = ("default", "frame_twin", "authors_cnn", "authors_cnn_dncp_v2")
+    return markdown(["camera", "default", "frame twin", "authors' cnn", "authors' cnn_dncp_v2"],
+                    [[label, *[cell(rec[f"jungle-held-out/{p}"][m]) for m in models]]
+                     for p, label in PERTURBATIONS.items()])
+
+
+ABLATION = (  # (result file, model, what it was trained on, arch)
+    ("domains-paper-recipe", "paper_cnn_dncp_v2", "the two shared lake logs (1,397 rows)", "cnn_dncp_v2"),
+    ("domains-paper-recipe", "paper_cnn", "the two shared lake logs", "cnn"),
+    ("domains-paper-recipe", "paper_public_cnn_dncp_v2",
+     "the shared logs and the 8 public lake recordings (42,975 rows; 6 epochs of 15,000 frames)", "cnn_dncp_v2"),
+)
+
+
+def ablation() -> str:
+    """docs/generalisation.md: the paper's recipe and each component added, bidil-sim's cells at seed 0."""
+    rows = [[what, arch, *[held(f, m, t) for t in LOST_ORDER], held(f, m)] for f, m, what, arch in ABLATION]
+    rows += [[step["trained_on"], step["arch"], *[held(step["file"], step["model"], t) for t in LOST_ORDER],
+              held(step["file"], step["model"])] for step in results("ablation")["steps"]] \
+        if (RESULTS / "ablation.json").exists() else []
+    rows.append(["(the authors' checkpoints)", "cnn / cnn_dncp_v2",
+                 *[f"{held('domains', 'authors_cnn', t)} / {held('domains', 'authors_cnn_dncp_v2', t)}"
+                   for t in LOST_ORDER],
+                 f"{sim_cells('domains', 'authors_cnn')[0]} / {sim_cells('domains', 'authors_cnn_dncp_v2')[0]}"])
+    return markdown(["trained on", "arch", "lake", "jungle", "desert", "all 12"], rows)
+
+
+def short(recording: str) -> str:
+    return recording.split("+")[0] if not recording.startswith("shared+") else recording.split("+")[1]
+
+
+def summary(rows: list[dict], speed: str) -> str:
+    """One cell for several recordings: those charged a departure, then the rest."""
+    charged = [r for r in rows if r[speed]["interventions"]]
+    if len(rows) > 1 and not charged:
+        return f"100.0% each (0 in {sum(r[speed]['elapsed_s'] for r in rows):,.0f} s)"
+    if len(rows) <= 3:
+        return " / ".join(cell(r[speed]) + (": " + ", ".join(f"{r[speed][k]} {k}" for k in ("edge", "tracking")
+                                                              if r[speed].get(k)) if speed == "server" and
+                                            r[speed]["interventions"] else "") for r in rows)
+    return ", ".join(f"{cell(r[speed])} on {short(r['recording'])}" for r in charged) + \
+        f", 100.0% on the other {len(rows) - len(charged)}"
+
+
+def ceiling() -> str:
+    """docs/closed-loop.md: the world's expert on every training recording, in the world now and before."""
+    files = {("ceiling", "the human's steering"): "narrowing fit (now)",
+             ("ceiling-before", "the human's steering"): "fixed 30 m fit (before)",
+             ("ceiling-labeller", "DAgger's labeller"): "narrowing fit (now)",
+             ("ceiling-before-labeller", "DAgger's labeller"): "fixed 30 m fit (before)"}
+    rows = []
+    for (f, expert), world in files.items():
+        for track, label in (("lake", "the {n} lake ones"), ("jungle", "{names}")):
+            group = [r for r in results(f)["rows"] if r["track"] == track]
+            name = label.format(n=len(group), names=" / ".join(short(r["recording"]) for r in group))
+            rows.append([name, world, expert, summary(group, "server"), summary(group, "recorded")])
+    return markdown(["recordings", "the world", "the expert", "9 mph", "the recorded speed"], rows)
+
+
+def public_recordings(track: str) -> str:
+    """docs/training.md: the public recordings the project trains on (recordings/logs/public.py)."""
+    from recordings.logs.public import TRACKS
+
+    return markdown(["repository", "commit", "folder", "rows", "note"],
+                    [[f"`{r.repo}`", f"`{r.commit[:12]}`", f"`{r.folder or '.'}`", f"{r.rows:,}", r.note]
+                     for r in TRACKS[track]])
+
+
+TABLES = {
+    "readme-default": readme_default,
+    "jungle-judged-again": jungle_judged_again,
+    "domains-cells": domains_cells,
+    "domains-perturbations": domains_perturbations,
+    "ablation": ablation,
+    "ceiling": ceiling,
+    "public-lake": lambda: public_recordings("lake"),
+    "public-jungle": lambda: public_recordings("jungle"),
+}
+
+
+def regenerate(text: str) -> tuple[str, list[str]]:
+    """`text` with every generated table replaced by what its files give; the names that changed."""
+    changed = []
+
+    def one(m: re.Match) -> str:
+        name = m.group(2)
+        if name not in TABLES:
+            raise KeyError(f"no generated table {name!r} (known: {', '.join(TABLES)})")
+        new = TABLES[name]()
+        if new != m.group(3):
+            changed.append(name)
+        return m.group(1) + new + m.group(4)
+
+    return BLOCK.sub(one, text), changed
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m recordings.experiments.tables", description=__doc__.splitlines()[0])
+    p.add_argument("--write", action="store_true", help="rewrite the tables that differ")
+    a = p.parse_args(argv)
+    stale = []
+    for page in PAGES:
+        text = page.read_text()
+        new, changed = regenerate(text)
+        stale += [f"{page.relative_to(REPO)}: {name}" for name in changed]
+        if a.write and changed:
+            page.write_text(new)
+    for line in stale:
+        print(("rewritten: " if a.write else "differs from its files: ") + line)
+    return 0 if a.write or not stale else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
