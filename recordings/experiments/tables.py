@@ -204,6 +204,34 @@ def public_recordings(track: str) -> str:
                      for r in TRACKS[track]])
 
 
+def world_validation_panel() -> str:
+    """docs/closed-loop.md: the validation panel in bidil-sim and in the recorded world of its logs."""
+    from recordings.experiments.world_validation import table
+
+    r = results("world-validation-2026-12-15-panel")
+    return table(r["results"], r["widths"]) + "\n"
+
+
+def world_validation_checks() -> str:
+    """docs/closed-loop.md: the validation's three requirements per track."""
+    from recordings.experiments.world_validation import stayed_on_road
+
+    r = results("world-validation-2026-12-15-panel")
+    rows = []
+    for track in r["widths"]:
+        runs = [m[track] for m in r["results"].values() if track in m]
+        on = [x for x in runs if stayed_on_road(x["sim"])]
+        off = [x for x in runs if not stayed_on_road(x["sim"])]
+        c = r["checks"][track]
+        rows.append([track, f"{'no' if c['stayed_on_but_below_95'] else 'yes'} "
+                            f"({sum(x['recorded']['autonomy_pct'] == 100.0 for x in on)} of {len(on)} at 100%)",
+                     f"{'no' if c['left_but_not_charged'] else 'yes'} "
+                     f"({sum(x['recorded']['interventions'] > 0 for x in off)} of {len(off)})",
+                     f"{c['spearman']:.3f}", "PASS" if c["passed"] else "FAIL"])
+    return markdown(["track", "every model on the road all lap scores >= 95%", "every model that left the road is "
+                     "charged", "Spearman (>= 0.8)", "verdict"], rows)
+
+
 TABLES = {
     "readme-default": readme_default,
     "jungle-judged-again": jungle_judged_again,
@@ -213,6 +241,8 @@ TABLES = {
     "ceiling": ceiling,
     "public-lake": lambda: public_recordings("lake"),
     "public-jungle": lambda: public_recordings("jungle"),
+    "world-validation-panel": world_validation_panel,
+    "world-validation-checks": world_validation_checks,
 }
 
 
