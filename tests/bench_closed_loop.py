@@ -6,6 +6,9 @@ from the command's start (server start included) to its summary, on one core.
 Runs `taskset -c CORES bidil-replay LOG --closed-loop --model --frames N --threads 1` (client
 and server share the core) and prints a table: frames, wall s, frames/s over the whole command,
 and the drive's own frames/s from the summary. Default log: ../shared/data/udacity/lake_curves.
+
+`--json OUT.json` also writes the printed tables there with the commit, date, machine and
+command (recordings/experiments/results.py).
 """
 
 import argparse
@@ -16,6 +19,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from recordings.experiments.results import PrintedTables
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -45,4 +50,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with PrintedTables.from_argv():
+        main()

@@ -5,6 +5,9 @@
 1. LTC sequence forward + backward, batch 40 x 16 steps, on each cnn_dncp_v2 wiring, against
    ncps.torch.LTCCell with the same weights (outputs checked equal first). Both on one thread.
 2. The full cnn_dncp_v2 single step (batch 1, no grad) on one thread: p50 and p99.
+
+`--json OUT.json` also writes the printed tables there with the commit, date, machine and
+command (recordings/experiments/results.py).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import torch
 from models.ltc import LtcCell
 from models.nets import ARCHITECTURES, DriveNet
 from models.wiring import ncp_wiring
+from recordings.experiments.results import PrintedTables
 
 
 def timeit(fn, repeats: int, warmup: int = 5) -> np.ndarray:
@@ -79,8 +83,13 @@ def bench_step(repeats: int = 2000) -> None:
     print(f"| {np.percentile(t, 50):.3f} | {np.percentile(t, 99):.3f} | {t.mean():.3f} |")
 
 
-if __name__ == "__main__":
+def main() -> None:
     torch.set_num_threads(1)
     print(f"machine: {platform.processor() or platform.machine()}, {torch.get_num_threads()} thread, torch {torch.__version__}\n")
     bench_ltc()
     bench_step()
+
+
+if __name__ == "__main__":
+    with PrintedTables.from_argv():
+        main()

@@ -19,6 +19,9 @@ frames/s over all clients, and the server's CPU time per frame (utime + stime fr
 Servers: bidil-drive as it was before the thread policy (torch, torch's default of one thread per
 core), bidil-drive's default (backend auto, 1 thread), each backend alone at 1 thread, and the
 do-nothing server. Conditions take turns per server, so drift hits them alike.
+
+`--json OUT.json` also writes the printed tables there with the commit, date, machine and
+command (recordings/experiments/results.py).
 """
 
 from __future__ import annotations
@@ -32,6 +35,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from recordings.experiments.results import PrintedTables
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -251,4 +256,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with PrintedTables.from_argv():
+        main()

@@ -1,6 +1,9 @@
 """Benchmark the headless simulator's renderer (a script that prints a table; not a test).
 
-    .venv/bin/python tests/bench_sim.py
+    .venv/bin/python tests/bench_sim.py [--json OUT.json]
+
+`--json OUT.json` also writes the printed tables there with the commit, date, machine and
+command (recordings/experiments/results.py).
 """
 
 from __future__ import annotations
@@ -10,10 +13,12 @@ import time
 import numpy as np
 import torch
 
+from recordings.experiments.results import PrintedTables
 from recordings.worlds.synthetic.render import WEATHERS, render
 from recordings.worlds.synthetic.track import TRACKS
 
-if __name__ == "__main__":
+
+def main() -> None:
     torch.set_num_threads(1)
     print("renderer, 320x160 centre camera, one core (frames/s)")
     print("| track | " + " | ".join(WEATHERS) + " |")
@@ -27,3 +32,8 @@ if __name__ == "__main__":
                 render(t, *t.centre[i], float(t.heading(i)), w, index_hint=int(i))
             row.append(f"{len(idx) / (time.perf_counter() - t0):.0f}")
         print(f"| {t.name} | " + " | ".join(row) + " |")
+
+
+if __name__ == "__main__":
+    with PrintedTables.from_argv():
+        main()

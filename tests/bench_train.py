@@ -12,6 +12,9 @@ threads, as bidil-train does, and take turns step by step. Rows:
 - bidil's DriveNet at float32, and with ``--precision bf16`` (trunk in bfloat16, LTC in float32).
 A second table times bidil-train's data loader on ../shared/data/udacity (skipped when absent):
 reading, augmenting (p 0.6) and preprocessing one batch, which the step above does not include.
+
+`--json OUT.json` also writes the printed tables there with the commit, date, machine and
+command (recordings/experiments/results.py).
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import torch
 
 from models.ltc import run_cells
 from models.nets import ARCHITECTURES, DriveNet
+from recordings.experiments.results import PrintedTables
 
 SHARED_LOGS = Path(__file__).resolve().parents[2] / "shared" / "data" / "udacity"
 
@@ -216,4 +220,5 @@ def print_loader(step_s: float | None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with PrintedTables.from_argv():
+        main()

@@ -111,7 +111,8 @@ def test_every_generated_table_equals_what_its_result_files_give():
         used += [m.group(2) for m in tables.BLOCK.finditer(text)]
         _, changed = tables.regenerate(text)
         assert not changed, f"{page.name}: {changed} differ from their files"
-    assert sorted(used) == sorted(tables.TABLES)  # each generated table is in the docs, once
+    named = [u for u in used if not u.startswith("printed:")]  # the benches' tables: printed:FILE:K
+    assert sorted(named) == sorted(tables.TABLES)  # each generated table is in the docs, once
     # a figure edited by hand in a generated table is caught
     page = (ROOT / "README.md").read_text()
     block = next(tables.BLOCK.finditer(page)).group(0)

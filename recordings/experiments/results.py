@@ -43,8 +43,13 @@ def machine() -> str:
 def stamp(argv: list[str] | None = None) -> dict:
     """The commit, the date (UTC), the machine and the exact command of this run."""
     args = sys.argv[1:] if argv is None else argv
-    prog = f"python -m {sys.modules['__main__'].__spec__.name}" if getattr(sys.modules.get("__main__"), "__spec__", None) \
-        else Path(sys.argv[0]).name
+    script = Path(sys.argv[0]).resolve()
+    if getattr(sys.modules.get("__main__"), "__spec__", None):
+        prog = f"python -m {sys.modules['__main__'].__spec__.name}"
+    elif script.suffix == ".py" and script.is_relative_to(REPO):
+        prog = f"python {script.relative_to(REPO)}"  # a script of the repository's, e.g. tests/bench_sim.py
+    else:
+        prog = script.name  # a console script, e.g. bidil-train
     return {"commit": commit(), "date": datetime.now(timezone.utc).strftime("%Y-%m-%d"), "machine": machine(),
             "command": " ".join([prog, *args])}
 
@@ -59,3 +64,69 @@ def write_results(path: Path, results: dict, started: dict | None = None) -> Pat
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({**(started or stamp()), **results}, indent=1) + "\n")
     return path
+
+
+def markdown_tables(text: str) -> list[dict]:
+    """The Markdown tables in printed `text`, each with the line printed before it as its title:
+    [{"title", "head", "rows"}], cells as printed."""
+    out, lines = [], text.splitlines()
+    k = 0
+    while k < len(lines):
+        if lines[k].startswith("|") and k + 1 < len(lines) and lines[k + 1].startswith("|---"):
+            title = next((x for x in reversed(lines[:k]) if x.strip() and not x.startswith("|")), "")
+            split = lambda row: [c.strip() for c in row.strip().strip("|").split("|")]  # noqa: E731
+            head, k = split(lines[k]), k + 2
+            rows = []
+            while k < len(lines) and lines[k].startswith("|"):
+                rows.append(split(lines[k]))
+                k += 1
+            out.append({"title": title.strip(), "head": head, "rows": rows})
+        else:
+            k += 1
+    return out
+
+
+class PrintedTables:
+    """`with PrintedTables(path):` around a script that prints Markdown tables (the benches):
+    what it prints still goes to the terminal, and at the end its tables are written to `path` as
+    JSON with the run's stamp (write_results: never overwritten). path None: nothing is written."""
+
+    def __init__(self, path: Path | None, argv: list[str] | None = None) -> None:
+        self.path, self.started, self.printed = path, stamp(argv), []
+        if path is not None and Path(path).exists():
+            raise FileExistsError(f"{path} exists; remove it or choose another file")
+
+    def __enter__(self) -> "PrintedTables":
+        self.stdout = sys.stdout
+        outer = self
+
+        class Tee:
+            def write(self, s: str) -> int:
+                outer.printed.append(s)
+                return outer.stdout.write(s)
+
+            def flush(self) -> None:
+                outer.stdout.flush()
+
+        sys.stdout = Tee()
+        return self
+
+    def __exit__(self, kind, *_) -> None:
+        sys.stdout = self.stdout
+        if self.path is not None and kind is None:
+            write_results(self.path, {"tables": markdown_tables("".join(self.printed))}, self.started)
+
+    @classmethod
+    def from_argv(cls) -> "PrintedTables":
+        """For a script's ``__main__``: takes ``--json OUT`` out of sys.argv (the script's own
+        arguments stay for its parser) and writes the tables there; the stamp's command keeps it."""
+        argv = sys.argv[1:]
+        path = None
+        if "--json" in argv:
+            k = argv.index("--json")
+            if k + 1 >= len(argv):
+                raise SystemExit("--json needs a file")
+            path = Path(argv[k + 1])
+            sys.argv[1:] = argv[:k] + argv[k + 2:]
+        out = cls(path, argv)
+        return out

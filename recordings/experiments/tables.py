@@ -4,7 +4,9 @@
     python -m recordings.experiments.tables --write    # rewrite them
 
 A generated table sits in a page between ``<!-- table: NAME -->`` and ``<!-- /table -->``; NAME
-is one of TABLES below, each a function of the result files it names. tests/test_docs.py checks
+is one of TABLES below, each a function of the result files it names, or ``printed:FILE:K``: the
+K-th table a bench printed, from its ``--json`` file docs/results/FILE.json
+(recordings/experiments/results.py). tests/test_docs.py checks
 that every one in the docs equals what its files give.
 """
 
@@ -20,7 +22,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 RESULTS = REPO / "docs" / "results"
 PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
-BLOCK = re.compile(r"(<!-- table: ([\w-]+) -->\n)(.*?)(<!-- /table -->)", re.DOTALL)
+BLOCK = re.compile(r"(<!-- table: ([\w:-]+) -->\n)(.*?)(<!-- /table -->)", re.DOTALL)
 EXPERT = "the recorded path's expert"  # the autonomy table's name for the world's ceiling
 
 
@@ -246,15 +248,28 @@ TABLES = {
 }
 
 
+def printed(name: str) -> str:
+    """printed:FILE:K: the K-th Markdown table of a bench's --json file, as it printed it."""
+    _, file, k = name.split(":")
+    table = results(file)["tables"][int(k)]
+    return markdown(table["head"], table["rows"])
+
+
+def render(name: str) -> str:
+    if name.startswith("printed:"):
+        return printed(name)
+    if name not in TABLES:
+        raise KeyError(f"no generated table {name!r} (known: {', '.join(TABLES)}, printed:FILE:K)")
+    return TABLES[name]()
+
+
 def regenerate(text: str) -> tuple[str, list[str]]:
     """`text` with every generated table replaced by what its files give; the names that changed."""
     changed = []
 
     def one(m: re.Match) -> str:
         name = m.group(2)
-        if name not in TABLES:
-            raise KeyError(f"no generated table {name!r} (known: {', '.join(TABLES)})")
-        new = TABLES[name]()
+        new = render(name)
         if new != m.group(3):
             changed.append(name)
         return m.group(1) + new + m.group(4)
