@@ -23,7 +23,8 @@ def test_a_result_file_is_stamped_and_never_overwritten(tmp_path):
 
 
 def test_printed_markdown_tables_are_read_back_with_their_titles():
-    text = "machine: x\n\nLTC step (ms)\n| wiring | p50 |\n|---|---|\n| a | 1.0 |\n| b | 2.5 |\nnot a table\n| k |\n|---|\n| v |\n"
+    text = ("machine: x\n\nLTC step (ms)\n| wiring | p50 |\n|---|---|\n| a | 1.0 |\n| b | 2.5 |\n"
+            "not a table\n| k |\n|---|\n| v |\n")
     assert markdown_tables(text) == [
         {"title": "LTC step (ms)", "head": ["wiring", "p50"], "rows": [["a", "1.0"], ["b", "2.5"]]},
         {"title": "not a table", "head": ["k"], "rows": [["v"]]}]

@@ -44,6 +44,7 @@ from models.evaluate import predict_segments
 from models.policy import DrivePolicy
 from models.train import train
 from models.training_run import TrainConfig, collapsed, zero_mse
+from recordings.experiments.results import stamp
 
 SHARED = Path(__file__).resolve().parents[3] / "shared"
 GUARD_TRIES = 3  # --guard: runs of a frame twin before a collapsed one is kept, as models.experiments.pretrain does
@@ -125,6 +126,7 @@ def main(argv=None) -> None:
         return
     authors = authors_models(a.work)
     own: dict = {}  # the rows this run makes
+    started = stamp(argv)  # each row names the commit, date, machine and command that made it
     budget = {"epochs": a.epochs, "frames_per_epoch": a.frames_per_epoch, "smooth_s": a.smooth_s,
               "eval_frames": a.eval_frames, "seq_len": a.seq_len, "ncps_epochs": a.ncps_epochs,
               "ncps_seq_len": a.ncps_seq_len, "ncps_carry": a.ncps_carry}
@@ -188,11 +190,12 @@ def main(argv=None) -> None:
             if mode == "sequence":
                 row["every_2nd_frame"] = score(out, rec2, state)
                 row["reset"] = score(out, rec, "reset")
-            results = record(results_path, fold, name, row, budget, own)
+            results = record(results_path, fold, name, row, budget, own, started)
             print(f"{fold} {name}: skill {row['score']['skill']:.3f} ({minutes:.1f} min)", file=sys.stderr, flush=True)
         for name, pt in authors.items():
             if name not in results[fold]:
-                results = record(results_path, fold, name, {"score": score(pt, rec, "reset")}, budget, own)
+                results = record(results_path, fold, name, {"score": score(pt, rec, "reset")}, budget, own,
+                                 started)
     print(markdown(results, [d.repo for d, _ in drivers[: a.folds]]))
 
 
@@ -229,11 +232,13 @@ def update_results(path: Path, update) -> dict:
     return results
 
 
-def record(path: Path, fold: str, name: str, row: dict, budget: dict, own: dict) -> dict:
+def record(path: Path, fold: str, name: str, row: dict, budget: dict, own: dict,
+           made: dict | None = None) -> dict:
     """Add one result to WORK/results.json (two runs may share a work folder: other seeds, other
-    models). `own` holds every row this run made, written again each time, so no other writer can
+    models), with `made` (recordings.experiments.results.stamp of the run: its commit, date, machine
+    and command). `own` holds every row this run made, written again each time, so no other writer can
     drop one."""
-    own.setdefault(fold, {})[name] = {**row, "budget": budget}
+    own.setdefault(fold, {})[name] = {**row, "budget": budget, "made": made}
 
     def add(results: dict) -> None:
         for f, rows in own.items():

@@ -35,6 +35,7 @@ from models.nets import ARCHITECTURES
 from models.train import train
 from models.training_run import TrainConfig, collapsed, paths_for, zero_mse
 from models.train_ncps import train_ncps
+from recordings.experiments.results import stamp
 from recordings.logs.public import TRACKS, found, shared_lake_logs, track_share_weights
 
 PRETRAINED = Path(__file__).resolve().parents[1] / "pretrained"
@@ -90,6 +91,7 @@ def main(argv=None) -> None:
     a.out.mkdir(parents=True, exist_ok=True)
     summary_path = a.out / "metrics.json"
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+    started = stamp(argv)  # each architecture's entry names the commit, date, machine and command that made it
     features: dict = {}
     for arch in a.archs:
         t0 = time.perf_counter()
@@ -125,7 +127,7 @@ def main(argv=None) -> None:
         for kind in ("metrics", "plot"):
             if paths_for(src)[kind].exists():
                 shutil.copyfile(paths_for(src)[kind], paths_for(dst)[kind])
-        summary[arch] = {"shipped": best,
+        summary[arch] = {"shipped": best, "made": started,
                          **{k: {n: v for n, v in r.items() if n != "file"} for k, r in runs.items()}}
         summary_path.write_text(json.dumps(summary, indent=2) + "\n")
         print(f"{arch}: shipped the {best} model (val MSE " + ", ".join(

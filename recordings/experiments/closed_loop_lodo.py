@@ -61,6 +61,7 @@ from pathlib import Path
 from models.recovery import HEADING_DEG, check_ranges
 from models.stage_options import add_stage_options, check_stage_options
 from recordings.expert import SMOOTH_S
+from recordings.experiments.results import stamp
 from recordings.experiments.stateful_closed_loop import CARRY, SEQ_LEN, condition_world, frames_at
 from recordings.logs.public import track_share_weights, training_recordings
 
@@ -211,6 +212,7 @@ def main(argv=None) -> None:
     missing = [h for h in a.hold_out if h not in every]
     if missing:
         p.error(f"not found: {', '.join(missing)} (have: {', '.join(every)})")
+    started = stamp(argv)  # each result names the commit, date, machine and command that made it
     results_path = a.work / "results.json"
     results = json.loads(results_path.read_text()) if results_path.exists() else {}
     made = {r: {k: getattr(a, k) for k in OPTIONS[r]} for r in a.recipes}
@@ -281,7 +283,8 @@ def main(argv=None) -> None:
                     extra = ({"recovery_mph": a.recovery_mph, "recovery_heading_deg": a.recovery_heading_deg}
                              if recipe == "recovery" else {})
                 results[key] = {"held_out": held, "track": track, "recipe": recipe, "seed": seed, "file": str(model),
-                                **evaluate(model, log, track, a.eval_frames), **extra, "options": made[recipe]}
+                                **evaluate(model, log, track, a.eval_frames), **extra, "options": made[recipe],
+                                "made": started}
                 save_result(results_path, results, key)
                 add_conditions(results, key, log, track, a.eval_frames, results_path, a.fps, a.recorded_speed,
                                a.conditions)

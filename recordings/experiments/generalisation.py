@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 from models.nets import ARCHITECTURES
+from recordings.experiments.results import stamp
 from models.train import train
 from models.training_run import TrainConfig
 
@@ -67,6 +68,7 @@ def main(argv=None) -> None:
             drive_track(TRACKS["lake"], "day", a.laps, expert_control(TRACKS["lake"], 12.0), recorder=w)
         print(f"recorded {w.rows} expert frames in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     results = json.loads((a.work / "results.json").read_text()) if (a.work / "results.json").exists() else {}
+    started = stamp(argv)  # each result names the commit, date, machine and command that made it
     for arch in a.archs:
         for mode, state in (("frame", "reset"), ("sequence", "keep")):
             key = f"{arch}/{mode}"
@@ -80,7 +82,7 @@ def main(argv=None) -> None:
             for track, weather, _ in CONDITIONS:
                 runs[f"{track}/{weather}"] = closed_loop(model, track, weather, state,
                                                          a.work / "drives" / f"{arch}_{mode}_{track}_{weather}")
-            results[key] = {"arch": arch, "mode": mode, "state": state, "runs": runs}
+            results[key] = {"arch": arch, "mode": mode, "state": state, "runs": runs, "made": started}
             (a.work / "results.json").write_text(json.dumps(results, indent=2) + "\n")
             print(f"{key}: " + ", ".join(f"{k} {v['distance_laps']:.2f} laps" for k, v in runs.items()),
                   file=sys.stderr, flush=True)

@@ -38,6 +38,8 @@ import json
 import sys
 from pathlib import Path
 
+from recordings.experiments.results import stamp
+
 FRAME_TWIN = Path(__file__).resolve().parents[2] / "models" / "pretrained" / "cnn_dncp_v2_frame.pt"
 SEQ_LEN, CARRY = 16, 4  # the NCP stage's runs: CARRY steps of SEQ_LEN frames, the state carried between them
 REFERENCE_FPS = 15.0  # another frame rate drives the simulated time of the frames asked for at this rate
@@ -232,6 +234,7 @@ def main(argv=None) -> None:
     a.work.mkdir(parents=True, exist_ok=True)
     results_path = a.work / "results.json"
     results = json.loads(results_path.read_text()) if results_path.exists() else {}
+    started = stamp(argv)  # each result names the commit, date, machine and command that made it
     if a.table:
         print(markdown(results, a.conditions))
         return
@@ -253,7 +256,7 @@ def main(argv=None) -> None:
                 continue
             print(f"{name}: {condition}", file=sys.stderr)
             results[key] = {"model": name, "file": str(model), "condition": condition,
-                            **evaluate(model, condition, a.eval_frames, srcs)}
+                            **evaluate(model, condition, a.eval_frames, srcs), "made": started}
             results_path.write_text(json.dumps(results, indent=1))
     print(markdown(results, a.conditions))
 

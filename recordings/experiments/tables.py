@@ -89,7 +89,8 @@ def jungle_judged_again() -> str:
               ("cnn / cnn_ncp / cnn_dncp (shipped)", ["cnn", "cnn_ncp", "cnn_dncp"]),
               ("cnn_dncp_v3 / cnn_dncp_v4 (shipped)", ["cnn_dncp_v3", "cnn_dncp_v4"]),
               ("sim_cnn_dncp_v2 (shipped, bidil-sim's lake only)", ["sim_cnn_dncp_v2"]),
-              ("authors' cnn", ["authors_cnn"]), ("authors' cnn_ncp / cnn_dncp", ["authors_cnn_ncp", "authors_cnn_dncp"]),
+              ("authors' cnn", ["authors_cnn"]),
+              ("authors' cnn_ncp / cnn_dncp", ["authors_cnn_ncp", "authors_cnn_dncp"]),
               ("authors' cnn_dncp_v2", ["authors_cnn_dncp_v2"]),
               ("authors' cnn_dncp_v3 / cnn_dncp_v4", ["authors_cnn_dncp_v3", "authors_cnn_dncp_v4"])]
     rows = []
