@@ -265,10 +265,6 @@ def parse_log_weight(text: str) -> tuple[str, float]:
 
 
 def main(argv=None) -> None:
-    if any(x == "--recipe" or x.startswith("--recipe=") for x in (sys.argv[1:] if argv is None else argv)):  # the shipped recipe's stages, one after another
-        from recordings.recipe import main as recipe_main
-
-        return recipe_main(argv)
     p = argparse.ArgumentParser(prog="bidil-train", fromfile_prefix_chars="@",
                                 description="Train a model on Udacity recordings or comma.ai files (@LIST reads paths from a file).",
                                 epilog="bidil-train LOG... --recipe default --out MODEL.pt runs every stage of the shipped "

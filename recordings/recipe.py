@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from recordings.experiments.results import stamp, write_results
+from models.results import stamp, write_results
 
 RECIPES = Path(__file__).resolve().parents[1] / "models" / "recipes"
 STAGES = ("frame", "dagger", "stateful", "end_to_end")
@@ -228,7 +228,7 @@ class RecipeRun:
 
     def stateful(self, dagger: dict) -> tuple[dict, str]:
         from models.checkpoint import read_record
-        from recordings.experiments.stateful_closed_loop import own_rounds
+        from recordings.stages import own_rounds
 
         s = self.recipe["stateful"]
         drives = {Path(d): Path(src) for d, src in dagger["drives"].items()}
@@ -240,7 +240,7 @@ class RecipeRun:
 
     def end_to_end(self, stateful: dict) -> tuple[dict, str]:
         from models.checkpoint import read_record
-        from recordings.experiments.stateful_closed_loop import end_to_end
+        from recordings.stages import end_to_end
 
         s = self.recipe["end_to_end"]
         drives = {Path(d): Path(src) for d, src in stateful["drives"].items()}
@@ -372,3 +372,14 @@ def main(argv: list[str] | None = None) -> None:
           f"{report['speed']}, {report['rule']} rule):")
     print(report_table(report))
     print(f"(also in {report_path}; serve it with: bidil-drive {a.out})")
+
+
+def train_main(argv: list[str] | None = None) -> None:
+    """The console script bidil-train: the recipe's stages with --recipe, else one bidil-train run
+    (models.train)."""
+    args = sys.argv[1:] if argv is None else argv
+    if any(x == "--recipe" or x.startswith("--recipe=") for x in args):
+        return main(argv)
+    from models.train import main as train_one
+
+    return train_one(argv)

@@ -8,7 +8,7 @@ and server share the core) and prints a table: frames, wall s, frames/s over the
 and the drive's own frames/s from the summary. Default log: ../shared/data/udacity/lake_curves.
 
 `--json OUT.json` also writes the printed tables there with the commit, date, machine and
-command (recordings/experiments/results.py).
+command (models/results.py).
 """
 
 import argparse
@@ -20,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from recordings.experiments.results import PrintedTables
+from models.results import PrintedTables
 
 ROOT = Path(__file__).resolve().parents[1]
 

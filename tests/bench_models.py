@@ -7,7 +7,7 @@
 2. The full cnn_dncp_v2 single step (batch 1, no grad) on one thread: p50 and p99.
 
 `--json OUT.json` also writes the printed tables there with the commit, date, machine and
-command (recordings/experiments/results.py).
+command (models/results.py).
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ import torch
 
 from models.ltc import LtcCell
 from models.nets import ARCHITECTURES, DriveNet
+from models.results import PrintedTables
 from models.wiring import ncp_wiring
-from recordings.experiments.results import PrintedTables
 
 
 def timeit(fn, repeats: int, warmup: int = 5) -> np.ndarray:

@@ -21,7 +21,7 @@ core), bidil-drive's default (backend auto, 1 thread), each backend alone at 1 t
 do-nothing server. Conditions take turns per server, so drift hits them alike.
 
 `--json OUT.json` also writes the printed tables there with the commit, date, machine and
-command (recordings/experiments/results.py).
+command (models/results.py).
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from recordings.experiments.results import PrintedTables
+from models.results import PrintedTables
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))

@@ -3,7 +3,7 @@
     .venv/bin/python tests/bench_sim.py [--json OUT.json]
 
 `--json OUT.json` also writes the printed tables there with the commit, date, machine and
-command (recordings/experiments/results.py).
+command (models/results.py).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import time
 import numpy as np
 import torch
 
-from recordings.experiments.results import PrintedTables
+from models.results import PrintedTables
 from recordings.worlds.synthetic.render import WEATHERS, render
 from recordings.worlds.synthetic.track import TRACKS
 

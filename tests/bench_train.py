@@ -14,7 +14,7 @@ A second table times bidil-train's data loader on ../shared/data/udacity (skippe
 reading, augmenting (p 0.6) and preprocessing one batch, which the step above does not include.
 
 `--json OUT.json` also writes the printed tables there with the commit, date, machine and
-command (recordings/experiments/results.py).
+command (models/results.py).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ import torch
 
 from models.ltc import run_cells
 from models.nets import ARCHITECTURES, DriveNet
-from recordings.experiments.results import PrintedTables
+from models.results import PrintedTables
 
 SHARED_LOGS = Path(__file__).resolve().parents[2] / "shared" / "data" / "udacity"
 

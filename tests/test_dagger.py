@@ -272,7 +272,7 @@ def test_a_stopped_experiment_trains_again_what_it_had_not_finished(tmp_path, mo
     import models.train_ncps
     from models.training_run import epochs_done, paths_for, write_metrics
     from recordings.experiments.closed_loop_lodo import train_recipe
-    from recordings.experiments.stateful_closed_loop import train_stage
+    from recordings.stages import train_stage
 
     asked = []
     monkeypatch.setattr(models.train, "train", lambda cfg: asked.append(("train", cfg.resume, cfg.force)) or cfg.out)
@@ -305,7 +305,7 @@ def test_a_stage_and_its_fine_tune_keep_the_architecture_and_smoothing_of_the_mo
 
     from models.checkpoint import read_record, save_model
     from models.nets import DriveNet
-    from recordings.experiments.stateful_closed_loop import end_to_end, train_stage
+    from recordings.stages import end_to_end, train_stage
 
     torch.manual_seed(0)
     init = save_model(tmp_path / "ncp.pt", DriveNet("cnn_ncp").eval(), provenance={"smooth_s": 0.5})
@@ -325,7 +325,7 @@ def test_the_lodo_stage_drives_the_rounds_it_is_given_each_over_the_last(tmp_pat
     from pathlib import Path
 
     import recordings.experiments.closed_loop_lodo as lodo
-    import recordings.experiments.stateful_closed_loop as scl
+    import recordings.stages as scl
 
     trained = []
     monkeypatch.setattr(scl, "drives", lambda model, srcs, out, frames, seed, progress=False: {out: Path(model.name)})
@@ -377,7 +377,7 @@ def test_the_end_to_end_fine_tune_trains_the_whole_network_with_the_state_or_wit
 
     from models.checkpoint import load_model
     from models.training_run import paths_for
-    from recordings.experiments.stateful_closed_loop import end_to_end
+    from recordings.stages import end_to_end
 
     drive = collect(model_file, [Source(SAMPLE)], tmp_path / "round", 20, seed=0, speed_modes=("server",),
                     progress=False)[0]["dir"]

@@ -16,7 +16,7 @@ import pytest
 import torch
 
 from models.checkpoint import read_record
-from models.train import main as train_main  # bidil-train, in process: --recipe goes to recordings.recipe
+from recordings.recipe import train_main  # the console script bidil-train, in process
 from recordings.recipe import SETTINGS, STAGES, load_recipe
 from tests.conftest import ROOT, SAMPLE, run_main
 

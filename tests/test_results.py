@@ -1,4 +1,4 @@
-"""Results as data (recordings/experiments/results.py): each result file names its commit, date,
+"""Results as data (models/results.py): each result file names its commit, date,
 machine and command, is never overwritten, and a bench's printed tables come back as rows."""
 
 import json
@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from recordings.experiments.results import PrintedTables, markdown_tables, stamp, write_results
+from models.results import PrintedTables, markdown_tables, stamp, write_results
 from tests.conftest import ROOT
 
 
@@ -33,7 +33,7 @@ def test_printed_markdown_tables_are_read_back_with_their_titles():
 def test_a_bench_run_with_json_writes_what_it_printed(tmp_path):
     out = tmp_path / "bench.json"
     script = tmp_path / "bench.py"
-    script.write_text("from recordings.experiments.results import PrintedTables\n"
+    script.write_text("from models.results import PrintedTables\n"
                       "import sys\n"
                       "with PrintedTables.from_argv():\n"
                       "    assert sys.argv[1:] == ['--n', '3'], sys.argv  # --json is taken out\n"

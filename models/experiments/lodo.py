@@ -42,9 +42,9 @@ from models.checkpoint import load_model
 from models.dataset import load_recordings, segments, split
 from models.evaluate import predict_segments
 from models.policy import DrivePolicy
+from models.results import stamp
 from models.train import train
 from models.training_run import TrainConfig, collapsed, zero_mse
-from recordings.experiments.results import stamp
 
 SHARED = Path(__file__).resolve().parents[3] / "shared"
 GUARD_TRIES = 3  # --guard: runs of a frame twin before a collapsed one is kept, as models.experiments.pretrain does
@@ -235,7 +235,7 @@ def update_results(path: Path, update) -> dict:
 def record(path: Path, fold: str, name: str, row: dict, budget: dict, own: dict,
            made: dict | None = None) -> dict:
     """Add one result to WORK/results.json (two runs may share a work folder: other seeds, other
-    models), with `made` (recordings.experiments.results.stamp of the run: its commit, date, machine
+    models), with `made` (models.results.stamp of the run: its commit, date, machine
     and command). `own` holds every row this run made, written again each time, so no other writer can
     drop one."""
     own.setdefault(fold, {})[name] = {**row, "budget": budget, "made": made}

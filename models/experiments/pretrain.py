@@ -34,8 +34,8 @@ from models.dataset import load_recordings, split
 from models.nets import ARCHITECTURES
 from models.train import train
 from models.training_run import TrainConfig, collapsed, paths_for, zero_mse
+from models.results import stamp
 from models.train_ncps import train_ncps
-from recordings.experiments.results import stamp
 from recordings.logs.public import TRACKS, found, shared_lake_logs, track_share_weights
 
 PRETRAINED = Path(__file__).resolve().parents[1] / "pretrained"

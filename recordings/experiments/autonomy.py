@@ -29,8 +29,8 @@ import sys
 from dataclasses import asdict
 from pathlib import Path
 
+from models.results import stamp, write_results
 from recordings.experiments.compare import paired_difference, runs_units
-from recordings.experiments.results import stamp, write_results
 from recordings.scoring import drive_logs, expert_logs, pooled
 from recordings.worlds.recorded.road import CENTRE_MAX_TURN_DEG, track_road
 

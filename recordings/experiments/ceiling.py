@@ -87,8 +87,8 @@ def table(rows: list[dict], speed_modes=SPEED_MODES) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from models.results import stamp, write_results
     from recordings.logs.public import training_recordings
-    from recordings.experiments.results import stamp, write_results
     from recordings.worlds.recorded.road import ROADS, track_road
 
     p = argparse.ArgumentParser(prog="python -m recordings.experiments.ceiling", description=__doc__.split("\n\n")[0])

@@ -59,10 +59,11 @@ import sys
 from pathlib import Path
 
 from models.recovery import HEADING_DEG, check_ranges
+from models.results import stamp
 from models.stage_options import add_stage_options, check_stage_options
 from recordings.expert import SMOOTH_S
-from recordings.experiments.results import stamp
-from recordings.experiments.stateful_closed_loop import CARRY, SEQ_LEN, condition_world, frames_at
+from recordings.experiments.stateful_closed_loop import condition_world, frames_at
+from recordings.stages import CARRY, SEQ_LEN
 from recordings.logs.public import track_share_weights, training_recordings
 
 RECIPES = ("sidecam", "recovery", "dagger", "stateful", "control", "stateful_e2e", "control_e2e")
@@ -241,7 +242,7 @@ def main(argv=None) -> None:
                 fold = a.work / held / f"seed{seed}"
                 print(f"{held} ({track}), {recipe}, seed {seed}", file=sys.stderr)
                 if recipe in STAGES:
-                    from recordings.experiments.stateful_closed_loop import end_to_end, own_rounds
+                    from recordings.stages import end_to_end, own_rounds
 
                     twin = fold / "dagger" / "model.pt"
                     if not twin.exists():

@@ -141,7 +141,7 @@ def recorded_table(results: dict) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     from models.perturb import parse_perturbation
-    from recordings.experiments.results import stamp
+    from models.results import stamp
     from recordings.worlds.synthetic.render import WEATHERS
 
     p = argparse.ArgumentParser(prog="python -m recordings.experiments.domains", description=__doc__.split("\n\n")[0])

@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 from models.nets import ARCHITECTURES
-from recordings.experiments.results import stamp
+from models.results import stamp
 from models.train import train
 from models.training_run import TrainConfig
 

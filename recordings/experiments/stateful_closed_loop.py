@@ -38,12 +38,11 @@ import json
 import sys
 from pathlib import Path
 
-from recordings.experiments.results import stamp
+from models.results import stamp
+from recordings.stages import CARRY, SEQ_LEN, drives, own_rounds
 
 FRAME_TWIN = Path(__file__).resolve().parents[2] / "models" / "pretrained" / "cnn_dncp_v2_frame.pt"
-SEQ_LEN, CARRY = 16, 4  # the NCP stage's runs: CARRY steps of SEQ_LEN frames, the state carried between them
 REFERENCE_FPS = 15.0  # another frame rate drives the simulated time of the frames asked for at this rate
-E2E_EPOCHS, E2E_LR, E2E_BATCH = 2, 1e-4, 8  # the end-to-end fine-tune over a stage: epochs, Adam's rate, runs a batch
 
 CONDITIONS = {  # name -> (speed mode, RecordedWorld keywords)
     "set speed": ("server", {}),
@@ -64,112 +63,6 @@ def sources():
     from recordings.logs.public import training_recordings
 
     return [Source(p, t) for p, t in training_recordings().values()]
-
-
-def drives(model: Path, srcs: list, out: Path, frames: int, seed: int, progress: bool = False) -> dict[Path, Path]:
-    """`model`'s closed-loop drives over the training part of every source in `srcs`, at both
-    speeds (recordings.dagger.collect; cached in `out`, where a collection cut short is driven
-    again): drive folder -> the recording it drove."""
-    import shutil
-
-    from recordings.dagger import collect
-
-    done = out / "drives.json"
-    if not done.exists():
-        shutil.rmtree(out, ignore_errors=True)
-        runs = collect(model, srcs, out, frames, seed, progress=progress)
-        done.write_text(json.dumps(runs, indent=1))
-    return {Path(r["dir"]): Path(r["source"]) for r in json.loads(done.read_text()) if r["written"]}
-
-
-def made_as(init: Path) -> tuple[str, float]:
-    """The architecture of the model file `init` and the label smoothing (seconds) it was trained
-    with (recordings.expert.SMOOTH_S where its provenance does not say): a stage or a fine-tune
-    over it keeps both."""
-    from models.checkpoint import read_record
-    from recordings.expert import SMOOTH_S
-
-    rec = read_record(init)
-    return rec["arch"], rec.get("provenance", {}).get("smooth_s", SMOOTH_S)
-
-
-def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: Path, stateful: bool, seed: int,
-                epochs: int, features: dict, seq_len: int = SEQ_LEN, carry: int = CARRY, lr: float = 1e-3,
-                camera_noise: str = "", min_tau: float = 0.0, max_frame_step: int = 2, ncp_scale: float = 1.0,
-                keep_init: bool = True, progress: bool = False) -> Path:
-    """The NCPs of `init` (its architecture and label smoothing kept: made_as) retrained over its
-    frozen trunk on `logs` (their centre camera) and the `on_policy` drives (folder -> the
-    recording driven), with the state carried (`stateful`) or every frame from zero (the control),
-    each recording and its drives weighed as `init` was trained (--log-weight). `features`: the
-    trunk's outputs, kept between the trainings that start from one model file. keep_init: `init`
-    stays where no epoch beats it on validation (False: the best epoch even so)."""
-    from models.train_ncps import train_ncps
-    from models.training_run import TrainConfig, epochs_done
-    from recordings.dagger import inherited_weights
-
-    if epochs_done(out) >= epochs:
-        return out
-    arch, smooth_s = made_as(init)
-    cfg = TrainConfig([str(p) for p in logs], arch, str(out), mode="sequence" if stateful else "frame",
-                      force=out.exists(),  # a stage stopped part way starts again: it keeps no optimiser state
-                      seq_len=seq_len, carry=carry, epochs=epochs, batch=32, lr=lr, seed=seed, smooth_s=smooth_s,
-                      init=str(init), freeze_trunk=True, recovery=True, on_policy=[str(p) for p in on_policy],
-                      camera_noise=camera_noise, min_tau=min_tau, max_frame_step=max_frame_step, ncp_scale=ncp_scale,
-                      keep_init=keep_init,
-                      log_weights=inherited_weights(init, logs, on_policy),
-                      progress=progress, progress_label=out.stem,
-                      extra={"source": "recordings.experiments.stateful_closed_loop"})
-    return train_ncps(cfg, features)
-
-
-def own_rounds(twin: Path, srcs: list, twin_drives: dict[Path, Path], work: Path, name: str, stateful: bool, seed: int,
-               rounds: int, drive_frames: int, epochs: int, features: dict, round_keep: str = "best",
-               progress: bool = False, **stage) -> tuple[Path, dict[Path, Path]]:
-    """Round 0: the NCP stage over `twin` on the recordings and the twin's drives; each later
-    round drives the model it made (its state kept if `stateful`), adds those drives and
-    fine-tunes for half the epochs, keeping its init where no epoch beats it on the recordings'
-    held-out frames (`round_keep` "best") or its own best epoch even so ("own"). Returns the last
-    round's model and the drives it trained on."""
-    logs = [s.log for s in srcs]
-    model = train_stage(twin, logs, twin_drives, work / f"{name}_r0.pt", stateful, seed, epochs, features,
-                        progress=progress, **stage)
-    on_policy = dict(twin_drives)
-    for r in range(1, rounds + 1):
-        on_policy |= drives(model, srcs, work / f"drives-{name}_r{r}", drive_frames, seed * 100 + r, progress)
-        model = train_stage(model, logs, on_policy, work / f"{name}_r{r}.pt", stateful, seed,
-                            max(1, epochs // 2), features, keep_init=round_keep == "best", progress=progress, **stage)
-    return model, on_policy
-
-
-def end_to_end(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: Path, stateful: bool, seed: int,
-               frames: int, epochs: int = E2E_EPOCHS, seq_len: int = SEQ_LEN, carry: int = CARRY,
-               lr: float = E2E_LR, augment_p: float = 0.0, camera_noise: str = "", progress: bool = False) -> Path:
-    """The whole network of a stage's model `init`, trunk and NCPs, fine-tuned on `logs` (their
-    centre camera, the labels smoothed as the stage's; with `augment_p` > 0 that share of the runs
-    drawn augmented as bidil-train's, side cameras included: models.augment; with `camera_noise`,
-    a share read perturbed so: bidil-train --camera-noise) and the `on_policy` drives, weighed as
-    `init` was: `stateful`, runs of seq_len x carry frames from the zero state, the state carried
-    between their windows, the real dt in seconds (bidil-train --mode sequence); the control,
-    frame mode, one frame at a time from zero. Either way `frames` frames an epoch and the same
-    optimiser steps (the control's batch holds a stateful batch's frames), Adam at `lr`; the best
-    epoch by validation MSE is kept."""
-    from models.train import train
-    from models.training_run import TrainConfig, epochs_done, restart_flags
-    from recordings.dagger import inherited_weights
-
-    if epochs_done(out) >= epochs:
-        return out
-    run = seq_len * carry if stateful else 1
-    arch, smooth_s = made_as(init)
-    cfg = TrainConfig([str(p) for p in logs], arch, str(out), mode="sequence" if stateful else "frame",
-                      seq_len=seq_len, carry=carry if stateful else 1, epochs=epochs,
-                      batch=E2E_BATCH if stateful else E2E_BATCH * seq_len, lr=lr, seed=seed, augment_p=augment_p,
-                      camera_noise=camera_noise, smooth_s=smooth_s, max_items=max(1, frames // run), precision="auto",
-                      init=str(init),
-                      on_policy=[str(p) for p in on_policy], log_weights=inherited_weights(init, logs, on_policy),
-                      progress=progress, progress_label=out.stem, **restart_flags(out),
-                      extra={"source": "recordings.experiments.stateful_closed_loop end_to_end"})
-    return train(cfg)
 
 
 def frames_at(frames: int, fps: float) -> int:

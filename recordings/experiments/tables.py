@@ -6,7 +6,7 @@
 A generated table sits in a page between ``<!-- table: NAME -->`` and ``<!-- /table -->``; NAME
 is one of TABLES below, each a function of the result files it names, or ``printed:FILE:K``: the
 K-th table a bench printed, from its ``--json`` file docs/results/FILE.json
-(recordings/experiments/results.py). tests/test_docs.py checks
+(models/results.py). tests/test_docs.py checks
 that every one in the docs equals what its files give.
 """
 
