@@ -235,6 +235,33 @@ def world_validation_checks() -> str:
                      "charged", "Spearman (>= 0.8)", "verdict"], rows)
 
 
+def road_half_widths() -> str:
+    """docs/closed-loop.md: the recorded world's road half-widths (recordings/worlds/recorded/road.py's
+    ROADS) and those measured from bidil-sim's expert laps (the validation's result file)."""
+    from recordings.worlds.recorded.road import ROADS
+    from recordings.worlds.synthetic.track import TRACKS
+
+    flag = {"lake": " (`--track lake`, the default)", "jungle": " (`--track jungle`)"}
+    rows = [[f"Udacity {t}{flag[t]}", f"{road.half_width_m:g} m", road.note.split(": ", 1)[1]] for t, road in ROADS.items()]
+    measured = results("world-validation-2026-12-15-panel")["widths"]
+    rows.append(["bidil-sim " + ", ".join(measured), ", ".join(f"{w:.2f}" for w in measured.values()) + " m",
+                 "the expert laps of the validation below (the truth: "
+                 + ", ".join(f"{TRACKS[t].half_width_m:.1f}" for t in measured) + " m)"])
+    return markdown(["track", "half-width", "measured on"], rows)
+
+
+def camera_geometry() -> str:
+    """docs/closed-loop.md: the Udacity camera's calibration (recordings/logs/camera.py)."""
+    import math
+
+    from recordings.logs.camera import UDACITY_CAMERA as c
+
+    return markdown(["", "value"], [
+        ["focal length", f"{c.focal_px:.1f} px (Unity's default, not fitted)"],
+        ["horizon", f"row {c.horizon_row:g} of 160 (pitch {math.degrees(c.pitch_rad):.1f} degrees down)"],
+        ["camera height", f"{c.height_m:.2f} m"], ["left / right camera offset", f"{c.side_offset_m:.2f} m"]])
+
+
 TABLES = {
     "readme-default": readme_default,
     "jungle-judged-again": jungle_judged_again,
@@ -246,6 +273,8 @@ TABLES = {
     "public-jungle": lambda: public_recordings("jungle"),
     "world-validation-panel": world_validation_panel,
     "world-validation-checks": world_validation_checks,
+    "road-half-widths": road_half_widths,
+    "camera-geometry": camera_geometry,
 }
 
 

@@ -87,8 +87,8 @@ class Road:
 ROADS = {
     "lake": Road(3.99, note="Udacity lake track: ../shared/data/udacity/lake_curves and lake_recover together "
                             "(the 8 public lake recordings one by one: 3.34 to 4.10 m, median 3.62 m)"),
-    "jungle": Road(2.5, note="Udacity jungle track: the two public jungle recordings together, the whole road "
-                             "(their drivers straddle the centre line, so no lane is kept)"),
+    "jungle": Road(2.5, note="Udacity jungle track: the two public jungle recordings together (2.65 and 2.35 m one "
+                             "by one), the whole road (their drivers straddle the centre line, so no lane is kept)"),
 }
 
 
