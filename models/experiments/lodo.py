@@ -238,7 +238,7 @@ def record(path: Path, fold: str, name: str, row: dict, budget: dict, own: dict,
     models), with `made` (models.results.stamp of the run: its commit, date, machine
     and command). `own` holds every row this run made, written again each time, so no other writer can
     drop one."""
-    own.setdefault(fold, {})[name] = {**row, "budget": budget, "made": made}
+    own.setdefault(fold, {})[name] = {**row, "budget": budget, **({"made": made} if made else {})}
 
     def add(results: dict) -> None:
         for f, rows in own.items():
