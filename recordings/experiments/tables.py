@@ -242,7 +242,8 @@ def road_half_widths() -> str:
     from recordings.worlds.synthetic.track import TRACKS
 
     flag = {"lake": " (`--track lake`, the default)", "jungle": " (`--track jungle`)"}
-    rows = [[f"Udacity {t}{flag[t]}", f"{road.half_width_m:g} m", road.note.split(": ", 1)[1]] for t, road in ROADS.items()]
+    rows = [[f"Udacity {t}{flag[t]}", f"{road.half_width_m:g} m", road.note.split(": ", 1)[1]]
+            for t, road in ROADS.items()]
     measured = results("world-validation-2026-12-15-panel")["widths"]
     rows.append(["bidil-sim " + ", ".join(measured), ", ".join(f"{w:.2f}" for w in measured.values()) + " m",
                  "the expert laps of the validation below (the truth: "
@@ -262,6 +263,31 @@ def camera_geometry() -> str:
         ["camera height", f"{c.height_m:.2f} m"], ["left / right camera offset", f"{c.side_offset_m:.2f} m"]])
 
 
+def architectures() -> str:
+    """docs/models.md: the six networks, from models/nets.py's table."""
+    from models.nets import ARCHITECTURES, CNN_HEAD, FEATURES, PILOTNET
+
+    def layer(spec: tuple) -> str:
+        kind, *args = spec
+        return {"conv": lambda f, k, st: f"conv {f} {k}x{k} s{st}", "pool": lambda n: f"maxpool {n}",
+                "dropout": lambda r: f"dropout {r:g}"}[kind](*args)
+
+    def ncp(p: tuple) -> str:
+        inter, command, motor, s_fan, i_fan, rec, m_fan = p
+        return (f"inter {inter}, command {command}, motor {motor} (fanouts {s_fan}, {i_fan}, recurrent {rec}, "
+                f"fan-in {m_fan})")
+
+    rows = []
+    for name, a in ARCHITECTURES.items():
+        trunk = (("PilotNet: " if a["trunk"] == PILOTNET else "") + ", ".join(map(layer, a["trunk"]))
+                 + f", dense {FEATURES}")
+        head = (f"dense {', '.join(map(str, CNN_HEAD))}, 1" if not a["ncps"] else
+                ncp(a["ncps"][0]) if len(a["ncps"]) == 1 else
+                "two NCPs, the mean of their outputs: " + "; ".join(ncp(q) for q in a["ncps"]))
+        rows.append([f"`{name}`", trunk, head])
+    return markdown(["name", "trunk", "head"], rows)
+
+
 TABLES = {
     "readme-default": readme_default,
     "jungle-judged-again": jungle_judged_again,
@@ -275,6 +301,7 @@ TABLES = {
     "world-validation-checks": world_validation_checks,
     "road-half-widths": road_half_widths,
     "camera-geometry": camera_geometry,
+    "architectures": architectures,
 }
 
 
