@@ -52,7 +52,7 @@ RECIPES = Path(__file__).resolve().parents[1] / "models" / "recipes"
 STAGES = ("frame", "dagger", "stateful", "end_to_end")
 SETTINGS = {  # every setting a recipe file holds, by table ("" the top level)
     "": {"arch", "seed", "smooth_s", "val_frac", "jungle_share"},
-    "frame": {"epochs", "max_items", "lr"},
+    "frame": {"epochs", "max_items", "lr", "recovery_mph"},
     "dagger": {"rounds", "frames", "epochs", "max_items", "val_frames"},
     "stateful": {"epochs", "lr", "seq_len", "carry", "rounds", "drive_frames"},
     "end_to_end": {"epochs", "frames", "lr", "seq_len", "carry"},
@@ -204,7 +204,8 @@ class RecipeRun:
         out = self.work / "frame.pt"
         cfg = TrainConfig(logs=[str(p) for p in self.logs], arch=top["arch"], out=str(out), epochs=s["epochs"],
                           max_items=s["max_items"], lr=s["lr"], precision="auto", smooth_s=top["smooth_s"],
-                          val_frac=top["val_frac"], seed=self.seed, recovery=True, log_weights=self.weights(),
+                          val_frac=top["val_frac"], seed=self.seed, recovery=True, recovery_mph=s["recovery_mph"],
+                          log_weights=self.weights(),
                           progress=self.progress, progress_label="frame", **restart_flags(out),
                           extra={"source": "bidil-train --recipe frame"})
         train(cfg)

@@ -30,6 +30,7 @@ jungle_share = 0.5
 epochs = 4
 max_items = 96
 lr = 3e-4
+recovery_mph = 0
 [dagger]
 rounds = 1
 frames = 20
@@ -83,8 +84,9 @@ def test_the_default_recipe_file_holds_every_setting_and_is_what_the_shipped_def
     twin = stage0["init"]["provenance"]             # the DAgger round's fine-tune, over the frame stage
     frame = twin["init"]["provenance"]
     s = recipe.settings
-    assert (frame["epochs"], frame["max_items"], frame["lr"], frame["recovery"], frame["smooth_s"]) == (
-        s["frame"]["epochs"], s["frame"]["max_items"], s["frame"]["lr"], True, s[""]["smooth_s"])
+    assert (frame["epochs"], frame["max_items"], frame["lr"], frame["recovery"], frame["smooth_s"],
+            frame.get("recovery_mph", 0)) == (s["frame"]["epochs"], s["frame"]["max_items"], s["frame"]["lr"], True,
+                                               s[""]["smooth_s"], s["frame"]["recovery_mph"])
     assert (twin["epochs"], twin["max_items"]) == (s["dagger"]["epochs"], s["dagger"]["max_items"])
     assert (stage0["epochs"], stage0["lr"], stage0["seq_len"], stage0["carry"]) == (
         s["stateful"]["epochs"], s["stateful"]["lr"], s["stateful"]["seq_len"], s["stateful"]["carry"])
