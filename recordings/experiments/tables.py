@@ -154,16 +154,29 @@ ABLATION = (  # (result file, model, what it was trained on, arch)
 
 
 def ablation() -> str:
-    """docs/generalisation.md: the paper's recipe and each component added, bidil-sim's cells at seed 0."""
-    rows = [[what, arch, *[held(f, m, t) for t in LOST_ORDER], held(f, m)] for f, m, what, arch in ABLATION]
-    rows += [[step["trained_on"], step["arch"], *[held(step["file"], step["model"], t) for t in LOST_ORDER],
-              held(step["file"], step["model"])] for step in results("ablation")["steps"]] \
-        if (RESULTS / "ablation.json").exists() else []
+    """docs/generalisation.md: the paper's recipe and each component added: bidil-sim's cells at
+    seed 0 and, where the step was scored there, the real jungle (recorded world, every frame)."""
+    def real(file: str, model: str, group: str) -> str:
+        rec = results(file).get("recorded", {}).get(f"{group}/clean", {})
+        return cell(rec[model]) if model in rec else "-"
+
+    steps = [(f, m, what, arch, f) for f, m, what, arch in ABLATION]
+    if (RESULTS / "ablation.json").exists():  # a step's real-jungle figures may sit in a later step's file
+        steps += [(x["file"], x["model"], x["trained_on"], x["arch"], x.get("recorded_file", x["file"]))
+                  for x in results("ablation")["steps"]]
+    rows = [[what, arch, *[held(f, m, t) for t in LOST_ORDER], held(f, m), real(r, m, "jungle-held-out"),
+             real(r, m, "jungle-unseen-driver")] for f, m, what, arch, r in steps]
+    rows.append(["the shipped default (every stage, lake and jungle)", "cnn_dncp_v2",
+                 *[held("domains", "default", t) for t in LOST_ORDER], held("domains", "default"),
+                 real("domains", "default", "jungle-held-out"), cell(autonomy("jungle-unseen-driver", "default"))])
     rows.append(["(the authors' checkpoints)", "cnn / cnn_dncp_v2",
                  *[f"{held('domains', 'authors_cnn', t)} / {held('domains', 'authors_cnn_dncp_v2', t)}"
                    for t in LOST_ORDER],
-                 f"{sim_cells('domains', 'authors_cnn')[0]} / {sim_cells('domains', 'authors_cnn_dncp_v2')[0]}"])
-    return markdown(["trained on", "arch", "lake", "jungle", "desert", "all 12"], rows)
+                 f"{sim_cells('domains', 'authors_cnn')[0]} / {sim_cells('domains', 'authors_cnn_dncp_v2')[0]}",
+                 " / ".join(real("domains", m, "jungle-held-out") for m in ("authors_cnn", "authors_cnn_dncp_v2")),
+                 " / ".join(cell(autonomy("jungle-unseen-driver", m)) for m in ("authors_cnn", "authors_cnn_dncp_v2"))])
+    return markdown(["trained on", "arch", "lake", "jungle", "desert", "all 12", "real jungle: held-out parts",
+                     "a driver none trained on"], rows)
 
 
 def short(recording: str) -> str:
