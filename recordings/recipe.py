@@ -116,6 +116,8 @@ def check_recording(log: Path, recipe: Recipe) -> int:
     """Refuse a recording the recipe cannot use, saying why; returns its rows."""
     from recordings.logs.driving_log import DrivingLogError, read_driving_log
 
+    if not log.is_dir():
+        raise RecipeError(f"{log}: give the recording's folder, the one that holds driving_log.csv and IMG/")
     try:
         rec = read_driving_log(log)
     except (DrivingLogError, OSError) as e:
@@ -270,22 +272,32 @@ class RecipeRun:
 
 
 def closing_report(model: Path, sources: list, frames: int | None, val_frac: float) -> dict:
-    """The model beside the recorded world's expert on the held-out part of each source: closed-loop
-    autonomy at the server's set speed (road rule, departures), and the model's open-loop skill."""
-    from models.evaluate import ZERO, evaluate, table_rows
+    """The model beside the recorded world's expert on the held-out part of each source, and of all
+    the sources of a track pooled where there are several: closed-loop autonomy at the server's set
+    speed (road rule, departures), and the model's open-loop skill."""
+    from models.evaluate import ZERO, evaluate
+    from models.metrics import all_metrics
     from recordings.scoring import drive_logs, expert_logs, pooled
 
+    def row(name: str, track: str, car: dict, expert: dict, skill: float) -> dict:
+        return {"recording": name, "track": track, "seconds": car["elapsed_s"], "autonomy_pct": car["autonomy_pct"],
+                "departures": car["interventions"], "expert_autonomy_pct": expert["autonomy_pct"],
+                "expert_departures": expert["interventions"], "skill_pct": round(100 * skill, 1)}
+
     rows = []
-    for s in sources:
-        kw = dict(speed_modes=("server",), val_frac=val_frac, track=s.track)
-        car = pooled(drive_logs(model, [s.log], "val", frames, **kw)["server"])
-        expert = pooled(expert_logs([s.log], "val", frames, **kw)["server"])
-        skill = next(r["skill"] for r in table_rows(evaluate([model], [s.log], part="val", val_frac=val_frac))
-                     if r["model"] != ZERO)
-        rows.append({"recording": str(s.log), "track": s.track, "seconds": car["elapsed_s"],
-                     "autonomy_pct": car["autonomy_pct"], "departures": car["interventions"],
-                     "expert_autonomy_pct": expert["autonomy_pct"], "expert_departures": expert["interventions"],
-                     "skill_pct": round(100 * skill, 1)})
+    for track in dict.fromkeys(s.track for s in sources):
+        logs = [s.log for s in sources if s.track == track]
+        kw = dict(speed_modes=("server",), val_frac=val_frac, track=track)
+        cars = drive_logs(model, logs, "val", frames, **kw)["server"]
+        experts = expert_logs(logs, "val", frames, **kw)["server"]
+        steered = [r for r in evaluate([model], logs, part="val", val_frac=val_frac) if r.model != ZERO]  # log order
+        skill = lambda rs: all_metrics(np.concatenate([r.predictions for r in rs]),  # noqa: E731
+                                       np.concatenate([r.truth for r in rs]))["skill"]
+        car_of = {Path(c["log"]).resolve(): c for c in cars}  # one server per frame period: not in log order
+        rows += [row(str(log), track, car_of[Path(log).resolve()], expert, skill([r]))
+                 for log, expert, r in zip(logs, experts, steered)]
+        if len(logs) > 1:
+            rows.append(row(f"all {track} recordings (pooled)", track, pooled(cars), pooled(experts), skill(steered)))
     return {"model": str(model), "world": "recorded", "speed": "the server's set speed (9 mph)", "rule": "road",
             "part": f"held out: the last {val_frac:.0%} of each recording", "rows": rows}
 
@@ -354,7 +366,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"recipe {recipe.name} ({recipe.file}), seed {seed}: {len(sources)} recordings, "
               f"{sum(rows.values())} rows; stages in {work}", file=sys.stderr)
         model = run.run(a.force)
-    except RecipeError as e:
+    except (RecipeError, ValueError, FileExistsError) as e:  # a stage's refusal too (bidil-train's, bidil-dagger's)
         print(f"error: {e}", file=sys.stderr)
         raise SystemExit(2)
     except KeyboardInterrupt:

@@ -106,6 +106,7 @@ def test_a_recording_or_recipe_it_cannot_use_is_refused_before_any_stage(tmp_pat
                                                                                              for r in rows]),
         "stands still": recording_like_sample(tmp_path / "still", lambda rows: [[*r[:6], "0"] for r in rows]),
     }
+    cases["give the recording's folder"] = SAMPLE / "driving_log.csv"
     for why, log in cases.items():
         code, err = run_main(train_main, [str(SAMPLE), str(log), "--recipe", str(tiny), "--out", str(out)], capsys)
         assert code == 2 and why in err and str(log) in err, (why, err)
