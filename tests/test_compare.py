@@ -64,3 +64,20 @@ def test_the_command_pairs_drives_log_by_log_across_result_files(tmp_path, capsy
     assert "(server speed, 3 logs): -4.00 departures per 100 s" in out and out.strip().endswith("better")
     with pytest.raises(SystemExit):
         compare_main(["A", "C", str(tmp_path / "a.json"), str(tmp_path / "b.json")])
+
+
+def test_a_recipes_closing_report_is_a_driver_named_by_its_file(tmp_path, capsys):
+    import json
+
+    from recordings.experiments.compare import main as compare_main
+
+    def row(i, d):
+        return {"recording": str(tmp_path / f"log{i}"), "departures": d, "seconds": 100.0}
+
+    (tmp_path / "a.json").write_text(json.dumps({"models": {"A": {"server": {"runs": [
+        {"log": str(tmp_path / f"log{i}"), "interventions": d, "elapsed_s": 100.0} for i, d in ((0, 3), (1, 4))]}}}}))
+    (tmp_path / "mine.report.json").write_text(json.dumps({"rows": [
+        row(0, 1), row(1, 0), {"recording": "all lake recordings (pooled)", "departures": 1, "seconds": 200.0}]}))
+    compare_main(["mine", "A", str(tmp_path / "mine.report.json"), str(tmp_path / "a.json")])
+    out = capsys.readouterr().out  # mine 1 in 200 s against A's 7: the pooled row is not a log
+    assert "(server speed, 2 logs): -3.00 departures per 100 s" in out

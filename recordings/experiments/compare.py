@@ -68,7 +68,8 @@ def runs_units(runs: list[dict]) -> list[Unit]:
 def main(argv: list[str] | None = None) -> None:
     """python -m recordings.experiments.compare A B RESULTS.json... [--speed server]: A against B,
     paired log by log, over the drives of the autonomy table's JSON files (autonomy --json; a
-    row may come from one file and its partner from another)."""
+    row may come from one file and its partner from another) and of bidil-train --recipe's closing
+    reports (each a driver named by its file: mine.report.json is "mine")."""
     import argparse
     import json
     from pathlib import Path
@@ -81,9 +82,17 @@ def main(argv: list[str] | None = None) -> None:
     args = p.parse_args(argv)
     drives: dict[str, dict[str, dict]] = {args.a: {}, args.b: {}}  # name -> log -> summary
     for path in args.results:
-        for name, modes in json.loads(path.read_text())["models"].items():
+        data = json.loads(path.read_text())
+        if "models" not in data and "rows" in data:  # a closing report of bidil-train --recipe, named by its file
+            name = path.name.removesuffix(".json").removesuffix(".report")
+            if name in drives and args.speed == "server":
+                drives[name].update({str(Path(r["recording"]).resolve()): {
+                    "interventions": r["departures"], "elapsed_s": r["seconds"]}
+                    for r in data["rows"] if not r["recording"].endswith("(pooled)")})
+            continue
+        for name, modes in data["models"].items():
             if name in drives and args.speed in modes:
-                drives[name].update({r["log"]: r for r in modes[args.speed]["runs"]})
+                drives[name].update({str(Path(r["log"]).resolve()): r for r in modes[args.speed]["runs"]})
     logs = [log for log in drives[args.a] if log in drives[args.b]]
     if not logs:
         p.error(f"no log with {args.speed}-speed drives of both {args.a} and {args.b} in {', '.join(map(str, args.results))}")
