@@ -112,10 +112,15 @@ LOST_ORDER = ("lake", "jungle", "desert")
 
 def domains_cells() -> str:
     """docs/generalisation.md: bidil-sim's cells, seed 0 by track and seeds 0 to 2."""
-    names = {"default": "default (cnn_dncp_v2.pt)", "frame_twin": "its frame twin", "authors_cnn": "the authors' cnn",
-             "authors_cnn_dncp_v2": "the authors' cnn_dncp_v2"}
+    labels = {"default": "default (cnn_dncp_v2.pt)", "frame_twin": "its frame twin", "sim_cnn_dncp_v2":
+              "sim_cnn_dncp_v2 (bidil-sim's lake)"}
+    sim = results("domains")["sim"]
+    order = [m for m in ("default", "frame_twin") if m in sim] + sorted(
+        (m for m in sim if m not in ("default", "frame_twin")), key=lambda m: (m.startswith("authors_"), m))
     rows = []
-    for model, label in names.items():
+    for model in order:
+        label = labels.get(model, model.replace("authors_", "the authors' ") if model.startswith("authors_")
+                           else f"{model} (shipped)")
         cells = results("domains")["sim"][model]
         lost = {}
         for key, c in cells.items():
