@@ -160,8 +160,8 @@ def with_provenance(src: Path, out: Path, **extra) -> Path:
 class RecipeRun:
     """One run of a recipe into a work folder: its stages in order, each skipped once done."""
 
-    def __init__(self, recipe: Recipe, sources: list, user: list, work: Path, seed: int, progress: bool = True):
-        self.recipe, self.sources, self.user, self.work, self.seed = recipe, sources, user, work, seed
+    def __init__(self, recipe: Recipe, sources: list, work: Path, seed: int, progress: bool = True):
+        self.recipe, self.sources, self.work, self.seed = recipe, sources, work, seed
         self.logs = [s.log for s in sources]
         self.progress = progress
         self.state_file = work / "stages.json"
@@ -362,7 +362,7 @@ def main(argv: list[str] | None = None) -> None:
         sources, user = sources_for(a.logs, a.jungle, a.public, a.leave_out)
         rows = {str(s.log): check_recording(s.log, recipe) for s in sources}
         seed = recipe[""]["seed"] if a.seed is None else a.seed
-        run = RecipeRun(recipe, sources, user, work, seed)
+        run = RecipeRun(recipe, sources, work, seed)
         print(f"recipe {recipe.name} ({recipe.file}), seed {seed}: {len(sources)} recordings, "
               f"{sum(rows.values())} rows; stages in {work}", file=sys.stderr)
         model = run.run(a.force)
@@ -380,6 +380,7 @@ def main(argv: list[str] | None = None) -> None:
     a.out.parent.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(final, a.out)
     stages = {name: {k: v for k, v in done.items() if k in ("figure", "minutes")} for name, done in run.done.items()}
+    report_path.unlink(missing_ok=True)  # only --force gets here with one (refused above otherwise)
     write_results(report_path, {**report, "model": str(a.out), "stages": stages}, started)
     print(f"{a.out}: the recipe's model. On the held-out part of each recording ({report['world']} world, "
           f"{report['speed']}, {report['rule']} rule):")
