@@ -132,3 +132,16 @@ def test_reset_every_cuts_the_drive_and_reset_every_frame_is_state_reset(tmp_pat
     kept, every_frame = predictions(state="keep"), predictions(state="keep", reset_every=1)
     np.testing.assert_allclose(every_frame, predictions(state="reset"), atol=1e-6)
     assert not np.allclose(kept, every_frame, atol=1e-4)  # the state mattered, and the cut removed it
+
+
+def test_the_share_of_sharp_steering_reproduced():
+    import numpy as np
+
+    from models.experiments.sharp_steering import sharp_share
+
+    truth = np.array([0.0, 0.1, 0.8, -0.6, 0.5])
+    r = sharp_share(np.array([0.0, 0.1, 0.4, -0.2, 0.3]), truth)  # the three sharp frames: 0.9 of 1.9 steered
+    assert r["frames"] == 3 and r["share"] == pytest.approx(0.9 / 1.9, abs=1e-3) and r["max_abs"] == 0.4
+    assert sharp_share(truth, truth)["share"] == 1.0
+    assert sharp_share(np.zeros(5), truth)["share"] == 0.0
+    assert sharp_share(np.zeros(2), np.array([0.1, -0.2]))["frames"] == 0

@@ -306,6 +306,15 @@ def architectures() -> str:
     return markdown(["name", "trunk", "head"], rows)
 
 
+def sharp_steering() -> str:
+    """docs/generalisation.md: the share of the human's sharp jungle steering each model reproduces."""
+    r = results("sharp-steering-jungle")
+    return markdown(["model", "frames (human abs > 0.4)", "human mean abs", "model mean abs", "share reproduced",
+                     "largest abs prediction"],
+                    [[name, str(x["frames"]), f"{x['human_mean_abs']:.3f}", f"{x['model_mean_abs']:.3f}",
+                      f"{x['share']:.2f}", f"{x['max_abs']:.2f}"] for name, x in r["models"].items()])
+
+
 TABLES = {
     "readme-default": readme_default,
     "jungle-judged-again": jungle_judged_again,
@@ -320,6 +329,7 @@ TABLES = {
     "road-half-widths": road_half_widths,
     "camera-geometry": camera_geometry,
     "architectures": architectures,
+    "sharp-steering": sharp_steering,
 }
 
 
