@@ -280,8 +280,9 @@ def closing_report(model: Path, sources: list, frames: int | None, val_frac: flo
     from recordings.scoring import drive_logs, expert_logs, pooled
 
     def row(name: str, track: str, car: dict, expert: dict, skill: float) -> dict:
-        return {"recording": name, "track": track, "seconds": car["elapsed_s"], "autonomy_pct": car["autonomy_pct"],
-                "departures": car["interventions"], "expert_autonomy_pct": expert["autonomy_pct"],
+        return {"recording": name, "track": track, "seconds": round(car["elapsed_s"], 1),
+                "autonomy_pct": round(car["autonomy_pct"], 1),
+                "departures": car["interventions"], "expert_autonomy_pct": round(expert["autonomy_pct"], 1),
                 "expert_departures": expert["interventions"], "skill_pct": round(100 * skill, 1)}
 
     rows = []
