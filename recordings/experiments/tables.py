@@ -115,8 +115,11 @@ def domains_cells() -> str:
     labels = {"default": "default (cnn_dncp_v2.pt)", "frame_twin": "its frame twin", "sim_cnn_dncp_v2":
               "sim_cnn_dncp_v2 (bidil-sim's lake)"}
     sim = results("domains")["sim"]
+    archs = ("cnn", "cnn_ncp", "cnn_dncp", "cnn_dncp_v2", "cnn_dncp_v3", "cnn_dncp_v4", "sim_cnn_dncp_v2")
+    rank = lambda m: (m.startswith("authors_"), archs.index(m.removeprefix("authors_"))  # noqa: E731
+                      if m.removeprefix("authors_") in archs else len(archs), m)
     order = [m for m in ("default", "frame_twin") if m in sim] + sorted(
-        (m for m in sim if m not in ("default", "frame_twin")), key=lambda m: (m.startswith("authors_"), m))
+        (m for m in sim if m not in ("default", "frame_twin")), key=rank)
     rows = []
     for model in order:
         label = labels.get(model, model.replace("authors_", "the authors' ") if model.startswith("authors_")
@@ -129,7 +132,8 @@ def domains_cells() -> str:
         always = [(t, w) for (t, w), v in lost.items() if all(v)]
         by_track = "; ".join(f"{t} " + ", ".join(w for tt, w in always if tt == t) for t in LOST_ORDER
                              if any(tt == t for tt, _ in always))
-        by_track = by_track.replace("jungle day, dusk, night, rain", "every jungle cell")
+        for t in LOST_ORDER:
+            by_track = by_track.replace(f"{t} day, dusk, night, rain", f"every {t} cell")
         rows.append([label, *[held("domains", model, t) for t in LOST_ORDER], held("domains", model),
                      held("domains", model, seeds=(0, 1, 2)), by_track or "none"])
     return markdown(["model", "seed 0: lake", "jungle", "desert", "all 12", "seeds 0 to 2: all 36",
