@@ -40,7 +40,7 @@ def bench_ltc(repeats: int = 40) -> None:
     from ncps.wirings import NCP
 
     print("LTC sequence forward+backward, batch 40 x 16 steps, 1 thread (ms)")
-    print("| wiring | ncps p50 | bidil p50 | speed-up | max |dy| |")
+    print("| wiring | ncps p50 | bidil p50 | speed-up | max abs dy |")
     print("|---|---|---|---|---|")
     for params in ARCHITECTURES["cnn_dncp_v2"]["ncps"]:
         torch.manual_seed(0)
