@@ -338,7 +338,7 @@ def sources_for(logs: list[Path], jungle: list[Path], public: bool, leave_out: l
 
 
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(prog="bidil-train --recipe", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="bidil-train", description=__doc__.split("\n\n")[0])
     p.add_argument("logs", nargs="*", type=Path, help="your lake-track recording folders")
     p.add_argument("--jungle", nargs="+", type=Path, default=[], help="your jungle-track recording folders")
     p.add_argument("--recipe", required=True, help="default, or a recipe .toml file (models/recipes/)")
