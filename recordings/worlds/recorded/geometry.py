@@ -17,6 +17,8 @@ blurred error is what calibration minimises).
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 
@@ -115,18 +117,28 @@ def calibration_data(logs, frames: int = 24, max_steer: float = 0.02):
 
 
 def main(argv=None) -> None:
-    """python -m recordings.worlds.recorded.geometry LOG_DIR... : fit the camera geometry, print it and the errors."""
+    """python -m recordings.worlds.recorded.geometry LOG_DIR... [--json OUT.json]: fit the camera
+    geometry, print it and the photometric errors (grey levels); --json also writes them there
+    with the commit, date, machine and command (models/results.py)."""
+    import argparse
     import json
-    import sys
 
-    logs = (sys.argv[1:] if argv is None else argv) or []
-    if not logs:
-        raise SystemExit("usage: python -m recordings.worlds.recorded.geometry LOG_DIR... (recordings with three cameras)")
-    pairs, steps = calibration_data(logs)
+    p = argparse.ArgumentParser(prog="python -m recordings.worlds.recorded.geometry", description=main.__doc__)
+    p.add_argument("logs", nargs="+", help="recordings with three cameras")
+    p.add_argument("--json", type=Path, help="write the fit and its errors here (never overwritten)")
+    a = p.parse_args(argv)
+    if a.json is not None and a.json.exists():
+        raise SystemExit(f"{a.json} exists; remove it or choose another file")
+    pairs, steps = calibration_data(a.logs)
     fitted = calibrate(pairs, steps)
     orb = orb_homography_error(pairs, fitted)
-    print(json.dumps({"geometry": fitted.to_dict(), **calibration_errors(pairs, steps, fitted),
-                      "side_raw_orb_homography": round(orb[0], 2), "side_blurred_orb_homography": round(orb[1], 2)}))
+    out = {"geometry": fitted.to_dict(), **calibration_errors(pairs, steps, fitted),
+           "side_raw_orb_homography": round(orb[0], 2), "side_blurred_orb_homography": round(orb[1], 2)}
+    print(json.dumps(out))
+    if a.json is not None:
+        from models.results import write_results
+
+        write_results(a.json, out)
 
 
 def orb_homography_error(pairs, geometry: CameraGeometry) -> tuple[float, float]:

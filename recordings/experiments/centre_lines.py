@@ -1,0 +1,124 @@
+"""How close the recorded world's centre line is to the road's: its two estimates against the truth.
+
+    python -m recordings.experiments.centre_lines [--log TRACK:LOG_DIR ...] [--json OUT.json]
+
+1. **bidil-sim**, where the truth is known: 0.4 laps of each track by bidil-sim's drifting expert
+   (seed 3, 12 mph), recorded as a log; the centre line estimated from that log against
+   bidil-sim's own cross-track error at each row, as median and 95th-percentile absolute error
+   (m), for the path's low-pass (the narrowing fit the world uses, and the fixed 30 m fit it
+   narrows from) and for the image estimate (road edges met with the path ahead).
+2. **Real recordings** (TRACK lake or jungle), where the truth is not known but the human drove
+   on the road: the share of rows (%) whose human each estimate puts past the road's edge.
+   Default: the shared lake logs and the public jungle recordings (recordings.logs.public) present.
+
+Prints a table per part; --json writes them with the commit, date, machine and command
+(models/results.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+from dataclasses import replace
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+
+FIXED_FIT_DEG = 360.0  # a window that never narrows: the fixed 30 m fit
+
+
+def errors(estimate: np.ndarray, truth: np.ndarray) -> dict:
+    err = np.abs(estimate - truth)
+    return {"median_m": round(float(np.median(err)), 3), "p95_m": round(float(np.percentile(err, 95)), 3)}
+
+
+def sim_track(track_name: str, laps: float = 0.4, seed: int = 3) -> dict:
+    """bidil-sim's drifting expert on one track: each estimate's error against the truth (m)."""
+    from recordings.logs.camera import RENDERER_CAMERA
+    from recordings.logs.driving_log import DrivingLogWriter, read_driving_log
+    from recordings.logs.path import recorded_path
+    from recordings.worlds.recorded.road import centre_offsets, image_centre_offsets
+    from recordings.worlds.synthetic.track import TRACKS
+    from recordings.worlds.synthetic.world import drive_track, expert_control
+
+    track = TRACKS[track_name]
+    with tempfile.TemporaryDirectory() as tmp:
+        writer = DrivingLogWriter(Path(tmp) / "log")
+        rep = drive_track(track, "day", laps, expert_control(track, 12.0, seed=seed), recorder=writer, seed=seed,
+                          clock_start=datetime(2026, 1, 1, 12))
+        writer.close()
+        log = read_driving_log(Path(tmp) / "log")
+        path = recorded_path(log.frames)
+        truth = np.array(rep.cross_track)
+        return {"rows": len(log.frames), "lowpass": errors(centre_offsets(path), truth),
+                "lowpass_fixed": errors(centre_offsets(path, max_turn_deg=FIXED_FIT_DEG), truth),
+                "images": errors(image_centre_offsets(log.frames, path, RENDERER_CAMERA, track.half_width_m), truth)}
+
+
+def human_past_edge(track: str, log_dir: Path) -> dict:
+    """A real recording: the share of rows (%) whose human each estimate puts past the road's edge."""
+    from recordings.worlds.recorded.road import ROADS
+    from recordings.worlds.recorded.world import RecordedWorld
+
+    road = ROADS[track]
+    roads = {"lowpass": road, "lowpass_fixed": replace(road, centre_max_turn_deg=FIXED_FIT_DEG),
+             "images": replace(road, centre="images")}
+    out = {}
+    for name, r in roads.items():
+        world = RecordedWorld.from_dir(log_dir, road=r)
+        out[name] = world.summary()["human_past_edge_pct"]
+        out["rows"] = len(world.todo)
+    return out
+
+
+def tables(result: dict) -> str:
+    m = lambda e: f"{e['median_m']:.3f} / {e['p95_m']:.2f} m"  # noqa: E731
+    lines = ["bidil-sim's drifting expert, 0.4 laps (seed 3): |estimate - truth|, median / p95",
+             "| track | low-pass (narrowing fit) | low-pass (fixed 30 m fit) | images |", "|---|---|---|---|"]
+    lines += [f"| bidil-sim {t} | {m(r['lowpass'])} | {m(r['lowpass_fixed'])} | {m(r['images'])} |"
+              for t, r in result["sim"].items()]
+    lines += ["", "real recordings: rows whose human the estimate puts past the road's edge",
+              "| recording | track | rows | low-pass (narrowing fit) | low-pass (fixed 30 m fit) | images |",
+              "|---|---|---|---|---|---|"]
+    lines += [f"| {r['recording']} | {r['track']} | {r['rows']} | {r['lowpass']:.1f}% | {r['lowpass_fixed']:.1f}% | "
+              f"{r['images']:.1f}% |" for r in result["real"]]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(prog="python -m recordings.experiments.centre_lines", description=__doc__.splitlines()[0])
+    p.add_argument("--log", nargs="+", metavar="TRACK:LOG_DIR", help="real recordings (default: the shared lake logs "
+                   "and the public jungle recordings present)")
+    p.add_argument("--json", type=Path, help="write the results here (never overwritten)")
+    a = p.parse_args(argv)
+    from models.results import stamp, write_results
+    from recordings.worlds.recorded.road import ROADS
+    from recordings.worlds.synthetic.track import TRACKS
+
+    if a.json is not None and a.json.exists():
+        p.error(f"{a.json} exists; remove it or choose another file")
+    logs = []
+    for item in a.log or []:
+        track, _, log = item.partition(":")
+        if track not in ROADS or not (Path(log) / "driving_log.csv").is_file():
+            p.error(f"--log takes TRACK:LOG_DIR with TRACK one of {sorted(ROADS)} and a recording's folder, got {item!r}")
+        logs.append((track, Path(log)))
+    if not logs:
+        from recordings.logs.public import JUNGLE_RECORDINGS, found, shared_lake_logs
+
+        logs = [("lake", q) for q in shared_lake_logs() if (q / "driving_log.csv").is_file()]
+        logs += [("jungle", q) for _, q in found(recordings=JUNGLE_RECORDINGS)]
+    started = stamp(argv)
+    result = {"sim": {t: sim_track(t) for t in TRACKS},
+              "real": [{"recording": str(q), "track": t, **human_past_edge(t, q)} for t, q in logs]}
+    print(tables(result))
+    if a.json is not None:
+        write_results(a.json, result, started)
+    else:
+        print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
