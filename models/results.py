@@ -66,6 +66,12 @@ def write_results(path: Path, results: dict, started: dict | None = None) -> Pat
     return path
 
 
+def markdown(head: list[str], rows: list[list[str]]) -> str:
+    """A Markdown table, as every script prints one and the docs' tables are generated."""
+    return "\n".join(["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+                     + ["| " + " | ".join(map(str, r)) + " |" for r in rows]) + "\n"
+
+
 def markdown_tables(text: str) -> list[dict]:
     """The Markdown tables in printed `text`, each with the line printed before it as its title:
     [{"title", "head", "rows"}], cells as printed."""

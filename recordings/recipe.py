@@ -199,18 +199,13 @@ class RecipeRun:
 
     def frame(self) -> tuple[dict, str]:
         from models.checkpoint import read_record
-        from models.train import train
-        from models.training_run import TrainConfig, restart_flags
+        from recordings.stages import frame_stage
 
         s, top = self.recipe["frame"], self.recipe[""]
-        out = self.work / "frame.pt"
-        cfg = TrainConfig(logs=[str(p) for p in self.logs], arch=top["arch"], out=str(out), epochs=s["epochs"],
-                          max_items=s["max_items"], lr=s["lr"], precision="auto", smooth_s=top["smooth_s"],
-                          val_frac=top["val_frac"], seed=self.seed, recovery=True, recovery_mph=s["recovery_mph"],
-                          log_weights=self.weights(),
-                          progress=self.progress, progress_label="frame", **restart_flags(out),
-                          extra={"source": "bidil-train --recipe frame"})
-        train(cfg)
+        out = frame_stage(self.logs, self.work / "frame.pt", self.seed, s["epochs"], s["max_items"], arch=top["arch"],
+                          lr=s["lr"], recovery_mph=s["recovery_mph"], smooth_s=top["smooth_s"],
+                          val_frac=top["val_frac"], log_weights=self.weights(), progress=self.progress,
+                          label="frame", extra={"source": "bidil-train --recipe frame"})
         return {"model": str(out)}, f"validation MSE {read_record(out)['metrics']['val_mse']:.4f}"
 
     def dagger(self, frame: dict) -> tuple[dict, str]:
@@ -304,12 +299,12 @@ def closing_report(model: Path, sources: list, frames: int | None, val_frac: flo
 
 
 def report_table(report: dict) -> str:
-    lines = ["| recording | track | s | autonomy (departures) | the world's expert | open-loop skill |",
-             "|---|---|---|---|---|---|"]
-    for r in report["rows"]:
-        lines.append(f"| {r['recording']} | {r['track']} | {r['seconds']:g} | {r['autonomy_pct']}% ({r['departures']}) "
-                     f"| {r['expert_autonomy_pct']}% ({r['expert_departures']}) | {r['skill_pct']}% |")
-    return "\n".join(lines)
+    from models.results import markdown
+
+    return markdown(["recording", "track", "s", "autonomy (departures)", "the world's expert", "open-loop skill"],
+                    [[r["recording"], r["track"], f"{r['seconds']:g}", f"{r['autonomy_pct']}% ({r['departures']})",
+                      f"{r['expert_autonomy_pct']}% ({r['expert_departures']})", f"{r['skill_pct']}%"]
+                     for r in report["rows"]]).rstrip("\n")
 
 
 def sources_for(logs: list[Path], jungle: list[Path], public: bool, leave_out: list[str]) -> tuple[list, list]:

@@ -116,5 +116,17 @@ def test_every_generated_table_equals_what_its_result_files_give():
     # a figure edited by hand in a generated table is caught
     page = (ROOT / "README.md").read_text()
     block = next(tables.BLOCK.finditer(page)).group(0)
-    _, changed = tables.regenerate(block.replace("97.1%", "99.9%", 1))
+    figure = re.search(r"\d+\.\d%", block)
+    edited = block[:figure.start()] + ("1.0%" if figure.group() != "1.0%" else "2.0%") + block[figure.end():]
+    _, changed = tables.regenerate(edited)
     assert changed == ["readme-default"]
+
+
+def test_no_table_in_the_docs_is_written_by_hand():
+    """Every Markdown table of the README and docs/ sits between generated-table markers."""
+    from models.results import markdown_tables
+    from recordings.experiments import tables
+
+    by_hand = [f"{page.name}: {t['title'][:60]!r}" for page in PAGES
+               for t in markdown_tables(tables.BLOCK.sub("", page.read_text()))]
+    assert not by_hand, by_hand

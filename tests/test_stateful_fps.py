@@ -14,9 +14,9 @@ from tests.conftest import UDACITY, need
 
 SECONDS = 30.0          # simulated seconds driven at each rate
 STEERING_TOLERANCE = 0.015  # mean |steering difference| at the same simulated times (normalised): measured
-                           # 0.0084 for the default shipped at 9070e02 (2026-12-21), 0.0106 for its frame twin (the
-                           # default of 9486e9d: 0.0059 and 0.0098; of f1f2170 to 3c51336: 0.0044 to 0.0052 and 0.0078
-                           # to 0.0085)
+                           # 0.0056 for the default shipped at 50acf48 (2026-12-24), 0.0164 for its frame twin (the
+                           # default of 9070e02: 0.0084 and 0.0106; of 9486e9d: 0.0059 and 0.0098; of f1f2170 to
+                           # 3c51336: 0.0044 to 0.0052 and 0.0078 to 0.0085)
 
 
 def drive_at(model, log, fps: float):

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from models.evaluate import evaluate
-from models.results import stamp, write_results
+from models.results import markdown, stamp, write_results
 
 THRESHOLD = 0.4  # normalised steering: 10 degrees of the simulator's 25
 
@@ -56,10 +56,9 @@ def main(argv: list[str] | None = None) -> None:
         rows[name] = sharp_share(np.concatenate([r.predictions for r in mine]), np.concatenate([r.truth for r in mine]),
                                  a.threshold)
     print(f"open loop, {a.part} part of {len(a.log)} logs: frames where the human's |steering| > {a.threshold:g}")
-    print("| model | frames | human mean abs | model mean abs | share reproduced | largest abs prediction |")
-    print("|---|---|---|---|---|---|")
-    for name, r in rows.items():
-        print(f"| {name} | {r['frames']} | {r['human_mean_abs']} | {r['model_mean_abs']} | {r['share']} | {r['max_abs']} |")
+    print(markdown(["model", "frames", "human mean abs", "model mean abs", "share reproduced", "largest abs prediction"],
+                   [[name, r["frames"], r["human_mean_abs"], r["model_mean_abs"], r["share"], r["max_abs"]]
+                    for name, r in rows.items()]), end="")
     if a.json:
         write_results(a.json, {"logs": [str(x) for x in a.log], "part": a.part, "threshold": a.threshold,
                                "models": rows}, started)

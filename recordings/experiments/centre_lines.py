@@ -74,17 +74,18 @@ def human_past_edge(track: str, log_dir: Path) -> dict:
 
 
 def tables(result: dict) -> str:
+    from models.results import markdown
+
     m = lambda e: f"{e['median_m']:.3f} / {e['p95_m']:.2f} m"  # noqa: E731
-    lines = ["bidil-sim's drifting expert, 0.4 laps (seed 3): |estimate - truth|, median / p95",
-             "| track | low-pass (narrowing fit) | low-pass (fixed 30 m fit) | images |", "|---|---|---|---|"]
-    lines += [f"| bidil-sim {t} | {m(r['lowpass'])} | {m(r['lowpass_fixed'])} | {m(r['images'])} |"
-              for t, r in result["sim"].items()]
-    lines += ["", "real recordings: rows whose human the estimate puts past the road's edge",
-              "| recording | track | rows | low-pass (narrowing fit) | low-pass (fixed 30 m fit) | images |",
-              "|---|---|---|---|---|---|"]
-    lines += [f"| {r['recording']} | {r['track']} | {r['rows']} | {r['lowpass']:.1f}% | {r['lowpass_fixed']:.1f}% | "
-              f"{r['images']:.1f}% |" for r in result["real"]]
-    return "\n".join(lines)
+    return ("bidil-sim's drifting expert, 0.4 laps (seed 3): |estimate - truth|, median / p95\n"
+            + markdown(["track", "low-pass (narrowing fit)", "low-pass (fixed 30 m fit)", "images"],
+                       [[f"bidil-sim {t}", m(r["lowpass"]), m(r["lowpass_fixed"]), m(r["images"])]
+                        for t, r in result["sim"].items()])
+            + "\nreal recordings: rows whose human the estimate puts past the road's edge\n"
+            + markdown(["recording", "track", "rows", "low-pass (narrowing fit)", "low-pass (fixed 30 m fit)", "images"],
+                       [[r["recording"], r["track"], r["rows"], *[f"{r[k]:.1f}%" for k in ("lowpass", "lowpass_fixed",
+                                                                                             "images")]]
+                        for r in result["real"]]))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -113,7 +114,7 @@ def main(argv: list[str] | None = None) -> None:
     started = stamp(argv)
     result = {"sim": {t: sim_track(t) for t in TRACKS},
               "real": [{"recording": str(q), "track": t, **human_past_edge(t, q)} for t, q in logs]}
-    print(tables(result))
+    print(tables(result), end="")
     if a.json is not None:
         write_results(a.json, result, started)
     else:

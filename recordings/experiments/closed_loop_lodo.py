@@ -63,7 +63,7 @@ from models.results import stamp
 from models.stage_options import add_stage_options, check_stage_options
 from recordings.expert import SMOOTH_S
 from recordings.experiments.stateful_closed_loop import condition_world, frames_at
-from recordings.stages import CARRY, SEQ_LEN
+from recordings.stages import CARRY, SEQ_LEN, frame_stage
 from recordings.logs.public import track_share_weights, training_recordings
 
 RECIPES = ("sidecam", "recovery", "dagger", "stateful", "control", "stateful_e2e", "control_e2e")
@@ -82,18 +82,10 @@ DEFAULT_HOLD_OUT = ("2002Esala+Track2", "Chengal14+Track", "rmunoz78+Self_Drivin
 def train_recipe(recipe: str, logs: list[Path], out: Path, seed: int, epochs: int, max_items: int,
                  balance: float = 0.0, log_weights: dict[str, float] | None = None, recovery_mph: float = 0.0,
                  recovery_heading_deg: float = HEADING_DEG, smooth_s: float = SMOOTH_S) -> Path:
-    from models.train import train
-    from models.training_run import TrainConfig, epochs_done, restart_flags
-
-    if epochs_done(out) >= epochs:
-        return out
-    cfg = TrainConfig(logs=[str(p) for p in logs], arch="cnn_dncp_v2", out=str(out), epochs=epochs,
-                      max_items=max_items, lr=3e-4, precision="auto", smooth_s=smooth_s, seed=seed,
-                      recovery=recipe == "recovery", **({"recovery_mph": recovery_mph,
-                                                          "recovery_heading_deg": recovery_heading_deg}
-                                                         if recipe == "recovery" else {}),
-                      balance=balance, log_weights=log_weights or {}, progress=False, **restart_flags(out))
-    return train(cfg)
+    """A frame recipe's model (sidecam or recovery): recordings.stages.frame_stage."""
+    return frame_stage(logs, out, seed, epochs, max_items, recovery=recipe == "recovery", recovery_mph=recovery_mph,
+                       recovery_heading_deg=recovery_heading_deg, smooth_s=smooth_s, balance=balance,
+                       log_weights=log_weights)
 
 
 def evaluate(model: Path, log: Path, track: str, frames: int) -> dict:

@@ -19,11 +19,18 @@ import sys
 from functools import lru_cache
 from pathlib import Path
 
+from models.results import markdown
+
 REPO = Path(__file__).resolve().parents[2]
 RESULTS = REPO / "docs" / "results"
 PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 BLOCK = re.compile(r"(<!-- table: ([\w:-]+) -->\n)(.*?)(<!-- /table -->)", re.DOTALL)
 EXPERT = "the recorded path's expert"  # the autonomy table's name for the world's ceiling
+# The default shipped on 2026-12-24 (and its twin) is measured in these files, under the names
+# "default" and "frame_twin"; the undated ones hold the default shipped 2026-12-21 to 2026-12-24
+# under the same names, beside every other model.
+NOW = {f: f"{f}-2026-12-24" for f in ("lake-held-out", "jungle-held-out", "jungle-unseen-driver", "domains")}
+BEFORE = "the default of 2026-12-21"
 
 
 @lru_cache(maxsize=None)
@@ -46,11 +53,6 @@ def seconds(file: str) -> str:
     return f"{autonomy(file, 'default')['elapsed_s']:,.0f} s"
 
 
-def markdown(head: list[str], rows: list[list[str]]) -> str:
-    return "\n".join(["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-                     + ["| " + " | ".join(r) + " |" for r in rows]) + "\n"
-
-
 def sim_cells(file: str, model: str, track: str | None = None, seeds=(0,)) -> tuple[int, int]:
     cells = [c for k, c in results(file)["sim"][model].items()
              if (track is None or k.split("/")[0] == track) and int(k.split("/")[2]) in seeds]
@@ -64,41 +66,44 @@ def held(file: str, model: str, track: str | None = None, seeds=(0,)) -> str:
 def readme_default() -> str:
     """The README's table: the default, its twin and the authors' cnn beside the world's ceiling."""
     link = "[autonomy](docs/closed-loop.md#the-jungle-judged-again)"
-    sim = lambda m: f"{held('domains', m)}; {held('domains', m, seeds=(0, 1, 2))}"  # noqa: E731
+    sim = lambda f, m: f"{held(f, m)}; {held(f, m, seeds=(0, 1, 2))}"  # noqa: E731
+
+    def row(what: str, file: str, authors: str) -> list[str]:
+        return [what.format(s=seconds(NOW[file])), *[cell(autonomy(NOW[file], m)) for m in ("default", "frame_twin")],
+                cell(autonomy(authors, "authors_cnn")), cell(autonomy(NOW[file], EXPERT))]
+
+    lake = row("lake, the 10 recordings' held-out parts ({s})", "lake-held-out", "lake-held-out-authors-cnn")
+    lake[1] = lake[1].replace(")", " departures)")
     return markdown(
         ["frames", "the default", "its frame twin", "the authors' cnn", "the world's ceiling", "command"],
-        [[f"lake, the 10 recordings' held-out parts ({seconds('lake-held-out')})",
-          cell(autonomy("lake-held-out", "default")).replace(")", " departures)"),
-          cell(autonomy("lake-held-out", "frame_twin")), cell(autonomy("lake-held-out-authors-cnn", "authors_cnn")),
-          cell(autonomy("lake-held-out", EXPERT)), link],
-         [f"jungle, the 2 recordings' held-out parts ({seconds('jungle-held-out')})",
-          *[cell(autonomy("jungle-held-out", m)) for m in ("default", "frame_twin", "authors_cnn", EXPERT)], link],
-         [f"jungle, a driver none trained on (nicholas-necyk, {seconds('jungle-unseen-driver')})",
-          *[cell(autonomy("jungle-unseen-driver", m)) for m in ("default", "frame_twin", "authors_cnn", EXPERT)],
+        [[*lake, link], [*row("jungle, the 2 recordings' held-out parts ({s})", "jungle-held-out", "jungle-held-out"), link],
+         [*row("jungle, a driver none trained on (nicholas-necyk, {s})", "jungle-unseen-driver", "jungle-unseen-driver"),
           "the same"],
          ["bidil-sim, 3 tracks x 4 weathers, commanded 9 mph, 90 s: cells whose car never leaves the road "
-          "(seed 0; seeds 0-2)", sim("default"), sim("frame_twin"), sim("authors_cnn"), "",
-          "[domains](docs/generalisation.md)"]])
+          "(seed 0; seeds 0-2)", sim(NOW["domains"], "default"), sim(NOW["domains"], "frame_twin"),
+          sim("domains", "authors_cnn"), "", "[domains](docs/generalisation.md)"]])
 
 
 def jungle_judged_again() -> str:
     """docs/closed-loop.md: every shipped model and the authors' on the jungle, now and before."""
     files = ("jungle-held-out", "jungle-held-out-before", "jungle-unseen-driver", "jungle-unseen-driver-before")
-    groups = [("**the world's ceiling** (the expert, the human's steering)", [EXPERT]),
-              ("default (cnn_dncp_v2.pt)", ["default"]), ("frame twin (cnn_dncp_v2_frame.pt)", ["frame_twin"]),
-              ("cnn / cnn_ncp / cnn_dncp (shipped)", ["cnn", "cnn_ncp", "cnn_dncp"]),
-              ("cnn_dncp_v3 / cnn_dncp_v4 (shipped)", ["cnn_dncp_v3", "cnn_dncp_v4"]),
-              ("sim_cnn_dncp_v2 (shipped, bidil-sim's lake only)", ["sim_cnn_dncp_v2"]),
-              ("authors' cnn", ["authors_cnn"]),
-              ("authors' cnn_ncp / cnn_dncp", ["authors_cnn_ncp", "authors_cnn_dncp"]),
-              ("authors' cnn_dncp_v2", ["authors_cnn_dncp_v2"]),
-              ("authors' cnn_dncp_v3 / cnn_dncp_v4", ["authors_cnn_dncp_v3", "authors_cnn_dncp_v4"])]
+    groups = [("**the world's ceiling** (the expert, the human's steering)", [EXPERT], False),
+              ("default (cnn_dncp_v2.pt)", ["default"], True), ("frame twin (cnn_dncp_v2_frame.pt)", ["frame_twin"], True),
+              (f"{BEFORE} / its twin", ["default", "frame_twin"], False),
+              ("cnn / cnn_ncp / cnn_dncp (shipped)", ["cnn", "cnn_ncp", "cnn_dncp"], False),
+              ("cnn_dncp_v3 / cnn_dncp_v4 (shipped)", ["cnn_dncp_v3", "cnn_dncp_v4"], False),
+              ("sim_cnn_dncp_v2 (shipped, bidil-sim's lake only)", ["sim_cnn_dncp_v2"], False),
+              ("authors' cnn", ["authors_cnn"], False),
+              ("authors' cnn_ncp / cnn_dncp", ["authors_cnn_ncp", "authors_cnn_dncp"], False),
+              ("authors' cnn_dncp_v2", ["authors_cnn_dncp_v2"], False),
+              ("authors' cnn_dncp_v3 / cnn_dncp_v4", ["authors_cnn_dncp_v3", "authors_cnn_dncp_v4"], False)]
     rows = []
-    for label, names in groups:
+    for label, names, now in groups:
         row = [label]
         for f in files:
-            have = [n for n in names if n in results(f)["models"]]
-            row.append(" / ".join(cell(autonomy(f, n)) for n in have) if len(have) == len(names) else "")
+            f = NOW.get(f, "") if now else f  # the default of today was measured in today's world only
+            have = [n for n in names if f and n in results(f)["models"]]
+            row.append(" / ".join(cell(autonomy(f, n)) for n in have) if have and len(have) == len(names) else "")
         if names == [EXPERT]:
             row = [label, *[f"**{c}**" if k % 2 == 0 else c for k, c in enumerate(row[1:])]]
         rows.append(row)
@@ -112,19 +117,21 @@ LOST_ORDER = ("lake", "jungle", "desert")
 
 def domains_cells() -> str:
     """docs/generalisation.md: bidil-sim's cells, seed 0 by track and seeds 0 to 2."""
-    labels = {"default": "default (cnn_dncp_v2.pt)", "frame_twin": "its frame twin", "sim_cnn_dncp_v2":
+    labels = {"default": BEFORE, "frame_twin": f"{BEFORE}'s frame twin", "sim_cnn_dncp_v2":
               "sim_cnn_dncp_v2 (bidil-sim's lake)"}
     sim = results("domains")["sim"]
     archs = ("cnn", "cnn_ncp", "cnn_dncp", "cnn_dncp_v2", "cnn_dncp_v3", "cnn_dncp_v4", "sim_cnn_dncp_v2")
     rank = lambda m: (m.startswith("authors_"), archs.index(m.removeprefix("authors_"))  # noqa: E731
                       if m.removeprefix("authors_") in archs else len(archs), m)
-    order = [m for m in ("default", "frame_twin") if m in sim] + sorted(
-        (m for m in sim if m not in ("default", "frame_twin")), key=rank)
+    order = [(NOW["domains"], "default", "default (cnn_dncp_v2.pt)"),
+             (NOW["domains"], "frame_twin", "its frame twin (cnn_dncp_v2_frame.pt)")]
+    order += [("domains", m, labels[m]) for m in ("default", "frame_twin") if m in sim]
+    order += [("domains", m, labels.get(m, m.replace("authors_", "the authors' ") if m.startswith("authors_")
+                                        else f"{m} (shipped)"))
+              for m in sorted((m for m in sim if m not in ("default", "frame_twin")), key=rank)]
     rows = []
-    for model in order:
-        label = labels.get(model, model.replace("authors_", "the authors' ") if model.startswith("authors_")
-                           else f"{model} (shipped)")
-        cells = results("domains")["sim"][model]
+    for file, model, label in order:
+        cells = results(file)["sim"][model]
         lost = {}
         for key, c in cells.items():
             track, weather, _ = key.split("/")
@@ -134,8 +141,8 @@ def domains_cells() -> str:
                              if any(tt == t for tt, _ in always))
         for t in LOST_ORDER:
             by_track = by_track.replace(f"{t} day, dusk, night, rain", f"every {t} cell")
-        rows.append([label, *[held("domains", model, t) for t in LOST_ORDER], held("domains", model),
-                     held("domains", model, seeds=(0, 1, 2)), by_track or "none"])
+        rows.append([label, *[held(file, model, t) for t in LOST_ORDER], held(file, model),
+                     held(file, model, seeds=(0, 1, 2)), by_track or "none"])
     return markdown(["model", "seed 0: lake", "jungle", "desert", "all 12", "seeds 0 to 2: all 36",
                      "cells lost (at every seed)"], rows)
 
@@ -147,10 +154,11 @@ PERTURBATIONS = {"clean": "clean", "brightness:0.3": "brightness +0.3", "brightn
 
 def domains_perturbations() -> str:
     """docs/generalisation.md: the held-out jungle parts under each camera perturbation."""
-    rec = results("domains")["recorded"]
-    models = ("default", "frame_twin", "authors_cnn", "authors_cnn_dncp_v2")
-    return markdown(["camera", "default", "frame twin", "authors' cnn", "authors' cnn_dncp_v2"],
-                    [[label, *[cell(rec[f"jungle-held-out/{p}"][m]) for m in models]]
+    now, rec = results(NOW["domains"])["recorded"], results("domains")["recorded"]
+    columns = [(now, "default"), (now, "frame_twin"), (rec, "default"), (rec, "authors_cnn"),
+               (rec, "authors_cnn_dncp_v2")]
+    return markdown(["camera", "default", "frame twin", BEFORE, "authors' cnn", "authors' cnn_dncp_v2"],
+                    [[label, *[cell(r[f"jungle-held-out/{p}"][m]) for r, m in columns]]
                      for p, label in PERTURBATIONS.items()])
 
 
@@ -175,9 +183,13 @@ def ablation() -> str:
                   for x in results("ablation")["steps"]]
     rows = [[what, arch, *[held(f, m, t) for t in LOST_ORDER], held(f, m), real(r, m, "jungle-held-out"),
              real(r, m, "jungle-unseen-driver")] for f, m, what, arch, r in steps]
-    rows.append(["the shipped default (every stage, lake and jungle)", "cnn_dncp_v2",
-                 *[held("domains", "default", t) for t in LOST_ORDER], held("domains", "default"),
+    rows.append([f"{BEFORE} (every stage, lake and jungle; the recovery labels at the recorded speed)",
+                 "cnn_dncp_v2", *[held("domains", "default", t) for t in LOST_ORDER], held("domains", "default"),
                  real("domains", "default", "jungle-held-out"), cell(autonomy("jungle-unseen-driver", "default"))])
+    rows.append(["the default (the same recipe, the recovery labels at 9 mph)", "cnn_dncp_v2",
+                 *[held(NOW["domains"], "default", t) for t in LOST_ORDER], held(NOW["domains"], "default"),
+                 real(NOW["domains"], "default", "jungle-held-out"),
+                 cell(autonomy(NOW["jungle-unseen-driver"], "default"))])
     rows.append(["(the authors' checkpoints)", "cnn / cnn_dncp_v2",
                  *[f"{held('domains', 'authors_cnn', t)} / {held('domains', 'authors_cnn_dncp_v2', t)}"
                    for t in LOST_ORDER],
@@ -285,6 +297,38 @@ def camera_geometry() -> str:
         ["camera height", f"{c.height_m:.2f} m"], ["left / right camera offset", f"{c.side_offset_m:.2f} m"]])
 
 
+def camera_photometric() -> str:
+    """docs/closed-loop.md: the calibration's road-region grey-level errors, centre image against
+    the left and right ones (python -m recordings.experiments.calibration --json)."""
+    r = results("camera-calibration")
+    return markdown(["", "raw", "after a 2 px blur"], [
+        ["unwarped", f"{r['side_raw_unwarped']:.1f}", f"{r['side_blurred_unwarped']:.1f}"],
+        ["warped with the fitted geometry (4 numbers for all frames)", f"{r['side_raw_warped']:.1f}",
+         f"{r['side_blurred_warped']:.1f}"],
+        ["a free homography per pair from ORB matches (8 numbers per pair)", f"{r['side_raw_orb_homography']:.1f}",
+         f"{r['side_blurred_orb_homography']:.1f}"],
+        [f"forward steps (each frame to the next, {r['forward_steps']} steps)",
+         f"{r['forward_raw_unwarped']:.1f} -> {r['forward_raw_warped']:.1f}",
+         f"{r['forward_blurred_unwarped']:.1f} -> {r['forward_blurred_warped']:.1f}"]])
+
+
+def centre_lines() -> str:
+    """docs/closed-loop.md: the centre line's two estimates against bidil-sim's truth, and where
+    they put real humans (python -m recordings.experiments.centre_lines --json)."""
+    r = results("centre-lines")
+    err = lambda e: f"{e['median_m']:.3f} / {e['p95_m']:.2f} m"  # noqa: E731
+    rows = [[f"bidil-sim {t} (error median / p95)", *[err(x[k]) for k in ("lowpass", "lowpass_fixed", "images")]]
+            for t, x in r["sim"].items()]
+    for track in ("lake", "jungle"):
+        real = [x for x in r["real"] if x["track"] == track]
+        names = ", ".join(short(next((q for q in reversed(Path(x["recording"]).parts) if "+" in q),
+                                     Path(x["recording"]).name)) for x in real)
+        rows.append([f"{track}: {names} (human past the edge)",
+                     *[", ".join(f"{x[k]:.1f}%" for x in real) for k in ("lowpass", "lowpass_fixed", "images")]])
+    return markdown(["recording", "low-pass, the narrowing fit (the default)", "low-pass, the fixed 30 m fit",
+                     "images"], rows)
+
+
 def architectures() -> str:
     """docs/models.md: the six networks, from models/nets.py's table."""
     from models.nets import ARCHITECTURES, CNN_HEAD, FEATURES, PILOTNET
@@ -332,16 +376,21 @@ TABLES = {
     "world-validation-checks": world_validation_checks,
     "road-half-widths": road_half_widths,
     "camera-geometry": camera_geometry,
+    "camera-photometric": camera_photometric,
+    "centre-lines": centre_lines,
     "architectures": architectures,
     "sharp-steering": sharp_steering,
 }
 
 
 def printed(name: str) -> str:
-    """printed:FILE:K: the K-th Markdown table of a bench's --json file, as it printed it."""
+    """printed:FILE:K: the K-th Markdown table of a bench's --json file, as it printed it, and the
+    line that names the command, the date, the commit and the machine that printed it."""
     _, file, k = name.split(":")
-    table = results(file)["tables"][int(k)]
-    return markdown(table["head"], table["rows"])
+    r = results(file)
+    table = r["tables"][int(k)]
+    return (markdown(table["head"], table["rows"])
+            + f"\n`{r['command']}`: {r['date']} at {r['commit']}, {r['machine']}.\n")
 
 
 def render(name: str) -> str:

@@ -78,7 +78,7 @@ class CameraGeometry:
         return {k: round(v, 4) for k, v in asdict(self).items()}
 
 
-# Fitted on the two shared lake logs by `python -m recordings.worlds.recorded.geometry ../shared/data/udacity/lake_*`
+# Fitted on the two shared lake logs by `python -m recordings.experiments.calibration ../shared/data/udacity/lake_*`
 # (focal length: Unity's default camera, not identifiable from these warps)
 # The Udacity car's hood shows in the bottom rows of all three cameras (from about row 137 in the
 # centre one, and in the corners of the side ones); below row 135, the preprocessing crop's edge.

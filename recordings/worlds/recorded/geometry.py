@@ -17,8 +17,6 @@ blurred error is what calibration minimises).
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import cv2
 import numpy as np
 
@@ -116,31 +114,6 @@ def calibration_data(logs, frames: int = 24, max_steer: float = 0.02):
     return pairs, steps
 
 
-def main(argv=None) -> None:
-    """python -m recordings.worlds.recorded.geometry LOG_DIR... [--json OUT.json]: fit the camera
-    geometry, print it and the photometric errors (grey levels); --json also writes them there
-    with the commit, date, machine and command (models/results.py)."""
-    import argparse
-    import json
-
-    p = argparse.ArgumentParser(prog="python -m recordings.worlds.recorded.geometry", description=main.__doc__)
-    p.add_argument("logs", nargs="+", help="recordings with three cameras")
-    p.add_argument("--json", type=Path, help="write the fit and its errors here (never overwritten)")
-    a = p.parse_args(argv)
-    if a.json is not None and a.json.exists():
-        raise SystemExit(f"{a.json} exists; remove it or choose another file")
-    pairs, steps = calibration_data(a.logs)
-    fitted = calibrate(pairs, steps)
-    orb = orb_homography_error(pairs, fitted)
-    out = {"geometry": fitted.to_dict(), **calibration_errors(pairs, steps, fitted),
-           "side_raw_orb_homography": round(orb[0], 2), "side_blurred_orb_homography": round(orb[1], 2)}
-    print(json.dumps(out))
-    if a.json is not None:
-        from models.results import write_results
-
-        write_results(a.json, out)
-
-
 def orb_homography_error(pairs, geometry: CameraGeometry) -> tuple[float, float]:
     """The baseline: a free homography per pair from ORB matches on the road rows (RANSAC),
     scored on the same mask: (raw, blurred) mean error."""
@@ -177,6 +150,3 @@ def calibration_errors(pairs, steps, geometry: CameraGeometry) -> dict:
             out[f"forward_{tag}_{name}"] = round(forward_error(steps, geometry, blur, warped), 2)
     return out
 
-
-if __name__ == "__main__":
-    main()
