@@ -64,6 +64,12 @@ def test_the_command_pairs_drives_log_by_log_across_result_files(tmp_path, capsy
     assert "(server speed, 3 logs): -4.00 departures per 100 s" in out and out.strip().endswith("better")
     with pytest.raises(SystemExit):
         compare_main(["A", "C", str(tmp_path / "a.json"), str(tmp_path / "b.json")])
+    # two files with a driver of one name (today's default and the one before): NAME@FILE
+    (tmp_path / "new.json").write_text(json.dumps({"models": {"A": runs([(0, 0), (1, 0), (2, 0)])}}))
+    compare_main(["A@new", "A@a.json", str(tmp_path / "new.json"), str(tmp_path / "a.json")])
+    assert "(server speed, 3 logs): -1.00 departures per 100 s" in capsys.readouterr().out  # 0 against 3 in 300 s
+    with pytest.raises(SystemExit):
+        compare_main(["A", "A", str(tmp_path / "a.json")])
 
 
 def test_a_recipes_closing_report_is_a_driver_named_by_its_file(tmp_path, capsys):

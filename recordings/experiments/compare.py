@@ -69,7 +69,8 @@ def main(argv: list[str] | None = None) -> None:
     """python -m recordings.experiments.compare A B RESULTS.json... [--speed server]: A against B,
     paired log by log, over the drives of the autonomy table's JSON files (autonomy --json; a
     row may come from one file and its partner from another) and of bidil-train --recipe's closing
-    reports (each a driver named by its file: mine.report.json is "mine")."""
+    reports (each a driver named by its file: mine.report.json is "mine"). NAME@FILE takes NAME's
+    drives from that file alone (its name or stem), for two files with a driver of the same name."""
     import argparse
     import json
     from pathlib import Path
@@ -80,19 +81,25 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("results", nargs="+", type=Path)
     p.add_argument("--speed", choices=("server", "recorded"), default="server")
     args = p.parse_args(argv)
+    if args.a == args.b:
+        p.error("A and B are the same driver (NAME@FILE names one file's)")
     drives: dict[str, dict[str, dict]] = {args.a: {}, args.b: {}}  # name -> log -> summary
+
+    def wanted(name: str, path: Path) -> list[str]:
+        return [d for d in drives if d == name or d in (f"{name}@{path.name}", f"{name}@{path.stem}")]
+
     for path in args.results:
         data = json.loads(path.read_text())
         if "models" not in data and "rows" in data:  # a closing report of bidil-train --recipe, named by its file
             name = path.name.removesuffix(".json").removesuffix(".report")
-            if name in drives and args.speed == "server":
-                drives[name].update({str(Path(r["recording"]).resolve()): {
+            for d in wanted(name, path) if args.speed == "server" else []:
+                drives[d].update({str(Path(r["recording"]).resolve()): {
                     "interventions": r["departures"], "elapsed_s": r["seconds"]}
                     for r in data["rows"] if not r["recording"].endswith("(pooled)")})
             continue
         for name, modes in data["models"].items():
-            if name in drives and args.speed in modes:
-                drives[name].update({str(Path(r["log"]).resolve()): r for r in modes[args.speed]["runs"]})
+            for d in wanted(name, path) if args.speed in modes else []:
+                drives[d].update({str(Path(r["log"]).resolve()): r for r in modes[args.speed]["runs"]})
     logs = [log for log in drives[args.a] if log in drives[args.b]]
     if not logs:
         p.error(f"no log with {args.speed}-speed drives of both {args.a} and {args.b} in {', '.join(map(str, args.results))}")

@@ -162,6 +162,14 @@ def domains_perturbations() -> str:
                      for p, label in PERTURBATIONS.items()])
 
 
+def lake_perturbations() -> str:
+    """docs/generalisation.md: the default on the lake's held-out parts under each camera perturbation."""
+    rec = results("domains-lake-2026-12-24")["recorded"]
+    return markdown(["camera", f"default (held-out parts of 10 recordings, {rec['lake-held-out/clean']['default']['elapsed_s']:,.0f} s)"],
+                    [["(the world's ceiling: its expert reads no frame)", cell(rec["lake-held-out/clean"]["ceiling"])],
+                     *[[label, cell(rec[f"lake-held-out/{p}"]["default"])] for p, label in PERTURBATIONS.items()]])
+
+
 ABLATION = (  # (result file, model, what it was trained on, arch)
     ("domains-paper-recipe", "paper_cnn_dncp_v2", "the two shared lake logs (1,397 rows)", "cnn_dncp_v2"),
     ("domains-paper-recipe", "paper_cnn", "the two shared lake logs", "cnn"),
@@ -186,10 +194,6 @@ def ablation() -> str:
     rows.append([f"{BEFORE} (every stage, lake and jungle; the recovery labels at the recorded speed)",
                  "cnn_dncp_v2", *[held("domains", "default", t) for t in LOST_ORDER], held("domains", "default"),
                  real("domains", "default", "jungle-held-out"), cell(autonomy("jungle-unseen-driver", "default"))])
-    rows.append(["the default (the same recipe, the recovery labels at 9 mph)", "cnn_dncp_v2",
-                 *[held(NOW["domains"], "default", t) for t in LOST_ORDER], held(NOW["domains"], "default"),
-                 real(NOW["domains"], "default", "jungle-held-out"),
-                 cell(autonomy(NOW["jungle-unseen-driver"], "default"))])
     rows.append(["(the authors' checkpoints)", "cnn / cnn_dncp_v2",
                  *[f"{held('domains', 'authors_cnn', t)} / {held('domains', 'authors_cnn_dncp_v2', t)}"
                    for t in LOST_ORDER],
@@ -368,6 +372,7 @@ TABLES = {
     "jungle-judged-again": jungle_judged_again,
     "domains-cells": domains_cells,
     "domains-perturbations": domains_perturbations,
+    "lake-perturbations": lake_perturbations,
     "ablation": ablation,
     "ceiling": ceiling,
     "public-lake": lambda: public_recordings("lake"),
