@@ -204,6 +204,41 @@ def ablation() -> str:
                      "a driver none trained on"], rows)
 
 
+LADDER = ("frame", "dagger", "stateful", "end_to_end")  # the shipped recipe's stages, in order
+
+
+def ladder() -> str:
+    """docs/generalisation.md: the shipped recipe's stages one at a time at its three training
+    seeds: bidil-sim's 12 cells (renderer seed 0), the real jungle, the sharp steering reproduced,
+    and each stage against the one before, paired over (seed, jungle group) units."""
+    from recordings.experiments.compare import paired_difference
+
+    d, sharp = results("domains-ladder"), results("sharp-steering-ladder")["models"]
+
+    def name(rung: str, seed: int) -> str:  # a DAgger round not kept leaves the frame model: the same weights
+        return f"{rung}_s{seed}" if f"{rung}_s{seed}" in d["sim"] else f"frame_s{seed}"
+
+    def units(rung: str) -> list[tuple[float, float]]:
+        return [(float(r["interventions"]), float(r["elapsed_s"])) for seed in (0, 1, 2)
+                for g in ("jungle-held-out", "jungle-unseen-driver") for r in [d["recorded"][f"{g}/clean"][name(rung, seed)]]]
+
+    rows = []
+    for k, rung in enumerate(LADDER):
+        names = [name(rung, seed) for seed in (0, 1, 2)]
+        vs = ""
+        if k:
+            c = paired_difference(units(rung), units(LADDER[k - 1]))
+            vs = f"{c.difference:+.2f} [{c.low:+.2f}, {c.high:+.2f}] {c.verdict}"
+        rows.append([rung, ", ".join(f"{sim_cells('domains-ladder', m)[0]}" for m in names),
+                     ", ".join(held("domains-ladder", m, "desert") for m in names),
+                     " / ".join(cell(d["recorded"]["jungle-held-out/clean"][m]) for m in names),
+                     " / ".join(cell(d["recorded"]["jungle-unseen-driver/clean"][m]) for m in names),
+                     ", ".join(f"{sharp[m]['share']:.2f}" for m in names), vs])
+    return markdown(["stage (each over the one before)", "bidil-sim cells of 12 (training seeds 0, 1, 2)", "of them the desert's",
+                     "real jungle, held-out parts", "the unseen jungle driver", "sharp steering reproduced",
+                     "against the stage before: departures per 100 s, 95% interval"], rows)
+
+
 def short(recording: str) -> str:
     return recording.split("+")[0] if not recording.startswith("shared+") else recording.split("+")[1]
 
@@ -374,6 +409,7 @@ TABLES = {
     "domains-perturbations": domains_perturbations,
     "lake-perturbations": lake_perturbations,
     "ablation": ablation,
+    "ladder": ladder,
     "ceiling": ceiling,
     "public-lake": lambda: public_recordings("lake"),
     "public-jungle": lambda: public_recordings("jungle"),
