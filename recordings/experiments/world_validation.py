@@ -20,7 +20,8 @@
 
 The panel: the shipped seven, three of the authors' checkpoints (../shared/paper; skipped where
 absent), a policy that never steers and one that steers the wrong way (the shipped cnn with its
-output layer zeroed, and negated). Results go to WORK/results.json; the table is printed.
+output layer zeroed, and negated). Results go to WORK/results.json, with the commit, date, machine
+and command (models/results.py); the table is printed.
 """
 
 from __future__ import annotations
@@ -190,9 +191,11 @@ def table(results: dict[str, dict[str, dict]], widths: dict[str, float]) -> str:
     return "\n".join(lines)
 
 
-def run(work: Path, tracks: list[str], models: dict[str, Path], laps: float = 1.0, progress: bool = True) -> dict:
+def run(work: Path, tracks: list[str], models: dict[str, Path], laps: float = 1.0, progress: bool = True,
+        started: dict | None = None) -> dict:
     """Record `laps` expert laps per track, measure, drive the panel as far; returns {"widths",
-    "results", "checks"} (also WORK/results.json, which a rerun continues from)."""
+    "results", "checks"} (also WORK/results.json, which a rerun continues from, with `started`:
+    models.results.stamp() of the command)."""
     from tqdm import tqdm
 
     from recordings.logs.camera import RENDERER_CAMERA
@@ -210,7 +213,7 @@ def run(work: Path, tracks: list[str], models: dict[str, Path], laps: float = 1.
         saved.write_text(json.dumps({"widths": widths, "results": results}, indent=1))
     results = {n: {t: r[t] for t in tracks if t in r} for n, r in results.items() if n in models}
     out = {"widths": widths, "results": results, "checks": check(results, laps)}
-    saved.write_text(json.dumps(out, indent=1))
+    saved.write_text(json.dumps({**(started or {}), **out}, indent=1))
     return out
 
 
@@ -229,7 +232,9 @@ def main(argv=None) -> None:
         if unknown:
             p.error(f"unknown models {sorted(unknown)}; the panel: {sorted(panel)}")
         panel = {n: panel[n] for n in a.models}
-    out = run(a.work, a.tracks, panel)
+    from models.results import stamp
+
+    out = run(a.work, a.tracks, panel, started=stamp(argv))
     print(table(out["results"], out["widths"]))
     print("\nmeasured road half-widths (m): " + ", ".join(f"{t} {w}" for t, w in out["widths"].items()))
     for track, c in out["checks"].items():
