@@ -325,15 +325,20 @@ def road_half_widths() -> str:
 
 
 def camera_geometry() -> str:
-    """docs/closed-loop.md: the Udacity camera's calibration (recordings/logs/camera.py)."""
+    """docs/closed-loop.md: the Udacity camera's calibration as fitted (python -m
+    recordings.experiments.calibration --json) beside what the code uses (recordings/logs/camera.py)."""
     import math
 
     from recordings.logs.camera import UDACITY_CAMERA as c
 
-    return markdown(["", "value"], [
-        ["focal length", f"{c.focal_px:.1f} px (Unity's default, not fitted)"],
-        ["horizon", f"row {c.horizon_row:g} of 160 (pitch {math.degrees(c.pitch_rad):.1f} degrees down)"],
-        ["camera height", f"{c.height_m:.2f} m"], ["left / right camera offset", f"{c.side_offset_m:.2f} m"]])
+    f = results("camera-calibration")["geometry"]
+    pitch = lambda horizon: math.degrees(math.atan((c.principal_row - horizon) / c.focal_px))  # noqa: E731
+    return markdown(["", "fitted", "used (`UDACITY_CAMERA`)"], [
+        ["focal length", "(not fitted)", f"{c.focal_px:.1f} px (Unity's default)"],
+        ["horizon", f"row {f['horizon_row']:g} of 160 (pitch {pitch(f['horizon_row']):.1f} degrees down)",
+         f"row {c.horizon_row:g} of 160 (pitch {math.degrees(c.pitch_rad):.1f} degrees down)"],
+        ["camera height", f"{f['height_m']:.2f} m", f"{c.height_m:.2f} m"],
+        ["left / right camera offset", f"{f['side_offset_m']:.2f} m", f"{c.side_offset_m:.2f} m"]])
 
 
 def camera_photometric() -> str:
