@@ -8,7 +8,9 @@
    (m), for the path's low-pass (the narrowing fit the world uses, and the fixed 30 m fit it
    narrows from) and for the image estimate (road edges met with the path ahead).
 2. **Real recordings** (TRACK lake or jungle), where the truth is not known but the human drove
-   on the road: the share of rows (%) whose human each estimate puts past the road's edge.
+   on the road: the share of rows (%) whose human each estimate puts past the road's edge, and
+   the road's half-width measured from their images (m; recordings.worlds.recorded.road, each
+   recording alone and a track's together), beside the one the world uses (ROADS).
    Default: the shared lake logs and the public jungle recordings (recordings.logs.public) present.
 
 Prints a table per part; --json writes them with the commit, date, machine and command
@@ -73,6 +75,21 @@ def human_past_edge(track: str, log_dir: Path) -> dict:
     return out
 
 
+def half_widths(logs: list[tuple[str, Path]]) -> dict:
+    """Per track: the half-width (m) the world uses, and that measured from the images of its
+    recordings together and of each alone."""
+    from recordings.logs.camera import UDACITY_CAMERA
+    from recordings.worlds.recorded.road import ROADS, measure_half_width
+
+    out = {}
+    for track in dict.fromkeys(t for t, _ in logs):
+        mine = [q for t, q in logs if t == track]
+        out[track] = {"used_m": ROADS[track].half_width_m,
+                      "together_m": round(measure_half_width(mine, UDACITY_CAMERA), 2),
+                      "each_m": {str(q): round(measure_half_width([q], UDACITY_CAMERA), 2) for q in mine}}
+    return out
+
+
 def tables(result: dict) -> str:
     from models.results import markdown
 
@@ -85,7 +102,12 @@ def tables(result: dict) -> str:
             + markdown(["recording", "track", "rows", "low-pass (narrowing fit)", "low-pass (fixed 30 m fit)", "images"],
                        [[r["recording"], r["track"], r["rows"], *[f"{r[k]:.1f}%" for k in ("lowpass", "lowpass_fixed",
                                                                                              "images")]]
-                        for r in result["real"]]))
+                        for r in result["real"]])
+            + "\nthe road's half-width: used by the world, measured from the images\n"
+            + markdown(["track", "used", "measured, together", "measured, one by one"],
+                       [[t, f"{w['used_m']:g} m", f"{w['together_m']:.2f} m",
+                         ", ".join(f"{x:.2f}" for x in w["each_m"].values()) + " m"]
+                        for t, w in result["half_widths"].items()]))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -113,7 +135,8 @@ def main(argv: list[str] | None = None) -> None:
         logs += [("jungle", q) for _, q in found(recordings=JUNGLE_RECORDINGS)]
     started = stamp(argv)
     result = {"sim": {t: sim_track(t) for t in TRACKS},
-              "real": [{"recording": str(q), "track": t, **human_past_edge(t, q)} for t, q in logs]}
+              "real": [{"recording": str(q), "track": t, **human_past_edge(t, q)} for t, q in logs],
+              "half_widths": half_widths(logs)}
     print(tables(result), end="")
     if a.json is not None:
         write_results(a.json, result, started)

@@ -315,13 +315,20 @@ def road_half_widths() -> str:
     from recordings.worlds.synthetic.track import TRACKS
 
     flag = {"lake": " (`--track lake`, the default)", "jungle": " (`--track jungle`)"}
-    rows = [[f"Udacity {t}{flag[t]}", f"{road.half_width_m:g} m", road.note.split(": ", 1)[1]]
-            for t, road in ROADS.items()]
-    measured = results("world-validation-2026-12-15-panel")["widths"]
-    rows.append(["bidil-sim " + ", ".join(measured), ", ".join(f"{w:.2f}" for w in measured.values()) + " m",
+    now = results("centre-lines")["half_widths"]
+
+    def measured(t: str) -> str:
+        each = ", ".join(f"{short(next((q for q in reversed(Path(k).parts) if '+' in q), Path(k).name))} {w:.2f}"
+                         for k, w in now[t]["each_m"].items())
+        return f"{now[t]['together_m']:.2f} m together ({each})"
+
+    rows = [[f"Udacity {t}{flag[t]}", f"{road.half_width_m:g} m", road.note.split(": ", 1)[1],
+             measured(t) if t in now else "-"] for t, road in ROADS.items()]
+    sim = results("world-validation-2026-12-15-panel")["widths"]
+    rows.append(["bidil-sim " + ", ".join(sim), ", ".join(f"{w:.2f}" for w in sim.values()) + " m",
                  "the expert laps of the validation below (the truth: "
-                 + ", ".join(f"{TRACKS[t].half_width_m:.1f}" for t in measured) + " m)"])
-    return markdown(["track", "half-width", "measured on"], rows)
+                 + ", ".join(f"{TRACKS[t].half_width_m:.1f}" for t in sim) + " m)", "the same"])
+    return markdown(["track", "half-width", "chosen on", "measured now (centre-lines.json)"], rows)
 
 
 def camera_geometry() -> str:
