@@ -178,18 +178,7 @@ def test_the_recipe_stopped_mid_stage_and_between_stages_resumes_to_the_uninterr
     r = interrupt_when(recipe_command(tiny, cut), lambda: metrics_rows(work / "frame.metrics.csv") >= 1)
     assert r.returncode == 130 and "interrupted" in r.stderr, r.stderr[-2000:]
     assert stages_done(work) == [] and not cut.exists()  # stopped inside the frame stage, after an epoch
-    # between stages: the stages after DAgger are short on the sample, so a Ctrl-C can land after the run
-    # ended (exit 0) on a loaded machine; that try tested nothing, and goes again from the same folder
-    before = tmp_path / "before-dagger"
-    shutil.copytree(work, before)
-    for _ in range(3):
-        r = interrupt_when(recipe_command(tiny, cut), lambda: "dagger" in stages_done(work))
-        if r.returncode != 0:
-            break
-        shutil.rmtree(work)
-        shutil.copytree(before, work)
-        cut.unlink()
-        cut.with_suffix(".report.json").unlink()
+    r = interrupt_when(recipe_command(tiny, cut), lambda: "dagger" in stages_done(work))
     assert r.returncode == 130, r.stderr[-2000:]
     assert "epoch 1/4" not in r.stderr  # went on from the frame stage's last finished epoch
     assert stages_done(work)[:2] == ["frame", "dagger"] and "end_to_end" not in stages_done(work)
