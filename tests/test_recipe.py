@@ -135,7 +135,9 @@ def recipe_command(tiny: Path, out: Path) -> list[str]:
 
 def interrupt_when(cmd: list[str], ready, timeout_s: float = 300) -> subprocess.CompletedProcess:
     """Run `cmd` and press Ctrl-C (SIGINT) as soon as `ready()` holds."""
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # SIGINT as a terminal gives it, even where this process inherited it ignored (a background job)
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     t0 = time.monotonic()
     while proc.poll() is None and not ready() and time.monotonic() - t0 < timeout_s:
         time.sleep(0.02)
