@@ -243,6 +243,11 @@ def short(recording: str) -> str:
     return recording.split("+")[0] if not recording.startswith("shared+") else recording.split("+")[1]
 
 
+def short_path(path: str) -> str:
+    """short() of a recording's folder: its public name (the part with "+") or its folder name."""
+    return short(next((q for q in reversed(Path(path).parts) if "+" in q), Path(path).name))
+
+
 def summary(rows: list[dict], speed: str) -> str:
     """One cell for several recordings: those charged a departure, then the rest."""
     charged = [r for r in rows if r[speed]["interventions"]]
@@ -318,8 +323,7 @@ def road_half_widths() -> str:
     now = results("centre-lines")["half_widths"]
 
     def measured(t: str) -> str:
-        each = ", ".join(f"{short(next((q for q in reversed(Path(k).parts) if '+' in q), Path(k).name))} {w:.2f}"
-                         for k, w in now[t]["each_m"].items())
+        each = ", ".join(f"{short_path(k)} {w:.2f}" for k, w in now[t]["each_m"].items())
         return f"{now[t]['together_m']:.2f} m together ({each})"
 
     rows = [[f"Udacity {t}{flag[t]}", f"{road.half_width_m:g} m", road.note.split(": ", 1)[1],
@@ -337,15 +341,15 @@ def camera_geometry() -> str:
     import math
 
     from recordings.logs.camera import UDACITY_CAMERA as c
+    from recordings.logs.camera import CameraGeometry
 
-    f = results("camera-calibration")["geometry"]
-    pitch = lambda horizon: math.degrees(math.atan((c.principal_row - horizon) / c.focal_px))  # noqa: E731
+    f = CameraGeometry(**results("camera-calibration")["geometry"])
+    horizon = lambda g: f"row {g.horizon_row:g} of 160 (pitch {math.degrees(g.pitch_rad):.1f} degrees down)"  # noqa: E731
     return markdown(["", "fitted", "used (`UDACITY_CAMERA`)"], [
         ["focal length", "(not fitted)", f"{c.focal_px:.1f} px (Unity's default)"],
-        ["horizon", f"row {f['horizon_row']:g} of 160 (pitch {pitch(f['horizon_row']):.1f} degrees down)",
-         f"row {c.horizon_row:g} of 160 (pitch {math.degrees(c.pitch_rad):.1f} degrees down)"],
-        ["camera height", f"{f['height_m']:.2f} m", f"{c.height_m:.2f} m"],
-        ["left / right camera offset", f"{f['side_offset_m']:.2f} m", f"{c.side_offset_m:.2f} m"]])
+        ["horizon", horizon(f), horizon(c)],
+        ["camera height", f"{f.height_m:.2f} m", f"{c.height_m:.2f} m"],
+        ["left / right camera offset", f"{f.side_offset_m:.2f} m", f"{c.side_offset_m:.2f} m"]])
 
 
 def camera_photometric() -> str:
@@ -372,8 +376,7 @@ def centre_lines() -> str:
             for t, x in r["sim"].items()]
     for track in ("lake", "jungle"):
         real = [x for x in r["real"] if x["track"] == track]
-        names = ", ".join(short(next((q for q in reversed(Path(x["recording"]).parts) if "+" in q),
-                                     Path(x["recording"]).name)) for x in real)
+        names = ", ".join(short_path(x["recording"]) for x in real)
         rows.append([f"{track}: {names} (human past the edge)",
                      *[", ".join(f"{x[k]:.1f}%" for x in real) for k in ("lowpass", "lowpass_fixed", "images")]])
     return markdown(["recording", "low-pass, the narrowing fit (the default)", "low-pass, the fixed 30 m fit",
