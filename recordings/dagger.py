@@ -16,9 +16,9 @@ expert's action, adds them and trains on. Here the expert is the recorded path: 
 2. **Label.** Every frame the model reached (not the human's 6 s takeovers after an
    intervention) is kept as the server received it (the JPEG), with
    the steering that brings the car back to the recorded path from where it was: the human's
-   smoothed steering at the nearest row plus the pure-pursuit correction
-   (models.recovery.return_steering), the label of the recovery augmentation. Each drive is a
-   Udacity log, DIR/round-N/<recording>-<speed>/.
+   steering at the nearest row, smoothed as the model's labels were (its --smooth-s), plus the
+   pure-pursuit correction (models.recovery.return_steering), the label of the recovery
+   augmentation. Each drive is a Udacity log, DIR/round-N/<recording>-<speed>/.
 3. **Train.** bidil-train fine-tunes the current model on the recordings (the recipe the model
    file names: augmentation, label smoothing, learning rate) plus every round's drives so far
    (``--on-policy``: in full, as labelled), for ``--epochs`` epochs. Each recording and its
@@ -50,7 +50,7 @@ import numpy as np
 from recordings.logs.driving_log import DrivingLogWriter, read_driving_log
 from recordings.logs.public import track_share_weights
 from recordings.logs.segments import val_start
-from recordings.expert import PathExpert
+from recordings.expert import SMOOTH_S, PathExpert
 
 SPEED_MODES = ("server", "recorded")
 
@@ -63,15 +63,17 @@ class Source:
     track: str = "lake"
 
 
-def drive_and_label(world, url: str, out: Path, timeout_s: float = 10.0, return_mph: float | None = None) -> dict:
+def drive_and_label(world, url: str, out: Path, timeout_s: float = 10.0, return_mph: float | None = None,
+                    smooth_s: float = SMOOTH_S) -> dict:
     """Drive `world` (a RecordedWorld) closed loop through the server at `url`, writing every
     frame the model drove (not the human's takeovers after an intervention) with its
-    return-to-path label (returning in its time at return_mph; None: the recorded speed) to a
-    Udacity log in `out`. Returns the world's summary with the frames written."""
+    return-to-path label (returning in its time at return_mph, None: the recorded speed; from
+    the human's steering smoothed over smooth_s seconds) to a Udacity log in `out`. Returns the
+    world's summary with the frames written."""
     from recordings.driver import server_control
     from recordings.sim_client import SimulatorClient
 
-    expert = PathExpert(world, return_mph=return_mph)
+    expert = PathExpert(world, return_mph=return_mph, smooth_s=smooth_s)
     start = datetime(2000, 1, 1)
     with SimulatorClient(url, timeout_s=timeout_s) as client, DrivingLogWriter(out) as writer:
         client.recv_reply()
@@ -104,29 +106,30 @@ def training_world(source: Source, speed_mode: str, frames: int, rng: np.random.
     return RecordedWorld(part, road=ROADS[source.track], speed_mode=speed_mode, frames=frames)
 
 
-def labelling_mph(model: Path) -> float | None:
-    """The speed, mph, at which `model`'s recovery views were labelled back to the path (its
-    bidil-train --recovery-mph); a stateful stage's are its frame twin's, the init it keeps the
-    trunk of. None: each row's recorded speed."""
+def labelling(model: Path) -> dict:
+    """How `model`'s training labels were made, for its drives' labeller (PathExpert's keywords):
+    return_mph, the speed (mph) its recovery views were labelled back to the path at (its
+    bidil-train --recovery-mph; None: each row's recorded speed), and smooth_s, the seconds its
+    labels were smoothed over (--smooth-s; SMOOTH_S, 1.5, where the file does not say). A
+    stateful stage's are its frame twin's, the init it keeps the trunk of."""
     from models.checkpoint import read_record
     from models.train_ncps import STAGE_SOURCE
 
     prov = read_record(model)["provenance"]
     while prov.get("source") == STAGE_SOURCE:
         prov = prov["init"]["provenance"]
-    return prov.get("recovery_mph")
+    return {"return_mph": prov.get("recovery_mph"), "smooth_s": float(prov.get("smooth_s", SMOOTH_S))}
 
 
 def collect(model: Path, sources: list[Source], out: Path, frames: int, seed: int,
             speed_modes=SPEED_MODES, progress: bool = True) -> list[dict]:
     """One round's drives: `model` over every source at every speed mode, logs under `out`,
-    labelled as `model`'s recovery views were (their --recovery-mph)."""
+    labelled as `model`'s training labels were (labelling: their --recovery-mph and --smooth-s)."""
     from tqdm import tqdm
 
     from recordings.scoring import by_frame_period
 
-    return_mph = labelling_mph(model)
-
+    how = labelling(model)
     rng = np.random.default_rng(seed)
     drives = [(s, m, training_world(s, m, frames, rng)) for s in sources for m in speed_modes]
     what = {id(world): (source, mode) for source, mode, world in drives}
@@ -136,7 +139,7 @@ def collect(model: Path, sources: list[Source], out: Path, frames: int, seed: in
         source, mode = what[id(world)]
         name = "+".join(source.log.parts[-2:]) + f"-{mode}"
         runs.append({"source": str(source.log), "speed_mode": mode, "dir": str(out / name),
-                     **drive_and_label(world, server.url, out / name, return_mph=return_mph)})
+                     **drive_and_label(world, server.url, out / name, **how)})
         bar.update()
     bar.close()
     return runs

@@ -247,11 +247,12 @@ def test_the_ncps_train_on_drives_made_closed_loop(tmp_path, frame_model):
 
 def test_a_stage_and_its_rounds_label_their_drives_as_their_frame_twin(tmp_path):
     """The stage's own rounds (dagger.collect) label at the speed its twin's recovery views
-    returned at (--recovery-mph), which the twin's provenance names and the stage's does not."""
-    from recordings.dagger import labelling_mph
+    returned at (--recovery-mph) and smooth as its twin's labels were (--smooth-s), which the
+    twin's provenance names and the stage's does not."""
+    from recordings.dagger import labelling
 
     twin = save_model(tmp_path / "twin.pt", DriveNet("cnn_dncp_v2").eval(), time_unit="frame", nominal_dt_s=1 / 15,
-                      provenance={"source": "test", "recovery": True, "recovery_mph": 9.0})
+                      provenance={"source": "test", "recovery": True, "recovery_mph": 9.0, "smooth_s": 0.75})
     features: dict = {}
     stage, again = tmp_path / "stage.pt", tmp_path / "round1.pt"
     for init, out in ((twin, stage), (stage, again)):
@@ -259,10 +260,10 @@ def test_a_stage_and_its_rounds_label_their_drives_as_their_frame_twin(tmp_path)
                                max_items=8, batch=4, lr=3e-3, init=str(init), freeze_trunk=True, progress=False),
                    features)
     assert "recovery_mph" not in load_model(stage)[1]["provenance"]
-    assert labelling_mph(twin) == labelling_mph(stage) == labelling_mph(again) == 9.0
+    assert labelling(twin) == labelling(stage) == labelling(again) == {"return_mph": 9.0, "smooth_s": 0.75}
     plain = save_model(tmp_path / "plain.pt", DriveNet("cnn_dncp_v2").eval(), time_unit="frame", nominal_dt_s=1 / 15,
                        provenance={"source": "test"})
-    assert labelling_mph(plain) is None  # each row's recorded speed
+    assert labelling(plain) == {"return_mph": None, "smooth_s": 1.5}  # each row's recorded speed; the recipe's 1.5 s
 
 
 @pytest.mark.slow
