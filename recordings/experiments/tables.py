@@ -265,8 +265,10 @@ def ceiling() -> str:
     """docs/closed-loop.md: the world's expert on every training recording, in the world now and before."""
     files = {("ceiling", "the human's steering"): "narrowing fit (now)",
              ("ceiling-before", "the human's steering"): "fixed 30 m fit (before)",
-             ("ceiling-labeller", "DAgger's labeller"): "narrowing fit (now)",
-             ("ceiling-before-labeller", "DAgger's labeller"): "fixed 30 m fit (before)"}
+             ("ceiling-labeller", "DAgger's labeller (1.5 s)"): "narrowing fit (now)",
+             ("ceiling-before-labeller", "DAgger's labeller (1.5 s)"): "fixed 30 m fit (before)",
+             ("ceiling-labeller-0.75s", "the labeller at 0.75 s"): "narrowing fit (now)",
+             ("ceiling-labeller-0.5s", "the labeller at 0.5 s"): "narrowing fit (now)"}
     rows = []
     for (f, expert), world in files.items():
         for track, label in (("lake", "the {n} lake ones"), ("jungle", "{names}")):
