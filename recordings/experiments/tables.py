@@ -26,10 +26,14 @@ RESULTS = REPO / "docs" / "results"
 PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 BLOCK = re.compile(r"(<!-- table: ([\w:-]+) -->\n)(.*?)(<!-- /table -->)", re.DOTALL)
 EXPERT = "the recorded path's expert"  # the autonomy table's name for the world's ceiling
-# The default shipped on 2026-12-24 (and its twin) is measured in these files, under the names
-# "default" and "frame_twin"; the undated ones hold the default shipped 2026-12-21 to 2026-12-24
-# under the same names, beside every other model.
-NOW = {f: f"{f}-2026-12-24" for f in ("lake-held-out", "jungle-held-out", "jungle-unseen-driver", "domains")}
+# The default (and its twin) is measured in the NOW files, under the names "default" and
+# "frame_twin"; the PREVIOUS ones hold the default it replaced on 2026-12-24 (labels smoothed over
+# 1.5 s) under the same names; the undated ones the default shipped 2026-12-21 to 2026-12-24,
+# beside every other model.
+FILES = ("lake-held-out", "jungle-held-out", "jungle-unseen-driver", "domains")
+NOW = {f: f"{f}-labels05" for f in FILES}
+PREVIOUS = {f: f"{f}-2026-12-24" for f in (*FILES, "domains-lake")}  # the lake under perturbations: this one only
+PREVIOUS_NAME = "the 1.5 s default (2026-12-24)"
 BEFORE = "the default of 2026-12-21"
 
 
@@ -124,7 +128,8 @@ def domains_cells() -> str:
     rank = lambda m: (m.startswith("authors_"), archs.index(m.removeprefix("authors_"))  # noqa: E731
                       if m.removeprefix("authors_") in archs else len(archs), m)
     order = [(NOW["domains"], "default", "default (cnn_dncp_v2.pt)"),
-             (NOW["domains"], "frame_twin", "its frame twin (cnn_dncp_v2_frame.pt)")]
+             (NOW["domains"], "frame_twin", "its frame twin (cnn_dncp_v2_frame.pt)"),
+             (PREVIOUS["domains"], "default", PREVIOUS_NAME), (PREVIOUS["domains"], "frame_twin", f"{PREVIOUS_NAME}'s twin")]
     order += [("domains", m, labels[m]) for m in ("default", "frame_twin") if m in sim]
     order += [("domains", m, labels.get(m, m.replace("authors_", "the authors' ") if m.startswith("authors_")
                                         else f"{m} (shipped)"))
@@ -154,18 +159,19 @@ PERTURBATIONS = {"clean": "clean", "brightness:0.3": "brightness +0.3", "brightn
 
 def domains_perturbations() -> str:
     """docs/generalisation.md: the held-out jungle parts under each camera perturbation."""
-    now, rec = results(NOW["domains"])["recorded"], results("domains")["recorded"]
-    columns = [(now, "default"), (now, "frame_twin"), (rec, "default"), (rec, "authors_cnn"),
+    now, prev, rec = (results(f)["recorded"] for f in (NOW["domains"], PREVIOUS["domains"], "domains"))
+    columns = [(now, "default"), (now, "frame_twin"), (prev, "default"), (rec, "default"), (rec, "authors_cnn"),
                (rec, "authors_cnn_dncp_v2")]
-    return markdown(["camera", "default", "frame twin", BEFORE, "authors' cnn", "authors' cnn_dncp_v2"],
+    return markdown(["camera", "default", "frame twin", PREVIOUS_NAME, BEFORE, "authors' cnn", "authors' cnn_dncp_v2"],
                     [[label, *[cell(r[f"jungle-held-out/{p}"][m]) for r, m in columns]]
                      for p, label in PERTURBATIONS.items()])
 
 
 def lake_perturbations() -> str:
-    """docs/generalisation.md: the default on the lake's held-out parts under each camera perturbation."""
-    rec = results("domains-lake-2026-12-24")["recorded"]
-    return markdown(["camera", f"default (held-out parts of 10 recordings, {rec['lake-held-out/clean']['default']['elapsed_s']:,.0f} s)"],
+    """docs/generalisation.md: the 1.5 s default on the lake's held-out parts under each camera perturbation."""
+    rec = results(PREVIOUS["domains-lake"])["recorded"]
+    return markdown(["camera", f"{PREVIOUS_NAME} (held-out parts of 10 recordings, "
+                               f"{rec['lake-held-out/clean']['default']['elapsed_s']:,.0f} s)"],
                     [["(the world's ceiling: its expert reads no frame)", cell(rec["lake-held-out/clean"]["ceiling"])],
                      *[[label, cell(rec[f"lake-held-out/{p}"]["default"])] for p, label in PERTURBATIONS.items()]])
 
@@ -237,6 +243,53 @@ def ladder() -> str:
     return markdown(["stage (each over the one before)", "bidil-sim cells of 12 (training seeds 0, 1, 2)", "of them the desert's",
                      "real jungle, held-out parts", "the unseen jungle driver", "sharp steering reproduced",
                      "against the stage before: departures per 100 s, 95% interval"], rows)
+
+
+SMOOTHING = {1.5: "recovery9", 0.75: "smooth075", 0.5: "smooth05"}  # labels smoothed over (s): the runs' file stem
+
+
+def smoothing() -> str:
+    """docs/generalisation.md: the recipe with its labels smoothed over 1.5, 0.75 and 0.5 s, each
+    training seed's closing report (recipe-*.json: the held-out parts) and domains file (bidil-sim's
+    12 cells at renderer seed 0, the unseen jungle driver), against 1.5 s paired over (seed, log)."""
+    from recordings.experiments.compare import paired_difference
+
+    def runs(stem: str) -> list[tuple[dict, dict]]:  # (closing report, domains) per training seed, 0 first
+        names = [f"{stem}{sfx}" for sfx in ("", "-s1", "-s2") if (RESULTS / f"recipe-{stem}{sfx}.json").exists()]
+        return [(results(f"recipe-{n}"), results(f"domains-recipe-{n}")) for n in names]
+
+    def units(report: dict, track: str) -> dict[str, tuple[float, float]]:
+        return {r["recording"]: (float(r["departures"]), float(r["seconds"])) for r in report["rows"]
+                if r["track"] == track and not r["recording"].endswith("(pooled)")}
+
+    def pooled(report: dict, track: str) -> str:
+        u = units(report, track).values()
+        d, t = sum(x for x, _ in u), sum(y for _, y in u)
+        return f"{100 * (1 - 6 * d / t):.1f}% ({d:.0f})"
+
+    def unseen(domains: dict) -> str:
+        rec = domains["recorded"].get("jungle-unseen-driver/clean", {})
+        return next((cell(v) for k, v in rec.items() if k != "ceiling"), "-")
+
+    base = runs(SMOOTHING[1.5])
+    rows = []
+    for s_, stem in SMOOTHING.items():
+        mine = runs(stem)
+        vs = []
+        for track in ("lake", "jungle"):
+            pairs = [(units(a, track), units(b, track)) for (a, _), (b, _) in zip(mine, base)]
+            a = [ua[g] for ua, ub in pairs for g in ua if g in ub]
+            b = [ub[g] for ua, ub in pairs for g in ua if g in ub]
+            c = paired_difference(a, b) if s_ != 1.5 else None
+            vs.append(f"{c.difference:+.2f} [{c.low:+.2f}, {c.high:+.2f}] {c.verdict}" if c else "")
+        rows.append([f"{s_:g} s", ", ".join(str(i) for i in range(len(mine))),
+                     ", ".join(str(sim_cells(f"domains-recipe-{stem}{sfx}", next(iter(d["sim"])))[0])
+                               for sfx, (_, d) in zip(("", "-s1", "-s2"), mine)),
+                     " / ".join(pooled(r, "lake") for r, _ in mine), " / ".join(pooled(r, "jungle") for r, _ in mine),
+                     " / ".join(unseen(d) for _, d in mine), *vs])
+    return markdown(["labels smoothed over", "training seeds", "bidil-sim cells of 12", "lake held-out parts",
+                     "jungle held-out parts", "the unseen jungle driver", "lake against 1.5 s: per 100 s, 95% interval",
+                     "jungle against 1.5 s"], rows)
 
 
 def short(recording: str) -> str:
@@ -427,6 +480,7 @@ TABLES = {
     "lake-perturbations": lake_perturbations,
     "ablation": ablation,
     "ladder": ladder,
+    "smoothing": smoothing,
     "ceiling": ceiling,
     "public-lake": lambda: public_recordings("lake"),
     "public-jungle": lambda: public_recordings("jungle"),
