@@ -30,9 +30,9 @@ EXPERT = "the recorded path's expert"  # the autonomy table's name for the world
 # "frame_twin"; the PREVIOUS ones hold the default it replaced on 2026-12-24 (labels smoothed over
 # 1.5 s) under the same names; the undated ones the default shipped 2026-12-21 to 2026-12-24,
 # beside every other model.
-FILES = ("lake-held-out", "jungle-held-out", "jungle-unseen-driver", "domains")
+FILES = ("lake-held-out", "jungle-held-out", "jungle-unseen-driver", "domains", "domains-lake")
 NOW = {f: f"{f}-labels05" for f in FILES}
-PREVIOUS = {f: f"{f}-2026-12-24" for f in (*FILES, "domains-lake")}  # the lake under perturbations: this one only
+PREVIOUS = {f: f"{f}-2026-12-24" for f in FILES}
 PREVIOUS_NAME = "the 1.5 s default (2026-12-24)"
 BEFORE = "the default of 2026-12-21"
 
@@ -168,12 +168,14 @@ def domains_perturbations() -> str:
 
 
 def lake_perturbations() -> str:
-    """docs/generalisation.md: the 1.5 s default on the lake's held-out parts under each camera perturbation."""
-    rec = results(PREVIOUS["domains-lake"])["recorded"]
-    return markdown(["camera", f"{PREVIOUS_NAME} (held-out parts of 10 recordings, "
-                               f"{rec['lake-held-out/clean']['default']['elapsed_s']:,.0f} s)"],
-                    [["(the world's ceiling: its expert reads no frame)", cell(rec["lake-held-out/clean"]["ceiling"])],
-                     *[[label, cell(rec[f"lake-held-out/{p}"]["default"])] for p, label in PERTURBATIONS.items()]])
+    """docs/generalisation.md: the default and the 1.5 s default on the lake's held-out parts under each perturbation."""
+    rec, prev = (results(f)["recorded"] for f in (NOW["domains-lake"], PREVIOUS["domains-lake"]))
+    return markdown(["camera", f"default (held-out parts of 10 recordings, {rec['lake-held-out/clean']['default']['elapsed_s']:,.0f} s)",
+                     PREVIOUS_NAME],
+                    [["(the world's ceiling: its expert reads no frame)", cell(rec["lake-held-out/clean"]["ceiling"]),
+                      cell(prev["lake-held-out/clean"]["ceiling"])],
+                     *[[label, cell(rec[f"lake-held-out/{p}"]["default"]), cell(prev[f"lake-held-out/{p}"]["default"])]
+                       for p, label in PERTURBATIONS.items()]])
 
 
 ABLATION = (  # (result file, model, what it was trained on, arch)
