@@ -13,6 +13,7 @@ one unit gets no verdict. With few units the interval is wide, and says so.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -65,6 +66,14 @@ def runs_units(runs: list[dict]) -> list[Unit]:
     return [(float(r["interventions"]), float(r["elapsed_s"])) for r in runs]
 
 
+def report_drives(report: dict, track: str | None = None) -> dict[str, dict]:
+    """The drives of a bidil-train --recipe closing report (of `track`'s recordings, or all), as
+    recorded-world summaries with the keys runs_units reads, by recording (its resolved path);
+    the pooled rows left out."""
+    return {str(Path(r["recording"]).resolve()): {"interventions": r["departures"], "elapsed_s": r["seconds"]}
+            for r in report["rows"] if not r["recording"].endswith("(pooled)") and (track is None or r["track"] == track)}
+
+
 def main(argv: list[str] | None = None) -> None:
     """python -m recordings.experiments.compare A B RESULTS.json... [--speed server]: A against B,
     paired log by log, over the drives of the autonomy table's JSON files (autonomy --json; a
@@ -73,7 +82,6 @@ def main(argv: list[str] | None = None) -> None:
     drives from that file alone (its name or stem), for two files with a driver of the same name."""
     import argparse
     import json
-    from pathlib import Path
 
     p = argparse.ArgumentParser(prog="python -m recordings.experiments.compare", description=main.__doc__)
     p.add_argument("a")
@@ -93,9 +101,7 @@ def main(argv: list[str] | None = None) -> None:
         if "models" not in data and "rows" in data:  # a closing report of bidil-train --recipe, named by its file
             name = path.name.removesuffix(".json").removesuffix(".report")
             for d in wanted(name, path) if args.speed == "server" else []:
-                drives[d].update({str(Path(r["recording"]).resolve()): {
-                    "interventions": r["departures"], "elapsed_s": r["seconds"]}
-                    for r in data["rows"] if not r["recording"].endswith("(pooled)")})
+                drives[d].update(report_drives(data))
             continue
         for name, modes in data["models"].items():
             for d in wanted(name, path) if args.speed in modes else []:

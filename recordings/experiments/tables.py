@@ -254,41 +254,41 @@ def smoothing() -> str:
     """docs/generalisation.md: the recipe with its labels smoothed over 1.5, 0.75 and 0.5 s, each
     training seed's closing report (recipe-*.json: the held-out parts) and domains file (bidil-sim's
     12 cells at renderer seed 0, the unseen jungle driver), against 1.5 s paired over (seed, log)."""
-    from recordings.experiments.compare import paired_difference
+    from recordings.experiments.compare import paired_difference, report_drives, runs_units
+    from recordings.worlds.recorded.world import INTERVENTION_S
 
-    def runs(stem: str) -> list[tuple[dict, dict]]:  # (closing report, domains) per training seed, 0 first
-        names = [f"{stem}{sfx}" for sfx in ("", "-s1", "-s2") if (RESULTS / f"recipe-{stem}{sfx}.json").exists()]
-        return [(results(f"recipe-{n}"), results(f"domains-recipe-{n}")) for n in names]
+    def runs(stem: str) -> list[str]:  # the training seeds' file stems, seed 0 first
+        return [f"{stem}{sfx}" for sfx in ("", "-s1", "-s2") if (RESULTS / f"recipe-{stem}{sfx}.json").exists()]
 
-    def units(report: dict, track: str) -> dict[str, tuple[float, float]]:
-        return {r["recording"]: (float(r["departures"]), float(r["seconds"])) for r in report["rows"]
-                if r["track"] == track and not r["recording"].endswith("(pooled)")}
-
-    def pooled(report: dict, track: str) -> str:
-        u = units(report, track).values()
+    def pooled(run: str, track: str) -> str:  # over the report's recordings (the older reports have no pooled row)
+        u = runs_units(list(report_drives(results(f"recipe-{run}"), track).values()))
         d, t = sum(x for x, _ in u), sum(y for _, y in u)
-        return f"{100 * (1 - 6 * d / t):.1f}% ({d:.0f})"
+        return f"{100 * (1 - INTERVENTION_S * d / t):.1f}% ({d:.0f})"
 
-    def unseen(domains: dict) -> str:
-        rec = domains["recorded"].get("jungle-unseen-driver/clean", {})
+    def unseen(run: str) -> str:
+        rec = results(f"domains-recipe-{run}")["recorded"].get("jungle-unseen-driver/clean", {})
         return next((cell(v) for k, v in rec.items() if k != "ceiling"), "-")
+
+    def sim(run: str) -> str:
+        f = f"domains-recipe-{run}"
+        return str(sim_cells(f, next(iter(results(f)["sim"])))[0])
 
     base = runs(SMOOTHING[1.5])
     rows = []
     for s_, stem in SMOOTHING.items():
         mine = runs(stem)
         vs = []
-        for track in ("lake", "jungle"):
-            pairs = [(units(a, track), units(b, track)) for (a, _), (b, _) in zip(mine, base)]
-            a = [ua[g] for ua, ub in pairs for g in ua if g in ub]
-            b = [ub[g] for ua, ub in pairs for g in ua if g in ub]
-            c = paired_difference(a, b) if s_ != 1.5 else None
-            vs.append(f"{c.difference:+.2f} [{c.low:+.2f}, {c.high:+.2f}] {c.verdict}" if c else "")
-        rows.append([f"{s_:g} s", ", ".join(str(i) for i in range(len(mine))),
-                     ", ".join(str(sim_cells(f"domains-recipe-{stem}{sfx}", next(iter(d["sim"])))[0])
-                               for sfx, (_, d) in zip(("", "-s1", "-s2"), mine)),
-                     " / ".join(pooled(r, "lake") for r, _ in mine), " / ".join(pooled(r, "jungle") for r, _ in mine),
-                     " / ".join(unseen(d) for _, d in mine), *vs])
+        for track in ("lake", "jungle") if s_ != 1.5 else ():
+            a, b = [], []
+            for run, other in zip(mine, base):  # paired by training seed, then by recording
+                ua, ub = (report_drives(results(f"recipe-{r}"), track) for r in (run, other))
+                a += [ua[g] for g in ua if g in ub]
+                b += [ub[g] for g in ua if g in ub]
+            c = paired_difference(runs_units(a), runs_units(b))
+            vs.append(f"{c.difference:+.2f} [{c.low:+.2f}, {c.high:+.2f}] {c.verdict}")
+        rows.append([f"{s_:g} s", ", ".join(str(i) for i in range(len(mine))), ", ".join(sim(r) for r in mine),
+                     " / ".join(pooled(r, "lake") for r in mine), " / ".join(pooled(r, "jungle") for r in mine),
+                     " / ".join(unseen(r) for r in mine), *(vs or ["", ""])])
     return markdown(["labels smoothed over", "training seeds", "bidil-sim cells of 12", "lake held-out parts",
                      "jungle held-out parts", "the unseen jungle driver", "lake against 1.5 s: per 100 s, 95% interval",
                      "jungle against 1.5 s"], rows)
