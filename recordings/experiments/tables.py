@@ -247,6 +247,17 @@ def ladder() -> str:
                      "against the stage before: departures per 100 s, 95% interval"], rows)
 
 
+def report_cell(report: str, track: str) -> str:
+    """A closing report's drives of `track`'s recordings, pooled, as cell() writes them (the older
+    reports have no pooled row)."""
+    from recordings.experiments.compare import report_drives, runs_units
+    from recordings.worlds.recorded.world import INTERVENTION_S
+
+    u = runs_units(list(report_drives(results(report), track).values()))
+    d, t = sum(x for x, _ in u), sum(y for _, y in u)
+    return f"{100 * (1 - INTERVENTION_S * d / t):.1f}% ({d:.0f})"
+
+
 SMOOTHING = {1.5: "recovery9", 0.75: "smooth075", 0.5: "smooth05"}  # labels smoothed over (s): the runs' file stem
 
 
@@ -255,15 +266,9 @@ def smoothing() -> str:
     training seed's closing report (recipe-*.json: the held-out parts) and domains file (bidil-sim's
     12 cells at renderer seed 0, the unseen jungle driver), against 1.5 s paired over (seed, log)."""
     from recordings.experiments.compare import paired_difference, report_drives, runs_units
-    from recordings.worlds.recorded.world import INTERVENTION_S
 
     def runs(stem: str) -> list[str]:  # the training seeds' file stems, seed 0 first
         return [f"{stem}{sfx}" for sfx in ("", "-s1", "-s2") if (RESULTS / f"recipe-{stem}{sfx}.json").exists()]
-
-    def pooled(run: str, track: str) -> str:  # over the report's recordings (the older reports have no pooled row)
-        u = runs_units(list(report_drives(results(f"recipe-{run}"), track).values()))
-        d, t = sum(x for x, _ in u), sum(y for _, y in u)
-        return f"{100 * (1 - INTERVENTION_S * d / t):.1f}% ({d:.0f})"
 
     def unseen(run: str) -> str:
         rec = results(f"domains-recipe-{run}")["recorded"].get("jungle-unseen-driver/clean", {})
@@ -287,11 +292,77 @@ def smoothing() -> str:
             c = paired_difference(runs_units(a), runs_units(b))
             vs.append(f"{c.difference:+.2f} [{c.low:+.2f}, {c.high:+.2f}] {c.verdict}")
         rows.append([f"{s_:g} s", ", ".join(str(i) for i in range(len(mine))), ", ".join(sim(r) for r in mine),
-                     " / ".join(pooled(r, "lake") for r in mine), " / ".join(pooled(r, "jungle") for r in mine),
+                     " / ".join(report_cell(f"recipe-{r}", "lake") for r in mine),
+                     " / ".join(report_cell(f"recipe-{r}", "jungle") for r in mine),
                      " / ".join(unseen(r) for r in mine), *(vs or ["", ""])])
     return markdown(["labels smoothed over", "training seeds", "bidil-sim cells of 12", "lake held-out parts",
                      "jungle held-out parts", "the unseen jungle driver", "lake against 1.5 s: per 100 s, 95% interval",
                      "jungle against 1.5 s"], rows)
+
+
+FOLDS = {  # the driver left out -> (its track, the fold's closing report, its domains file) under docs/results
+    "nicholas-necyk": ("jungle", "recipe-smooth05", "domains-recipe-smooth05"),  # the default's own training run
+    "rmunoz78": ("jungle", "recipe-fold-rmunoz78", "domains-fold-rmunoz78"),
+    "7558422012": ("jungle", "recipe-fold-7558422012", "domains-fold-7558422012"),
+    "2002Esala": ("lake", "recipe-fold-2002Esala", "domains-fold-2002Esala"),
+    "Chengal14": ("lake", "recipe-fold-Chengal14", "domains-fold-Chengal14"),
+}
+
+
+def fold_unseen(driver: str) -> dict:
+    """A fold's drives of the driver it left out, by perturbation ("clean" first): {"model", "ceiling"}."""
+    track, _, file = FOLDS[driver]
+    return {k.split("/")[1]: {("ceiling" if n == "ceiling" else "model"): v for n, v in r.items()}
+            for k, r in results(file)["recorded"].items() if k.startswith(f"{track}-unseen-driver/")}
+
+
+def folds() -> str:
+    """docs/generalisation.md: the shipped recipe on each leave-one-driver-out fold: the left-out
+    driver's whole recording (clean, the world's ceiling beside it, and the worst perturbation
+    where measured), bidil-sim's 12 cells at renderer seed 0, and the closing report's held-out
+    parts of the fold's training recordings, against the default's (paired over the recordings
+    both trained on)."""
+    from recordings.experiments.compare import paired_difference, report_drives, runs_units
+
+    default = FOLDS["nicholas-necyk"][1]
+
+    def parts(report: str, track: str) -> str:
+        if report == default:
+            return report_cell(report, track)
+        mine, theirs = (report_drives(results(r), track) for r in (report, default))
+        both = [g for g in mine if g in theirs]
+        c = paired_difference(runs_units([mine[g] for g in both]), runs_units([theirs[g] for g in both]))
+        return f"{report_cell(report, track)}; {c.difference:+.2f} [{c.low:+.2f}, {c.high:+.2f}] {c.verdict}"
+
+    rows = []
+    for driver, (track, report, file) in FOLDS.items():
+        unseen = fold_unseen(driver)
+        clean = unseen["clean"]
+        worst = min((p for p in unseen if p != "clean"), key=lambda p: unseen[p]["model"]["autonomy_pct"], default=None)
+        rows.append([driver, track, f"{clean['model']['elapsed_s']:,.0f} s", cell(clean["model"]), cell(clean["ceiling"]),
+                     f"{PERTURBATIONS[worst]}: {cell(unseen[worst]['model'])}" if worst else "-",
+                     str(sim_cells(file, next(iter(results(file)["sim"])))[0]), parts(report, "lake"),
+                     parts(report, "jungle")])
+    return markdown(["driver left out", "track", "its drive (9 mph)", "the fold's model there", "the world's ceiling",
+                     "its worst camera perturbation", "bidil-sim cells of 12",
+                     "held-out parts, lake (against the default over the recordings both trained on: per 100 s, 95% "
+                     "interval)", "held-out parts, jungle"],
+                    rows)
+
+
+def folds_lake_perturbations() -> str:
+    """docs/generalisation.md: the lake folds' left-out drivers under each camera perturbation, and
+    the fold's frame twin and stateful stage (domains-fold-*-stages.json) clean and darkened."""
+    lake = [d for d, (track, _, _) in FOLDS.items() if track == "lake"]
+    unseen = {d: fold_unseen(d) for d in lake}
+    rows = [[label, *[cell(unseen[d][p]["model"]) if p in unseen[d] else "-" for d in lake]]
+            for p, label in PERTURBATIONS.items()]
+    stages = {d: results(f"{FOLDS[d][2]}-stages")["recorded"] for d in lake}  # the fold's earlier stages
+    for name, what in (("frame_twin", "its frame twin (DAgger)"), ("stateful", "its stateful stage")):
+        for p in ("clean", "brightness:-0.3"):
+            rows.append([f"{PERTURBATIONS[p]}: {what}", *[cell(stages[d][f"lake-unseen-driver/{p}"][name]) for d in lake]])
+    return markdown(["camera (the fold's model, unless named)",
+                     *[f"{d} left out ({unseen[d]['clean']['model']['elapsed_s']:,.0f} s)" for d in lake]], rows)
 
 
 def short(recording: str) -> str:
@@ -483,6 +554,8 @@ TABLES = {
     "ablation": ablation,
     "ladder": ladder,
     "smoothing": smoothing,
+    "folds": folds,
+    "folds-lake-perturbations": folds_lake_perturbations,
     "ceiling": ceiling,
     "public-lake": lambda: public_recordings("lake"),
     "public-jungle": lambda: public_recordings("jungle"),
