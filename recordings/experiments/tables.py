@@ -351,18 +351,40 @@ def folds() -> str:
 
 
 def folds_lake_perturbations() -> str:
-    """docs/generalisation.md: the lake folds' left-out drivers under each camera perturbation, and
-    the fold's frame twin and stateful stage (domains-fold-*-stages.json) clean and darkened."""
+    """docs/generalisation.md: the lake folds' left-out drivers under each camera perturbation."""
     lake = [d for d, (track, _, _) in FOLDS.items() if track == "lake"]
     unseen = {d: fold_unseen(d) for d in lake}
-    rows = [[label, *[cell(unseen[d][p]["model"]) if p in unseen[d] else "-" for d in lake]]
-            for p, label in PERTURBATIONS.items()]
-    stages = {d: results(f"{FOLDS[d][2]}-stages")["recorded"] for d in lake}  # the fold's earlier stages
-    for name, what in (("frame_twin", "its frame twin (DAgger)"), ("stateful", "its stateful stage")):
-        for p in ("clean", "brightness:-0.3"):
-            rows.append([f"{PERTURBATIONS[p]}: {what}", *[cell(stages[d][f"lake-unseen-driver/{p}"][name]) for d in lake]])
-    return markdown(["camera (the fold's model, unless named)",
-                     *[f"{d} left out ({unseen[d]['clean']['model']['elapsed_s']:,.0f} s)" for d in lake]], rows)
+    return markdown(["camera", *[f"{d} left out ({unseen[d]['clean']['model']['elapsed_s']:,.0f} s)" for d in lake]],
+                    [[label, *[cell(unseen[d][p]["model"]) if p in unseen[d] else "-" for d in lake]]
+                     for p, label in PERTURBATIONS.items()])
+
+
+DARKNESS = (  # (row, the file's suffix after the fold's domains file, the model's name there; None: the fold's)
+    ("the recipe: the fold's model (cnn_dncp_v2, every stage)", "", None),
+    ("its stateful stage", "-stages", "stateful"),
+    ("its frame twin (DAgger)", "-stages", "frame_twin"),
+    ("the paper's recipe here, on the two shared lake logs: cnn_dncp_v2", "-paper", "paper_cnn_dncp_v2"),
+    ("the same: cnn", "-paper", "paper_cnn"),
+    ("the authors' cnn_dncp_v2", "-authors-cnn_dncp_v2", "authors_cnn_dncp_v2"),
+    ("the authors' cnn", "-authors-cnn", "authors_cnn"),
+)
+
+
+def darkness() -> str:
+    """docs/generalisation.md: the lake folds' left-out drivers, clean and darkened by 0.3, for the
+    fold's model and its earlier stages, the paper's recipe as reproduced here and the authors'
+    checkpoints (none of which trained on those drivers)."""
+    lake = [d for d, (track, _, _) in FOLDS.items() if track == "lake"]
+    rows = []
+    for label, suffix, name in DARKNESS:
+        row = [label]
+        for d in lake:
+            rec = results(FOLDS[d][2] + suffix)["recorded"]
+            for p in ("clean", "brightness:-0.3"):
+                r = rec[f"lake-unseen-driver/{p}"]
+                row.append(cell(r[name] if name else next(v for k, v in r.items() if k != "ceiling")))
+        rows.append(row)
+    return markdown(["model", *[f"{d} left out: {what}" for d in lake for what in ("clean", "darkened by 0.3")]], rows)
 
 
 def short(recording: str) -> str:
@@ -556,6 +578,7 @@ TABLES = {
     "smoothing": smoothing,
     "folds": folds,
     "folds-lake-perturbations": folds_lake_perturbations,
+    "darkness": darkness,
     "ceiling": ceiling,
     "public-lake": lambda: public_recordings("lake"),
     "public-jungle": lambda: public_recordings("jungle"),
