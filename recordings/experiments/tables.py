@@ -363,6 +363,8 @@ DARKNESS = (  # (row, the file's suffix after the fold's domains file, the model
     ("the recipe: the fold's model (cnn_dncp_v2, every stage)", "", None),
     ("its stateful stage", "-stages", "stateful"),
     ("its frame twin (DAgger)", "-stages", "frame_twin"),
+    ("its frame stage (before DAgger)", "-head", "frame_cnn_dncp_v2"),
+    ("the same frame stage with arch cnn", "-head", "frame_cnn"),
     ("the paper's recipe here, on the two shared lake logs: cnn_dncp_v2", "-paper", "paper_cnn_dncp_v2"),
     ("the same: cnn", "-paper", "paper_cnn"),
     ("the authors' cnn_dncp_v2", "-authors-cnn_dncp_v2", "authors_cnn_dncp_v2"),
