@@ -39,6 +39,10 @@ class Comparison:
         return (f"{self.difference:+.2f} departures per 100 s [{self.low:+.2f}, {self.high:+.2f}] "
                 f"({LEVEL:.0%} interval over {self.units} units): {self.verdict}")
 
+    def brief(self) -> str:
+        """The table cell's form: "+0.62 [+0.44, +0.99] worse"."""
+        return f"{self.difference:+.2f} [{self.low:+.2f}, {self.high:+.2f}] {self.verdict}"
+
 
 def rate_per_100s(units: np.ndarray) -> np.ndarray:
     """Pooled departures per 100 s of unit arrays shaped (..., n, 2)."""

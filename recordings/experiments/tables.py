@@ -235,8 +235,7 @@ def ladder() -> str:
         names = [name(rung, seed) for seed in (0, 1, 2)]
         vs = ""
         if k:
-            c = paired_difference(units(rung), units(LADDER[k - 1]))
-            vs = f"{c.difference:+.2f} [{c.low:+.2f}, {c.high:+.2f}] {c.verdict}"
+            vs = paired_difference(units(rung), units(LADDER[k - 1])).brief()
         rows.append([rung, ", ".join(f"{sim_cells('domains-ladder', m)[0]}" for m in names),
                      ", ".join(held("domains-ladder", m, "desert") for m in names),
                      " / ".join(cell(d["recorded"]["jungle-held-out/clean"][m]) for m in names),
@@ -258,6 +257,25 @@ def report_cell(report: str, track: str) -> str:
     return f"{100 * (1 - INTERVENTION_S * d / t):.1f}% ({d:.0f})"
 
 
+def reports_compared(pairs: list[tuple[str, str]], track: str) -> str:
+    """A against B over (A's closing report, B's) pairs (training seeds, folds), paired by the
+    recordings of `track` both reports drove: the difference per 100 s, its interval, the verdict."""
+    from recordings.experiments.compare import paired_difference, report_drives, runs_units
+
+    a, b = [], []
+    for ra, rb in pairs:
+        da, db = (report_drives(results(r), track) for r in (ra, rb))
+        both = [g for g in da if g in db]
+        a += [da[g] for g in both]
+        b += [db[g] for g in both]
+    return paired_difference(runs_units(a), runs_units(b)).brief()
+
+
+def sim_held(file: str) -> int:
+    """The bidil-sim cells held at renderer seed 0 by the one model of a domains file."""
+    return sim_cells(file, next(iter(results(file)["sim"])))[0]
+
+
 SMOOTHING = {1.5: "recovery9", 0.75: "smooth075", 0.5: "smooth05"}  # labels smoothed over (s): the runs' file stem
 
 
@@ -265,7 +283,6 @@ def smoothing() -> str:
     """docs/generalisation.md: the recipe with its labels smoothed over 1.5, 0.75 and 0.5 s, each
     training seed's closing report (recipe-*.json: the held-out parts) and domains file (bidil-sim's
     12 cells at renderer seed 0, the unseen jungle driver), against 1.5 s paired over (seed, log)."""
-    from recordings.experiments.compare import paired_difference, report_drives, runs_units
 
     def runs(stem: str) -> list[str]:  # the training seeds' file stems, seed 0 first
         return [f"{stem}{sfx}" for sfx in ("", "-s1", "-s2") if (RESULTS / f"recipe-{stem}{sfx}.json").exists()]
@@ -274,24 +291,14 @@ def smoothing() -> str:
         rec = results(f"domains-recipe-{run}")["recorded"].get("jungle-unseen-driver/clean", {})
         return next((cell(v) for k, v in rec.items() if k != "ceiling"), "-")
 
-    def sim(run: str) -> str:
-        f = f"domains-recipe-{run}"
-        return str(sim_cells(f, next(iter(results(f)["sim"])))[0])
-
     base = runs(SMOOTHING[1.5])
     rows = []
     for s_, stem in SMOOTHING.items():
         mine = runs(stem)
-        vs = []
-        for track in ("lake", "jungle") if s_ != 1.5 else ():
-            a, b = [], []
-            for run, other in zip(mine, base):  # paired by training seed, then by recording
-                ua, ub = (report_drives(results(f"recipe-{r}"), track) for r in (run, other))
-                a += [ua[g] for g in ua if g in ub]
-                b += [ub[g] for g in ua if g in ub]
-            c = paired_difference(runs_units(a), runs_units(b))
-            vs.append(f"{c.difference:+.2f} [{c.low:+.2f}, {c.high:+.2f}] {c.verdict}")
-        rows.append([f"{s_:g} s", ", ".join(str(i) for i in range(len(mine))), ", ".join(sim(r) for r in mine),
+        pairs = [(f"recipe-{run}", f"recipe-{other}") for run, other in zip(mine, base)]  # by training seed
+        vs = [reports_compared(pairs, track) for track in ("lake", "jungle")] if s_ != 1.5 else []
+        rows.append([f"{s_:g} s", ", ".join(str(i) for i in range(len(mine))),
+                     ", ".join(str(sim_held(f"domains-recipe-{r}")) for r in mine),
                      " / ".join(report_cell(f"recipe-{r}", "lake") for r in mine),
                      " / ".join(report_cell(f"recipe-{r}", "jungle") for r in mine),
                      " / ".join(unseen(r) for r in mine), *(vs or ["", ""])])
@@ -322,17 +329,12 @@ def folds() -> str:
     where measured), bidil-sim's 12 cells at renderer seed 0, and the closing report's held-out
     parts of the fold's training recordings, against the default's (paired over the recordings
     both trained on)."""
-    from recordings.experiments.compare import paired_difference, report_drives, runs_units
-
     default = FOLDS["nicholas-necyk"][1]
 
     def parts(report: str, track: str) -> str:
         if report == default:
             return report_cell(report, track)
-        mine, theirs = (report_drives(results(r), track) for r in (report, default))
-        both = [g for g in mine if g in theirs]
-        c = paired_difference(runs_units([mine[g] for g in both]), runs_units([theirs[g] for g in both]))
-        return f"{report_cell(report, track)}; {c.difference:+.2f} [{c.low:+.2f}, {c.high:+.2f}] {c.verdict}"
+        return f"{report_cell(report, track)}; {reports_compared([(report, default)], track)}"
 
     rows = []
     for driver, (track, report, file) in FOLDS.items():
@@ -341,7 +343,7 @@ def folds() -> str:
         worst = min((p for p in unseen if p != "clean"), key=lambda p: unseen[p]["model"]["autonomy_pct"], default=None)
         rows.append([driver, track, f"{clean['model']['elapsed_s']:,.0f} s", cell(clean["model"]), cell(clean["ceiling"]),
                      f"{PERTURBATIONS[worst]}: {cell(unseen[worst]['model'])}" if worst else "-",
-                     str(sim_cells(file, next(iter(results(file)["sim"])))[0]), parts(report, "lake"),
+                     str(sim_held(file)), parts(report, "lake"),
                      parts(report, "jungle")])
     return markdown(["driver left out", "track", "its drive (9 mph)", "the fold's model there", "the world's ceiling",
                      "its worst camera perturbation", "bidil-sim cells of 12",
