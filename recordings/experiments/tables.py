@@ -378,17 +378,23 @@ def darkness() -> str:
     """docs/generalisation.md: the lake folds' left-out drivers, clean and darkened by 0.3, for the
     fold's model and its earlier stages, the paper's recipe as reproduced here and the authors'
     checkpoints (none of which trained on those drivers)."""
+    from recordings.experiments.compare import paired_difference, runs_units
+
     lake = [d for d, (track, _, _) in FOLDS.items() if track == "lake"]
+
+    def drive(d: str, suffix: str, name: str | None, p: str) -> dict:
+        r = results(FOLDS[d][2] + suffix)["recorded"][f"lake-unseen-driver/{p}"]
+        return r[name] if name else next(v for k, v in r.items() if k != "ceiling")
+
+    def dark(suffix: str, name: str | None) -> list:  # the units, one per driver
+        return runs_units([drive(d, suffix, name, "brightness:-0.3") for d in lake])
+
     rows = []
-    for label, suffix, name in DARKNESS:
-        row = [label]
-        for d in lake:
-            rec = results(FOLDS[d][2] + suffix)["recorded"]
-            for p in ("clean", "brightness:-0.3"):
-                r = rec[f"lake-unseen-driver/{p}"]
-                row.append(cell(r[name] if name else next(v for k, v in r.items() if k != "ceiling")))
-        rows.append(row)
-    return markdown(["model", *[f"{d} left out: {what}" for d in lake for what in ("clean", "darkened by 0.3")]], rows)
+    for k, (label, suffix, name) in enumerate(DARKNESS):
+        rows.append([label, *[cell(drive(d, suffix, name, p)) for d in lake for p in ("clean", "brightness:-0.3")],
+                     paired_difference(dark(suffix, name), dark(*DARKNESS[0][1:])).brief() if k else ""])
+    return markdown(["model", *[f"{d} left out: {what}" for d in lake for what in ("clean", "darkened by 0.3")],
+                     "darkened, against the fold's model (per 100 s, 95% interval over the drivers)"], rows)
 
 
 def short(recording: str) -> str:
