@@ -104,6 +104,9 @@ def train(cfg: TrainConfig) -> Path:
     if (cfg.recovery_mph or cfg.recovery_heading_deg != HEADING_DEG) and (cfg.freeze_trunk or not cfg.recovery):
         raise ValueError("--recovery-mph and --recovery-heading-deg need --recovery in frame mode")
     check_ranges(cfg.recovery_mph, cfg.recovery_heading_deg)
+    if not 0 <= cfg.brightness_shift <= 1 or (cfg.brightness_shift and (cfg.freeze_trunk or not cfg.augment_p)):
+        raise ValueError("--brightness-shift is a fraction of full scale, 0 to 1, for augmented frames "
+                         "(--augment-p > 0, not --freeze-trunk)")
     if cfg.freeze_trunk:
         return train_ncps(cfg)
     noise = parse_perturbation(cfg.camera_noise) if cfg.camera_noise else None  # a bad one fails before any loading
@@ -130,7 +133,7 @@ def train(cfg: TrainConfig) -> Path:
     time_unit = "second" if cfg.mode == "sequence" else "frame"
     dt0 = nominal_dt_s(recordings)
     ds_train = WindowDataset(train_segs, run_len, cfg.stride, time_unit, dt0, cfg.augment_p, cfg.seed, cfg.recovery,
-                             cfg.recovery_mph, cfg.recovery_heading_deg, noise)
+                             cfg.recovery_mph, cfg.recovery_heading_deg, noise, cfg.brightness_shift)
     ds_val = WindowDataset(val_segs, run_len, run_len, time_unit, dt0)
     if cfg.on_policy:  # in sequence mode, windows of the drives with their simulated dt
         drives = load_recordings(cfg.on_policy, ("center",), weights=cfg.log_weights)
@@ -164,6 +167,7 @@ def train(cfg: TrainConfig) -> Path:
                             "precision": cfg.precision, "max_items": cfg.max_items, "smooth_s": cfg.smooth_s,
                             "recovery": cfg.recovery, **({"balance": cfg.balance} if cfg.balance else {}),
                             **({"camera_noise": cfg.camera_noise, "noise_p": NOISE_P} if noise else {}),
+                            **({"brightness_shift": cfg.brightness_shift} if cfg.brightness_shift else {}),
                             **({"recovery_mph": cfg.recovery_mph} if cfg.recovery_mph else {}),
                             **({"recovery_heading_deg": cfg.recovery_heading_deg}
                                if cfg.recovery_heading_deg != HEADING_DEG else {}),
@@ -334,6 +338,9 @@ def main(argv=None) -> None:
     p.add_argument("--camera-noise", default="", metavar="KIND:X",
                    help="a share (30%%) of the training runs read perturbed by KIND:X (gaussian:0.1, blur:2, "
                         "brightness:0.2; models/perturb.py), with clean labels (--freeze-trunk: the centre camera's)")
+    p.add_argument("--brightness-shift", type=float, default=0.0, metavar="DELTA",
+                   help="augmented frames' brightness also shifted by U(-DELTA, DELTA) of full scale, as "
+                        "bidil-eval --perturb brightness:DELTA shifts it (default 0: scaled by 0.5 to 1.5 only)")
     add_stage_options(p, "--freeze-trunk")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--force", action="store_true", help="replace an existing --out")

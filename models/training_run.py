@@ -59,6 +59,7 @@ class TrainConfig:
     freeze_trunk: bool = False  # with --init and sequence mode: train only the NCPs (models.train_ncps)
     feature_dropout: float | None = None  # --freeze-trunk: dropout on the trunk output (None: the trunk's own)
     camera_noise: str = ""    # a share of the runs read frames perturbed so (models.perturb, e.g. gaussian:0.1)
+    brightness_shift: float = 0.0  # augmented frames' brightness also shifted by up to +- this fraction of full scale
     min_tau: float = 0.0      # --freeze-trunk: floor on every LTC neuron's leak time constant cm/gleak, seconds
                               # (the control, which counts frames, at the nominal frame period; 0: none)
     max_frame_step: int = 2   # --freeze-trunk: runs at a lower rate take every k-th frame, k from 2 to this

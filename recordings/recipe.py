@@ -52,7 +52,7 @@ RECIPES = Path(__file__).resolve().parents[1] / "models" / "recipes"
 STAGES = ("frame", "dagger", "stateful", "end_to_end")
 SETTINGS = {  # every setting a recipe file holds, by table ("" the top level)
     "": {"arch", "seed", "smooth_s", "val_frac", "jungle_share"},
-    "frame": {"epochs", "max_items", "lr", "recovery_mph"},
+    "frame": {"epochs", "max_items", "lr", "recovery_mph", "brightness_shift"},
     "dagger": {"rounds", "frames", "epochs", "max_items", "val_frames"},
     "stateful": {"epochs", "lr", "seq_len", "carry", "rounds", "drive_frames"},
     "end_to_end": {"epochs", "frames", "lr", "seq_len", "carry"},
@@ -203,7 +203,8 @@ class RecipeRun:
 
         s, top = self.recipe["frame"], self.recipe[""]
         out = frame_stage(self.logs, self.work / "frame.pt", self.seed, s["epochs"], s["max_items"], arch=top["arch"],
-                          lr=s["lr"], recovery_mph=s["recovery_mph"], smooth_s=top["smooth_s"],
+                          lr=s["lr"], recovery_mph=s["recovery_mph"], brightness_shift=s["brightness_shift"],
+                          smooth_s=top["smooth_s"],
                           val_frac=top["val_frac"], log_weights=self.weights(), progress=self.progress,
                           label="frame", extra={"source": "bidil-train --recipe frame"})
         return {"model": str(out)}, f"validation MSE {read_record(out)['metrics']['val_mse']:.4f}"

@@ -16,14 +16,14 @@ E2E_EPOCHS, E2E_LR, E2E_BATCH = 2, 1e-4, 8  # the end-to-end fine-tune over a st
 def frame_stage(logs: list[Path], out: Path, seed: int, epochs: int, max_items: int, *, arch: str = "cnn_dncp_v2",
                 lr: float = 3e-4, recovery: bool = True, recovery_mph: float = 0.0,
                 recovery_heading_deg: float | None = None, smooth_s: float | None = None, val_frac: float = 0.2,
-                balance: float = 0.0, log_weights: dict[str, float] | None = None, progress: bool = False,
-                label: str = "", extra: dict | None = None) -> Path:
+                balance: float = 0.0, log_weights: dict[str, float] | None = None, brightness_shift: float = 0.0,
+                progress: bool = False, label: str = "", extra: dict | None = None) -> Path:
     """The frame stage: `arch` trained in frame mode on `logs` (bidil-train) for `epochs` of
     `max_items` fresh frames at Adam's `lr`, --precision auto, the labels smoothed over `smooth_s`
     seconds (default recordings.expert.SMOOTH_S); with `recovery`, views synthesised off the path
     with labels back to it in 2 s at `recovery_mph` (0: each row's recorded speed), else the side
-    cameras and pixel shifts. A run stopped part way goes on from its last finished epoch; a
-    finished one is kept."""
+    cameras and pixel shifts; `brightness_shift`: bidil-train --brightness-shift. A run stopped part
+    way goes on from its last finished epoch; a finished one is kept."""
     from models.recovery import HEADING_DEG
     from models.train import train
     from models.training_run import TrainConfig, epochs_done, restart_flags
@@ -35,7 +35,8 @@ def frame_stage(logs: list[Path], out: Path, seed: int, epochs: int, max_items: 
     return train(TrainConfig(logs=[str(p) for p in logs], arch=arch, out=str(out), epochs=epochs, max_items=max_items,
                              lr=lr, precision="auto", smooth_s=SMOOTH_S if smooth_s is None else smooth_s,
                              val_frac=val_frac, seed=seed, recovery=recovery, **views, balance=balance,
-                             log_weights=log_weights or {}, progress=progress, progress_label=label,
+                             log_weights=log_weights or {}, brightness_shift=brightness_shift, progress=progress,
+                             progress_label=label,
                              **restart_flags(out), extra=extra or {}))
 
 

@@ -31,6 +31,7 @@ epochs = 4
 max_items = 96
 lr = 3e-4
 recovery_mph = 0
+brightness_shift = 0.1
 [dagger]
 rounds = 1
 frames = 20
@@ -172,6 +173,7 @@ def test_the_recipe_stopped_mid_stage_and_between_stages_resumes_to_the_uninterr
     assert 0 <= row["autonomy_pct"] <= 100 and row["expert_autonomy_pct"] == 100.0 and row["skill_pct"] < 100
     assert "| recordings/sample |" in r.stdout or f"| {SAMPLE} |" in r.stdout
     prov = read_record(whole)["provenance"]
+    assert read_record(whole.with_suffix(".work") / "frame.pt")["provenance"]["brightness_shift"] == 0.1
     assert prov["recipe_file"]["file"] == str(tiny.resolve()) and prov["recipe_file"]["settings"] == load_recipe(
         str(tiny)).settings
 

@@ -282,7 +282,9 @@ def test_train_recovery_options_are_in_the_provenance_and_need_recovery(tmp_path
     assert (prov["recovery_mph"], prov["recovery_heading_deg"]) == (9.0, 20.0)
     for bad, says in ((["--recovery-mph", "9"], "need --recovery"), (["--recovery", "--recovery-mph", "-1"], ">= 0"),
                       (["--recovery", "--recovery-heading-deg", "40"], "(0, 30]"),
-                      (["--recovery-heading-deg", "20"], "need --recovery")):
+                      (["--recovery-heading-deg", "20"], "need --recovery"),
+                      (["--brightness-shift", "1.5"], "0 to 1"), (["--brightness-shift", "0.2", "--augment-p", "0"],
+                                                                  "--augment-p > 0")):
         code, err = run_main(train_main, [str(SAMPLE), "--arch", "cnn", "--out", str(tmp_path / "x.pt"), *bad], capsys)
         assert code == 2 and says in err and not (tmp_path / "x.pt").exists()
 
