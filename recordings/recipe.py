@@ -52,12 +52,13 @@ RECIPES = Path(__file__).resolve().parents[1] / "models" / "recipes"
 STAGES = ("frame", "dagger", "stateful", "end_to_end")
 SETTINGS = {  # every setting a recipe file holds, by table ("" the top level)
     "": {"arch", "seed", "smooth_s", "val_frac", "jungle_share"},
-    "frame": {"epochs", "max_items", "lr", "recovery_mph", "brightness_shift"},
+    "frame": {"epochs", "max_items", "lr", "recovery_mph"},
     "dagger": {"rounds", "frames", "epochs", "max_items", "val_frames"},
     "stateful": {"epochs", "lr", "seq_len", "carry", "rounds", "drive_frames"},
     "end_to_end": {"epochs", "frames", "lr", "seq_len", "carry"},
     "report": {"frames"},
 }
+OPTIONAL = {"frame": {"brightness_shift": 0.0}}  # settings a file may leave out, and their values then
 MIN_MEDIAN_MPH = 0.5  # a recording whose car stands still has no path to drive or label
 
 
@@ -83,7 +84,7 @@ class Recipe:
 
 def load_recipe(name_or_path: str) -> Recipe:
     """The recipe `name_or_path`: a name under models/recipes/ (default) or a .toml file's path.
-    Unknown or missing settings are refused."""
+    Unknown or missing settings are refused, but for OPTIONAL ones (left out: their value there)."""
     path = Path(name_or_path)
     if path.suffix != ".toml":
         path = RECIPES / f"{name_or_path}.toml"
@@ -97,7 +98,7 @@ def load_recipe(name_or_path: str) -> Recipe:
     top = {k: v for k, v in data.items() if not isinstance(v, dict)}
     settings = {"": top, **{k: v for k, v in data.items() if isinstance(v, dict)}}
     for table, keys in SETTINGS.items():
-        have = set(settings.get(table, {}))
+        have = set(settings.get(table, {})) - set(OPTIONAL.get(table, {}))
         if have != keys:
             where = f"[{table}]" if table else "the top level"
             raise RecipeError(f"{path}: {where} needs {', '.join(sorted(keys))}"
@@ -203,7 +204,7 @@ class RecipeRun:
 
         s, top = self.recipe["frame"], self.recipe[""]
         out = frame_stage(self.logs, self.work / "frame.pt", self.seed, s["epochs"], s["max_items"], arch=top["arch"],
-                          lr=s["lr"], recovery_mph=s["recovery_mph"], brightness_shift=s["brightness_shift"],
+                          lr=s["lr"], recovery_mph=s["recovery_mph"], brightness_shift=s.get("brightness_shift", OPTIONAL["frame"]["brightness_shift"]),
                           smooth_s=top["smooth_s"],
                           val_frac=top["val_frac"], log_weights=self.weights(), progress=self.progress,
                           label="frame", extra={"source": "bidil-train --recipe frame"})
