@@ -6,8 +6,9 @@ With probability p (default 0.6) a sample is augmented by all of:
 - shift by up to +-50 px in x and +-5 px in y (steering +0.002 per px of x);
 - a random shadow: one side of a random line through the image darkened;
 - brightness scaled by U(0.5, 1.5), clipped to 0..255;
-- with ``shift`` > 0 (``bidil-train --brightness-shift``, default 0), brightness also shifted by
-  U(-shift, shift) of the full scale, as models/perturb.py's ``brightness:DELTA`` shifts it.
+- with ``brightness_shift`` > 0 (``bidil-train --brightness-shift``, default 0), brightness also
+  shifted by U(-brightness_shift, brightness_shift) of the full scale, as models/perturb.py's
+  ``brightness:DELTA`` shifts it.
 One draw (``Augmentation``) applies to a whole sequence window, so the window stays coherent.
 Steering is normalised [-1, 1].
 """
@@ -35,7 +36,7 @@ class Augmentation:
     shift_y: float = 0.0
     shadow: tuple[float, float, float, float] | None = None  # x1, x2 (top, bottom) as fractions, side, darkness
     brightness: float = 1.0
-    light_shift: float = 0.0  # added to every channel after the gain, a fraction of full scale (255)
+    brightness_shift: float = 0.0  # added to every channel after the gain, a fraction of full scale (255)
 
     def steering(self, steering: float | np.ndarray):
         s = steering + CAMERA_OFFSET[self.camera]
@@ -50,7 +51,7 @@ class Augmentation:
         of T frames costs T table look-ups instead of T float passes over every pixel.
         """
         if not (self.flip or self.shift_x or self.shift_y or self.shadow or self.brightness != 1.0
-                or self.light_shift):
+                or self.brightness_shift):
             return frames  # nothing to draw (the camera itself is chosen by the caller)
         window = frames if frames.ndim == 4 else frames[None]
         h, w = window.shape[1:3]
@@ -70,7 +71,7 @@ class Augmentation:
     def _tables(self, h: int, w: int):
         """(lit, shadowed) uint8 look-up tables and the (h, w) uint8 shadow mask, or None."""
         v = np.arange(256, dtype=np.float32)
-        offset = np.float32(255 * self.light_shift)
+        offset = np.float32(255 * self.brightness_shift)
         lit = np.clip(v * np.float32(self.brightness) + offset, 0, 255).astype(np.uint8)
         if self.shadow is None:
             return lit, None, None
@@ -91,9 +92,9 @@ def _grid(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def draw(rng: np.random.Generator, p: float = 0.6, cameras: tuple[str, ...] = ("center",),
-         shift: float = 0.0) -> Augmentation:
-    """A random Augmentation: identity with probability 1 - p. `shift` (a fraction of full scale,
-    0 to 1): the range of the brightness shift, drawn last so that 0 leaves every other draw as it was."""
+         brightness_shift: float = 0.0) -> Augmentation:
+    """A random Augmentation: identity with probability 1 - p. `brightness_shift` (a fraction of
+    full scale, 0 to 1): the shift's range, drawn last so that 0 leaves every other draw as it was."""
     if rng.random() >= p:
         return Augmentation()
     aug = Augmentation(
@@ -104,4 +105,6 @@ def draw(rng: np.random.Generator, p: float = 0.6, cameras: tuple[str, ...] = ("
         shadow=(float(rng.random()), float(rng.random()), float(rng.random()), float(rng.uniform(0.4, 0.8))),
         brightness=float(rng.uniform(0.5, 1.5)),
     )
-    return replace(aug, light_shift=float(rng.uniform(-shift, shift))) if shift > 0 else aug
+    if brightness_shift > 0:
+        return replace(aug, brightness_shift=float(rng.uniform(-brightness_shift, brightness_shift)))
+    return aug

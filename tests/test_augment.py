@@ -49,14 +49,15 @@ def test_draws_are_seeded_and_respect_p():
 def test_a_brightness_shift_is_drawn_last_and_shifts_as_the_perturbation_does():
     from models.perturb import parse_perturbation
 
-    plain = [draw(np.random.default_rng(s), 1.0, ("center", "left", "right")) for s in range(50)]
-    shifted = [draw(np.random.default_rng(s), 1.0, ("center", "left", "right"), shift=0.2) for s in range(50)]
-    assert all(p.light_shift == 0.0 for p in plain)
-    assert all(s == Augmentation(**{**vars(p), "light_shift": s.light_shift}) for p, s in zip(plain, shifted))
-    shifts = [s.light_shift for s in shifted]
+    cameras = ("center", "left", "right")
+    plain = [draw(np.random.default_rng(s), 1.0, cameras) for s in range(50)]
+    shifted = [draw(np.random.default_rng(s), 1.0, cameras, brightness_shift=0.2) for s in range(50)]
+    assert all(p.brightness_shift == 0.0 for p in plain)
+    assert all(s == Augmentation(**{**vars(p), "brightness_shift": s.brightness_shift}) for p, s in zip(plain, shifted))
+    shifts = [s.brightness_shift for s in shifted]
     assert -0.2 <= min(shifts) < -0.1 and 0.1 < max(shifts) <= 0.2  # both ways, within the range
     img = np.random.default_rng(0).integers(0, 256, (160, 320, 3), dtype=np.uint8)
-    ours = Augmentation(light_shift=-0.3).apply(img).astype(int)
+    ours = Augmentation(brightness_shift=-0.3).apply(img).astype(int)
     theirs = parse_perturbation("brightness:-0.3").apply(img, np.random.default_rng(0)).astype(int)
     assert np.abs(ours - theirs).max() <= 1 and (ours == 0).mean() > 0.25  # a dark third clipped to black
 
@@ -76,14 +77,14 @@ def reference_apply(a: Augmentation, img: np.ndarray) -> np.ndarray:
         ys, xs = np.mgrid[0:h, 0:w]
         left_of_line = (xs - x1 * w) * h - (x2 * w - x1 * w) * ys < 0
         img[left_of_line if side < 0.5 else ~left_of_line] *= dark
-    img = img * np.float32(a.brightness) + np.float32(255 * a.light_shift)
+    img = img * np.float32(a.brightness) + np.float32(255 * a.brightness_shift)
     return np.clip(img, 0, 255).astype(np.uint8)
 
 
 def test_window_path_equals_the_plain_recipe_bit_for_bit():
     rng = np.random.default_rng(1)
     for i in range(40):
-        a = draw(rng, 1.0, ("center",), shift=0.3 if i % 2 else 0.0)
+        a = draw(rng, 1.0, ("center",), brightness_shift=0.3 if i % 2 else 0.0)
         if i % 4 == 0:
             a = Augmentation(flip=a.flip, brightness=a.brightness)  # no shadow, no shift
         # channel-first storage seen through a transposed view, as comma.ai frames are
