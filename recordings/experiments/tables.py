@@ -316,11 +316,12 @@ FOLDS = {  # the driver left out -> (its track, the fold's closing report, its d
 }
 
 
-def fold_unseen(driver: str) -> dict:
-    """A fold's drives of the driver it left out, by perturbation ("clean" first): {"model", "ceiling"}."""
+def fold_unseen(driver: str, suffix: str = "") -> dict:
+    """A fold's drives of the driver it left out, by perturbation ("clean" first): {"model", "ceiling"};
+    `suffix`: another recipe's run of the fold (its domains file's name ends so)."""
     track, _, file = FOLDS[driver]
     return {k.split("/")[1]: {("ceiling" if n == "ceiling" else "model"): v for n, v in r.items()}
-            for k, r in results(file)["recorded"].items() if k.startswith(f"{track}-unseen-driver/")}
+            for k, r in results(file + suffix)["recorded"].items() if k.startswith(f"{track}-unseen-driver/")}
 
 
 def folds() -> str:
@@ -352,6 +353,49 @@ def folds() -> str:
                     rows)
 
 
+SHIFT_FOLDS = ("nicholas-necyk", "2002Esala", "Chengal14")  # the folds run with brightness_shift ("-shift" files)
+
+
+def shift_folds() -> str:
+    """docs/light.md: the recipe with brightness_shift = 0.2 against the shipped recipe on each
+    fold it ran: the left-out driver's whole recording (and the worst of the six perturbations
+    where measured), bidil-sim's 12 cells at renderer seed 0, the held-out parts (paired by recording)."""
+    from recordings.experiments.compare import paired_difference, runs_units
+
+    rows = []
+    for driver in SHIFT_FOLDS:
+        track, report, file = FOLDS[driver]
+        base, shifted = fold_unseen(driver), fold_unseen(driver, "-shift")
+        worst = min((p for p in shifted if p != "clean"), key=lambda p: shifted[p]["model"]["autonomy_pct"], default=None)
+        vs = paired_difference(runs_units([shifted["clean"]["model"]]), runs_units([base["clean"]["model"]])).brief()
+        rows.append([driver, track, f"{base['clean']['model']['elapsed_s']:,.0f} s", cell(base["clean"]["model"]),
+                     cell(shifted["clean"]["model"]), vs,
+                     f"{PERTURBATIONS[worst]}: {cell(shifted[worst]['model'])}" if worst else "-",
+                     f"{sim_held(file)} / {sim_held(file + '-shift')}",
+                     *[f"{report_cell(report + '-shift', t)}; {reports_compared([(report + '-shift', report)], t)}"
+                       for t in ("lake", "jungle")]])
+    return markdown(["driver left out", "track", "its drive (9 mph)", "the recipe there", "the brightness shifted",
+                     "shifted against the recipe (per 100 s, 95% interval)", "shifted: its worst camera perturbation",
+                     "bidil-sim cells of 12: the recipe / shifted",
+                     "held-out parts, lake: shifted (against the recipe, paired by recording)",
+                     "held-out parts, jungle"], rows)
+
+
+def shift_lake_perturbations() -> str:
+    """docs/light.md: the lake folds' left-out drivers under each camera perturbation, the shipped
+    recipe and the recipe with brightness_shift = 0.2, paired over the two drivers."""
+    from recordings.experiments.compare import paired_difference, runs_units
+
+    lake = [d for d in SHIFT_FOLDS if FOLDS[d][0] == "lake"]
+    runs = {(d, s): fold_unseen(d, s) for d in lake for s in ("", "-shift")}
+    rows = []
+    for p, label in PERTURBATIONS.items():
+        a, b = ([runs[d, s][p]["model"] for d in lake] for s in ("-shift", ""))
+        rows.append([label, *[cell(x) for x in (*b, *a)], paired_difference(runs_units(a), runs_units(b)).brief()])
+    return markdown(["camera", *[f"the recipe, {d} left out" for d in lake], *[f"shifted, {d} left out" for d in lake],
+                     "shifted against the recipe (per 100 s, 95% interval over the drivers)"], rows)
+
+
 def folds_lake_perturbations() -> str:
     """docs/generalisation.md: the lake folds' left-out drivers under each camera perturbation."""
     lake = [d for d, (track, _, _) in FOLDS.items() if track == "lake"]
@@ -366,7 +410,13 @@ DARKNESS = (  # (row, the file's suffix after the fold's domains file, the model
     ("its stateful stage", "-stages", "stateful"),
     ("its frame twin (DAgger)", "-stages", "frame_twin"),
     ("its frame stage (before DAgger)", "-head", "frame_cnn_dncp_v2"),
-    ("the same frame stage with arch cnn", "-head", "frame_cnn"),
+    ("the same frame stage on the lake recordings only (no jungle)", "-ladder", "lake_frame_recovery"),
+    ("the same, without the recovery views (the side cameras and pixel shifts)", "-ladder", "lake_frame"),
+    ("the recipe with the brightness also shifted (brightness_shift = 0.2), every stage", "-shift", "shift"),
+    ("its stateful stage", "-shift-stages", "shift_stateful"),
+    ("its frame twin (DAgger)", "-shift-stages", "shift_frame_twin"),
+    ("its frame stage", "-ladder", "shift_frame"),
+    ("the recipe's frame stage with arch cnn", "-head", "frame_cnn"),
     ("the paper's recipe here, on the two shared lake logs: cnn_dncp_v2", "-paper", "paper_cnn_dncp_v2"),
     ("the same: cnn", "-paper", "paper_cnn"),
     ("the authors' cnn_dncp_v2", "-authors-cnn_dncp_v2", "authors_cnn_dncp_v2"),
@@ -375,9 +425,9 @@ DARKNESS = (  # (row, the file's suffix after the fold's domains file, the model
 
 
 def darkness() -> str:
-    """docs/generalisation.md: the lake folds' left-out drivers, clean and darkened by 0.3, for the
-    fold's model and its earlier stages, the paper's recipe as reproduced here and the authors'
-    checkpoints (none of which trained on those drivers)."""
+    """docs/light.md: the lake folds' left-out drivers, clean and darkened by 0.3, for the fold's
+    model and its earlier stages, the frame stage taken apart and with the brightness shifted, the
+    paper's recipe as reproduced here and the authors' checkpoints (none trained on those drivers)."""
     from recordings.experiments.compare import paired_difference, runs_units
 
     lake = [d for d, (track, _, _) in FOLDS.items() if track == "lake"]
@@ -589,6 +639,8 @@ TABLES = {
     "folds": folds,
     "folds-lake-perturbations": folds_lake_perturbations,
     "darkness": darkness,
+    "shift-folds": shift_folds,
+    "shift-lake-perturbations": shift_lake_perturbations,
     "ceiling": ceiling,
     "public-lake": lambda: public_recordings("lake"),
     "public-jungle": lambda: public_recordings("jungle"),
