@@ -47,7 +47,9 @@ port=$(python3 -c "import socket; s=socket.socket(); s.bind(('127.0.0.1', 0)); p
 chroot --userspec=10001:10001 "$mnt" /usr/bin/env PATH=/opt/bidil/bin:/usr/bin:/bin HOME=/home/bidil \
   $entry --port "$port" >/tmp/bidil-image-run.log 2>&1 &
 pid=$!
-cleanup() { kill "$pid" 2>/dev/null || true; wait "$pid" 2>/dev/null || true; podman image unmount bidil-drive:test >/dev/null || true; }
+report=$(mktemp -d)
+cleanup() { kill "$pid" 2>/dev/null || true; wait "$pid" 2>/dev/null || true; podman image unmount bidil-drive:test >/dev/null || true
+            rm -rf "$report"; }
 trap cleanup EXIT
 for _ in $(seq 1 60); do
   if curl -fsS "http://127.0.0.1:$port/healthz" >/tmp/bidil-healthz.json 2>/dev/null; then break; fi
@@ -59,6 +61,6 @@ grep -q '"status":"ok"' /tmp/bidil-healthz.json || { tail -20 /tmp/bidil-image-r
 chroot --userspec=10001:10001 "$mnt" /opt/bidil/bin/python3 -c \
   "import urllib.request; assert urllib.request.urlopen('http://127.0.0.1:$port/healthz', timeout=4).status == 200"
 log "replaying the sample through the image's server"
-.venv/bin/bidil-replay recordings/sample --url "ws://127.0.0.1:$port" --report "$(mktemp -d)/replay" | tail -1
+.venv/bin/bidil-replay recordings/sample --url "ws://127.0.0.1:$port" --report "$report/replay" | tail -1
 grep -q "listening on 0.0.0.0" /tmp/bidil-image-run.log && log "the server warned about the 0.0.0.0 bind, as it should"
 log "ok: the image builds, serves /healthz and drives a replay (image contents and entrypoint checked, not container isolation)"
