@@ -73,7 +73,8 @@ class Recipe:
     settings: dict     # its tables, as read
 
     def __getitem__(self, table: str) -> dict:
-        return self.settings[table]
+        """A table's settings, an OPTIONAL one left out at its value there (`settings` stays as read)."""
+        return {**OPTIONAL.get(table, {}), **self.settings[table]}
 
     @property
     def run_len(self) -> int:
@@ -204,7 +205,7 @@ class RecipeRun:
 
         s, top = self.recipe["frame"], self.recipe[""]
         out = frame_stage(self.logs, self.work / "frame.pt", self.seed, s["epochs"], s["max_items"], arch=top["arch"],
-                          lr=s["lr"], recovery_mph=s["recovery_mph"], brightness_shift=s.get("brightness_shift", OPTIONAL["frame"]["brightness_shift"]),
+                          lr=s["lr"], recovery_mph=s["recovery_mph"], brightness_shift=s["brightness_shift"],
                           smooth_s=top["smooth_s"],
                           val_frac=top["val_frac"], log_weights=self.weights(), progress=self.progress,
                           label="frame", extra={"source": "bidil-train --recipe frame"})

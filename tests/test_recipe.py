@@ -78,6 +78,7 @@ def test_the_default_recipe_file_holds_every_setting_and_is_what_the_shipped_def
     recipe = load_recipe("default")
     assert recipe.file == "models/recipes/default.toml"
     assert {t: set(recipe.settings[t]) for t in SETTINGS} == SETTINGS
+    assert recipe["frame"]["brightness_shift"] == 0.0  # an optional setting left out reads as its value there
     prov = read_record(ROOT / "models" / "pretrained" / "cnn_dncp_v2.pt")["provenance"]
     assert prov["recipe_file"]["file"] == recipe.file and prov["recipe_file"]["settings"] == recipe.settings
     e2e, stage = prov, prov["init"]["provenance"]   # end to end, over the stage's own round

@@ -316,12 +316,20 @@ FOLDS = {  # the driver left out -> (its track, the fold's closing report, its d
 }
 
 
-def fold_unseen(driver: str, suffix: str = "") -> dict:
+def fold_unseen(driver: str, suffix: str = "", name: str | None = None) -> dict:
     """A fold's drives of the driver it left out, by perturbation ("clean" first): {"model", "ceiling"};
-    `suffix`: another recipe's run of the fold (its domains file's name ends so)."""
+    `suffix`: another run of the fold (its domains file's name ends so); `name`: the model of that
+    file to read (None: its one model)."""
     track, _, file = FOLDS[driver]
-    return {k.split("/")[1]: {("ceiling" if n == "ceiling" else "model"): v for n, v in r.items()}
+    return {k.split("/")[1]: {"model": r[name] if name else next(v for n, v in r.items() if n != "ceiling"),
+                              **({"ceiling": r["ceiling"]} if "ceiling" in r else {})}
             for k, r in results(file + suffix)["recorded"].items() if k.startswith(f"{track}-unseen-driver/")}
+
+
+def worst_perturbation(unseen: dict) -> str:
+    """fold_unseen's worst camera perturbation and the model's drive under it ("-" if none was measured)."""
+    worst = min((p for p in unseen if p != "clean"), key=lambda p: unseen[p]["model"]["autonomy_pct"], default=None)
+    return f"{PERTURBATIONS[worst]}: {cell(unseen[worst]['model'])}" if worst else "-"
 
 
 def folds() -> str:
@@ -341,10 +349,8 @@ def folds() -> str:
     for driver, (track, report, file) in FOLDS.items():
         unseen = fold_unseen(driver)
         clean = unseen["clean"]
-        worst = min((p for p in unseen if p != "clean"), key=lambda p: unseen[p]["model"]["autonomy_pct"], default=None)
-        rows.append([driver, track, f"{clean['model']['elapsed_s']:,.0f} s", cell(clean["model"]), cell(clean["ceiling"]),
-                     f"{PERTURBATIONS[worst]}: {cell(unseen[worst]['model'])}" if worst else "-",
-                     str(sim_held(file)), parts(report, "lake"),
+        rows.append([driver, track, f"{clean['model']['elapsed_s']:,.0f} s", cell(clean["model"]),
+                     cell(clean["ceiling"]), worst_perturbation(unseen), str(sim_held(file)), parts(report, "lake"),
                      parts(report, "jungle")])
     return markdown(["driver left out", "track", "its drive (9 mph)", "the fold's model there", "the world's ceiling",
                      "its worst camera perturbation", "bidil-sim cells of 12",
@@ -366,11 +372,9 @@ def shift_folds() -> str:
     for driver in SHIFT_FOLDS:
         track, report, file = FOLDS[driver]
         base, shifted = fold_unseen(driver), fold_unseen(driver, "-shift")
-        worst = min((p for p in shifted if p != "clean"), key=lambda p: shifted[p]["model"]["autonomy_pct"], default=None)
         vs = paired_difference(runs_units([shifted["clean"]["model"]]), runs_units([base["clean"]["model"]])).brief()
         rows.append([driver, track, f"{base['clean']['model']['elapsed_s']:,.0f} s", cell(base["clean"]["model"]),
-                     cell(shifted["clean"]["model"]), vs,
-                     f"{PERTURBATIONS[worst]}: {cell(shifted[worst]['model'])}" if worst else "-",
+                     cell(shifted["clean"]["model"]), vs, worst_perturbation(shifted),
                      f"{sim_held(file)} / {sim_held(file + '-shift')}",
                      *[f"{report_cell(report + '-shift', t)}; {reports_compared([(report + '-shift', report)], t)}"
                        for t in ("lake", "jungle")]])
@@ -431,18 +435,13 @@ def darkness() -> str:
     from recordings.experiments.compare import paired_difference, runs_units
 
     lake = [d for d, (track, _, _) in FOLDS.items() if track == "lake"]
-
-    def drive(d: str, suffix: str, name: str | None, p: str) -> dict:
-        r = results(FOLDS[d][2] + suffix)["recorded"][f"lake-unseen-driver/{p}"]
-        return r[name] if name else next(v for k, v in r.items() if k != "ceiling")
-
-    def dark(suffix: str, name: str | None) -> list:  # the units, one per driver
-        return runs_units([drive(d, suffix, name, "brightness:-0.3") for d in lake])
-
-    rows = []
-    for k, (label, suffix, name) in enumerate(DARKNESS):
-        rows.append([label, *[cell(drive(d, suffix, name, p)) for d in lake for p in ("clean", "brightness:-0.3")],
-                     paired_difference(dark(suffix, name), dark(*DARKNESS[0][1:])).brief() if k else ""])
+    rows, base = [], None
+    for label, suffix, name in DARKNESS:
+        drives = [fold_unseen(d, suffix, name) for d in lake]
+        dark = runs_units([u["brightness:-0.3"]["model"] for u in drives])  # the units, one per driver
+        rows.append([label, *[cell(u[p]["model"]) for u in drives for p in ("clean", "brightness:-0.3")],
+                     paired_difference(dark, base).brief() if base is not None else ""])
+        base = dark if base is None else base  # the first row: the fold's model
     return markdown(["model", *[f"{d} left out: {what}" for d in lake for what in ("clean", "darkened by 0.3")],
                      "darkened, against the fold's model (per 100 s, 95% interval over the drivers)"], rows)
 
