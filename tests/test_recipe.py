@@ -17,7 +17,7 @@ import torch
 
 from models.checkpoint import read_record
 from recordings.recipe import train_main  # the console script bidil-train, in process
-from recordings.recipe import SETTINGS, STAGES, load_recipe
+from recordings.recipe import OPTIONAL, SETTINGS, STAGES, load_recipe
 from tests.conftest import ROOT, SAMPLE, run_main
 
 # the default recipe's stages at a budget a test can run in seconds on the 150-frame sample
@@ -74,22 +74,29 @@ def recording_like_sample(dst: Path, edit, images: bool = True) -> Path:
     return dst
 
 
-def test_the_default_recipe_file_holds_every_setting_and_is_what_the_shipped_default_was_made_with():
+def test_the_default_recipe_file_holds_every_setting_and_is_what_the_shipped_default_was_made_with(tmp_path):
     recipe = load_recipe("default")
     assert recipe.file == "models/recipes/default.toml"
-    assert {t: set(recipe.settings[t]) for t in SETTINGS} == SETTINGS
-    assert recipe["frame"]["brightness_shift"] == 0.0  # an optional setting left out reads as its value there
+    assert {t: set(recipe.settings[t]) - set(OPTIONAL.get(t, {})) for t in SETTINGS} == SETTINGS
+    assert recipe["frame"]["brightness_shift"] == 0.2  # an optional setting the default sets
+    text = (ROOT / recipe.file).read_text()
+    (tmp_path / "unshifted.toml").write_text("\n".join(x for x in text.splitlines() if not x.startswith("brightness_shift")))
+    unshifted = load_recipe(str(tmp_path / "unshifted.toml"))  # an optional setting left out reads as its value there
+    assert "brightness_shift" not in unshifted.settings["frame"] and unshifted["frame"]["brightness_shift"] == 0.0
     prov = read_record(ROOT / "models" / "pretrained" / "cnn_dncp_v2.pt")["provenance"]
     assert prov["recipe_file"]["file"] == recipe.file and prov["recipe_file"]["settings"] == recipe.settings
     e2e, stage = prov, prov["init"]["provenance"]   # end to end, over the stage's own round
     stage0 = stage["init"]["provenance"]            # the stage's round 0, over the DAgger twin
-    twin = stage0["init"]["provenance"]             # the DAgger round's fine-tune, over the frame stage
-    frame = twin["init"]["provenance"]
+    twin = stage0["init"]["provenance"]  # the DAgger twin: the kept round's fine-tune over the frame stage, or,
+    kept = "init" in twin                # where no round beat it (round 0 kept), the frame stage itself
+    frame = twin["init"]["provenance"] if kept else twin
+    assert frame["source"] == "bidil-train --recipe frame"
     s = recipe.settings
     assert (frame["epochs"], frame["max_items"], frame["lr"], frame["recovery"], frame["smooth_s"],
-            frame.get("recovery_mph", 0)) == (s["frame"]["epochs"], s["frame"]["max_items"], s["frame"]["lr"], True,
-                                               s[""]["smooth_s"], s["frame"]["recovery_mph"])
-    assert (twin["epochs"], twin["max_items"]) == (s["dagger"]["epochs"], s["dagger"]["max_items"])
+            frame.get("recovery_mph", 0), frame.get("brightness_shift", 0)) == (
+        s["frame"]["epochs"], s["frame"]["max_items"], s["frame"]["lr"], True, s[""]["smooth_s"],
+        s["frame"]["recovery_mph"], recipe["frame"]["brightness_shift"])
+    assert not kept or (twin["epochs"], twin["max_items"]) == (s["dagger"]["epochs"], s["dagger"]["max_items"])
     assert (stage0["epochs"], stage0["lr"], stage0["seq_len"], stage0["carry"]) == (
         s["stateful"]["epochs"], s["stateful"]["lr"], s["stateful"]["seq_len"], s["stateful"]["carry"])
     assert stage["epochs"] == s["stateful"]["epochs"] // 2  # its own round: half the epochs

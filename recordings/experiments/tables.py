@@ -27,13 +27,14 @@ PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 BLOCK = re.compile(r"(<!-- table: ([\w:-]+) -->\n)(.*?)(<!-- /table -->)", re.DOTALL)
 EXPERT = "the recorded path's expert"  # the autonomy table's name for the world's ceiling
 # The default (and its twin) is measured in the NOW files, under the names "default" and
-# "frame_twin"; the PREVIOUS ones hold the default it replaced on 2026-12-24 (labels smoothed over
-# 1.5 s) under the same names; the undated ones the default shipped 2026-12-21 to 2026-12-24,
-# beside every other model.
+# "frame_twin"; the PREVIOUS ones hold the default it replaced on 2026-12-24 (the same recipe
+# without the brightness shift) under the same names, the "-2026-12-24" ones the default before
+# that (labels smoothed over 1.5 s); the undated ones the default shipped 2026-12-21 to
+# 2026-12-24, beside every other model.
 FILES = ("lake-held-out", "jungle-held-out", "jungle-unseen-driver", "domains", "domains-lake")
-NOW = {f: f"{f}-labels05" for f in FILES}
-PREVIOUS = {f: f"{f}-2026-12-24" for f in FILES}
-PREVIOUS_NAME = "the 1.5 s default (2026-12-24)"
+NOW = {f: f"{f}-shift" for f in FILES}
+PREVIOUS = {f: f"{f}-labels05" for f in FILES}
+PREVIOUS_NAME = "the unshifted default (2026-12-24)"
 BEFORE = "the default of 2026-12-21"
 
 
@@ -359,42 +360,62 @@ def folds() -> str:
                     rows)
 
 
-SHIFT_FOLDS = ("nicholas-necyk", "2002Esala", "Chengal14")  # the folds run with brightness_shift ("-shift" files)
+SHIFT_FOLDS = ("nicholas-necyk", "rmunoz78", "7558422012", "2002Esala", "Chengal14")
+FRAME_SHIFTED = ("nicholas-necyk", "2002Esala", "Chengal14")  # run with the shift in the frame stage only ("-shift")
+
+
+def shifted(driver: str) -> str:
+    """The file suffix of a fold's run with the shift in the frame stage and the DAgger round: "-shift-all";
+    the nicholas-necyk fold's round was not kept (it tied the frame stage on the held-out frames, and a tie
+    keeps the earlier model), so that run is the frame-only one to the last weight: its files are the "-shift" ones."""
+    return "-shift" if driver == "nicholas-necyk" else "-shift-all"
 
 
 def shift_folds() -> str:
-    """docs/light.md: the recipe with brightness_shift = 0.2 against the shipped recipe on each
-    fold it ran: the left-out driver's whole recording (and the worst of the six perturbations
-    where measured), bidil-sim's 12 cells at renderer seed 0, the held-out parts (paired by recording)."""
+    """docs/light.md: the recipe with brightness_shift = 0.2 against the recipe without it on each
+    fold: the left-out driver's whole recording (the shift in the frame stage only, and in the
+    DAgger round too; the latter's worst of the six perturbations where measured), bidil-sim's 12
+    cells at renderer seed 0, the held-out parts (paired by recording)."""
     from recordings.experiments.compare import paired_difference, runs_units
 
     rows = []
     for driver in SHIFT_FOLDS:
         track, report, file = FOLDS[driver]
-        base, shifted = fold_unseen(driver), fold_unseen(driver, "-shift")
-        vs = paired_difference(runs_units([shifted["clean"]["model"]]), runs_units([base["clean"]["model"]])).brief()
+        base, both = fold_unseen(driver), fold_unseen(driver, shifted(driver))
+        frame = fold_unseen(driver, "-shift") if driver in FRAME_SHIFTED else None
+        vs = paired_difference(runs_units([both["clean"]["model"]]), runs_units([base["clean"]["model"]])).brief()
         rows.append([driver, track, f"{base['clean']['model']['elapsed_s']:,.0f} s", cell(base["clean"]["model"]),
-                     cell(shifted["clean"]["model"]), vs, worst_perturbation(shifted),
-                     f"{sim_held(file)} / {sim_held(file + '-shift')}",
-                     *[f"{report_cell(report + '-shift', t)}; {reports_compared([(report + '-shift', report)], t)}"
-                       for t in ("lake", "jungle")]])
-    return markdown(["driver left out", "track", "its drive (9 mph)", "the recipe there", "the brightness shifted",
-                     "shifted against the recipe (per 100 s, 95% interval)", "shifted: its worst camera perturbation",
-                     "bidil-sim cells of 12: the recipe / shifted",
-                     "held-out parts, lake: shifted (against the recipe, paired by recording)",
+                     cell(frame["clean"]["model"]) if frame else "-", cell(both["clean"]["model"]), vs,
+                     worst_perturbation(both),
+                     " / ".join([str(sim_held(file)), str(sim_held(file + "-shift")) if frame else "-",
+                                 str(sim_held(file + shifted(driver)))]),
+                     *[f"{report_cell(report + shifted(driver), t)}; "
+                       f"{reports_compared([(report + shifted(driver), report)], t)}" for t in ("lake", "jungle")]])
+    for track in ("lake", "jungle"):  # the left-out drivers of a track, pooled
+        drivers = [d for d in SHIFT_FOLDS if FOLDS[d][0] == track]
+        a, b = ([fold_unseen(d, sfx(d))["clean"]["model"] for d in drivers] for sfx in (shifted, lambda d: ""))
+        rows.append([f"the {len(drivers)} {track} drivers, pooled", track, "", "", "", "",
+                     paired_difference(runs_units(a), runs_units(b)).brief(), "", "", "", ""])
+    pairs = [(FOLDS[d][1] + shifted(d), FOLDS[d][1]) for d in SHIFT_FOLDS]
+    rows.append(["the five folds' held-out parts, pooled", "", "", "", "", "", "", "", "",
+                 *[reports_compared(pairs, t) for t in ("lake", "jungle")]])
+    return markdown(["driver left out", "track", "its drive (9 mph)", "the recipe there", "shifted: the frame stage",
+                     "shifted: the frame stage and DAgger", "the latter against the recipe (per 100 s, 95% interval)",
+                     "its worst camera perturbation", "bidil-sim cells of 12: the recipe / frame / frame and DAgger",
+                     "held-out parts, lake: frame and DAgger shifted (against the recipe, paired by recording)",
                      "held-out parts, jungle"], rows)
 
 
 def shift_lake_perturbations() -> str:
-    """docs/light.md: the lake folds' left-out drivers under each camera perturbation, the shipped
-    recipe and the recipe with brightness_shift = 0.2, paired over the two drivers."""
+    """docs/light.md: the lake folds' left-out drivers under each camera perturbation, the recipe
+    without the shift and with it in the frame stage and DAgger round, paired over the two drivers."""
     from recordings.experiments.compare import paired_difference, runs_units
 
     lake = [d for d in SHIFT_FOLDS if FOLDS[d][0] == "lake"]
-    runs = {(d, s): fold_unseen(d, s) for d in lake for s in ("", "-shift")}
+    runs = {(d, s): fold_unseen(d, s) for d in lake for s in ("", shifted(d))}
     rows = []
     for p, label in PERTURBATIONS.items():
-        a, b = ([runs[d, s][p]["model"] for d in lake] for s in ("-shift", ""))
+        a, b = ([runs[d, s][p]["model"] for d in lake] for s in ("-shift-all", ""))
         rows.append([label, *[cell(x) for x in (*b, *a)], paired_difference(runs_units(a), runs_units(b)).brief()])
     return markdown(["camera", *[f"the recipe, {d} left out" for d in lake], *[f"shifted, {d} left out" for d in lake],
                      "shifted against the recipe (per 100 s, 95% interval over the drivers)"], rows)
@@ -420,6 +441,9 @@ DARKNESS = (  # (row, the file's suffix after the fold's domains file, the model
     ("its stateful stage", "-shift-stages", "shift_stateful"),
     ("its frame twin (DAgger)", "-shift-stages", "shift_frame_twin"),
     ("its frame stage", "-ladder", "shift_frame"),
+    ("the same recipe with the DAgger round drawing the shift too, every stage", "-shift-all", None),
+    ("its stateful stage", "-shift-all-stages", "shift_all_stateful"),
+    ("its frame twin (the DAgger round drawing the shift)", "-shift-all-stages", "shift_all_frame_twin"),
     ("the recipe's frame stage with arch cnn", "-head", "frame_cnn"),
     ("the paper's recipe here, on the two shared lake logs: cnn_dncp_v2", "-paper", "paper_cnn_dncp_v2"),
     ("the same: cnn", "-paper", "paper_cnn"),
