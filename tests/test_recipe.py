@@ -80,7 +80,8 @@ def test_the_default_recipe_file_holds_every_setting_and_is_what_the_shipped_def
     assert {t: set(recipe.settings[t]) - set(OPTIONAL.get(t, {})) for t in SETTINGS} == SETTINGS
     assert recipe["frame"]["brightness_shift"] == 0.2  # an optional setting the default sets
     text = (ROOT / recipe.file).read_text()
-    (tmp_path / "unshifted.toml").write_text("\n".join(x for x in text.splitlines() if not x.startswith("brightness_shift")))
+    unshifted_text = "\n".join(x for x in text.splitlines() if not x.startswith("brightness_shift"))
+    (tmp_path / "unshifted.toml").write_text(unshifted_text)
     unshifted = load_recipe(str(tmp_path / "unshifted.toml"))  # an optional setting left out reads as its value there
     assert "brightness_shift" not in unshifted.settings["frame"] and unshifted["frame"]["brightness_shift"] == 0.0
     prov = read_record(ROOT / "models" / "pretrained" / "cnn_dncp_v2.pt")["provenance"]

@@ -365,9 +365,10 @@ FRAME_SHIFTED = ("nicholas-necyk", "2002Esala", "Chengal14")  # run with the shi
 
 
 def shifted(driver: str) -> str:
-    """The file suffix of a fold's run with the shift in the frame stage and the DAgger round: "-shift-all";
-    the nicholas-necyk fold's round was not kept (it tied the frame stage on the held-out frames, and a tie
-    keeps the earlier model), so that run is the frame-only one to the last weight: its files are the "-shift" ones."""
+    """The file suffix of a fold's run with the shift in the frame stage and the DAgger round:
+    "-shift-all"; the nicholas-necyk fold's round was not kept (it tied the frame stage on the
+    held-out frames, and a tie keeps the earlier model), so that run is the frame-only one to the
+    last weight: its files are the "-shift" ones."""
     return "-shift" if driver == "nicholas-necyk" else "-shift-all"
 
 
@@ -412,10 +413,10 @@ def shift_lake_perturbations() -> str:
     from recordings.experiments.compare import paired_difference, runs_units
 
     lake = [d for d in SHIFT_FOLDS if FOLDS[d][0] == "lake"]
-    runs = {(d, s): fold_unseen(d, s) for d in lake for s in ("", shifted(d))}
+    runs = {d: (fold_unseen(d, shifted(d)), fold_unseen(d)) for d in lake}
     rows = []
     for p, label in PERTURBATIONS.items():
-        a, b = ([runs[d, s][p]["model"] for d in lake] for s in ("-shift-all", ""))
+        a, b = ([runs[d][k][p]["model"] for d in lake] for k in (0, 1))
         rows.append([label, *[cell(x) for x in (*b, *a)], paired_difference(runs_units(a), runs_units(b)).brief()])
     return markdown(["camera", *[f"the recipe, {d} left out" for d in lake], *[f"shifted, {d} left out" for d in lake],
                      "shifted against the recipe (per 100 s, 95% interval over the drivers)"], rows)
