@@ -379,10 +379,11 @@ def shift_folds() -> str:
     cells at renderer seed 0, the held-out parts (paired by recording)."""
     from recordings.experiments.compare import paired_difference, runs_units
 
-    rows = []
+    rows, clean = [], {}  # clean: the left-out driver's drive per fold, (shifted, the recipe's)
     for driver in SHIFT_FOLDS:
         track, report, file = FOLDS[driver]
         base, both = fold_unseen(driver), fold_unseen(driver, shifted(driver))
+        clean[driver] = (both["clean"]["model"], base["clean"]["model"])
         frame = fold_unseen(driver, "-shift") if driver in FRAME_SHIFTED else None
         vs = paired_difference(runs_units([both["clean"]["model"]]), runs_units([base["clean"]["model"]])).brief()
         rows.append([driver, track, f"{base['clean']['model']['elapsed_s']:,.0f} s", cell(base["clean"]["model"]),
@@ -394,7 +395,7 @@ def shift_folds() -> str:
                        f"{reports_compared([(report + shifted(driver), report)], t)}" for t in ("lake", "jungle")]])
     for track in ("lake", "jungle"):  # the left-out drivers of a track, pooled
         drivers = [d for d in SHIFT_FOLDS if FOLDS[d][0] == track]
-        a, b = ([fold_unseen(d, sfx(d))["clean"]["model"] for d in drivers] for sfx in (shifted, lambda d: ""))
+        a, b = ([clean[d][k] for d in drivers] for k in (0, 1))
         rows.append([f"the {len(drivers)} {track} drivers, pooled", track, "", "", "", "",
                      paired_difference(runs_units(a), runs_units(b)).brief(), "", "", "", ""])
     pairs = [(FOLDS[d][1] + shifted(d), FOLDS[d][1]) for d in SHIFT_FOLDS]
