@@ -304,10 +304,11 @@ def main(argv=None) -> None:
                         "renderer (for its recordings)")
     p.add_argument("--half-width", type=float, metavar="M",
                    help="with --closed-loop: the road's half-width in m (default: the --track's measured one)")
-    p.add_argument("--centre", choices=CENTRE_ESTIMATES, default="path",
+    p.add_argument("--centre", choices=CENTRE_ESTIMATES,
                    help="with --closed-loop: the road's centre line from the recorded path's low-pass (path, the "
-                        "default) or measured in the images (images: exact on clean roads, unreliable on the real "
-                        "jungle track)")
+                        "lake's), measured in the images from the road's edges (images: exact on clean roads, "
+                        "unreliable on the real jungle track) or from its painted centre line (paint, the jungle's) "
+                        "(default: the --track's own)")
     p.add_argument("--gaps", type=int, nargs=2, metavar=("LO", "HI"),
                    help="with --closed-loop: irregular frames, each a random LO to HI frame periods after the last "
                         "(a slow or stalling simulator); the telemetry then carries the simulated clock, and the "
@@ -352,8 +353,9 @@ def main(argv=None) -> None:
             raise ReplayInputError("--frames must be >= 1")
         log = read_driving_log(a.log_dir)  # unusable input is exit 2 before any connection
         if a.closed_loop:
-            road = ROADS[a.track] if a.half_width is None else Road(a.half_width, note="--half-width")
-            road = dataclasses.replace(road, centre=a.centre)
+            road = ROADS[a.track] if a.half_width is None else dataclasses.replace(ROADS[a.track], half_width_m=a.half_width,
+                                                                                     note="--half-width")
+            road = road if a.centre is None else dataclasses.replace(road, centre=a.centre)
             geometry = RENDERER_CAMERA if a.camera == "renderer" else UDACITY_CAMERA
             world = recorded_world(a.log_dir, a.frames, a.val_frac if a.part == "val" else None, road=road, geometry=geometry,
                                    speed_mode="recorded" if a.speed == "recorded" else "server", fps=a.fps,

@@ -20,7 +20,9 @@ from recordings.worlds.recorded.world import RecordedWorld
 from server.controller import PIController
 from tests.conftest import synthetic_jpeg
 
-JUNGLE = ROADS["jungle"]
+# the jungle's low-pass centre line at the 2.5 m it used before its painted line was read (2026-12-24): these
+# synthetic frames have no paint, so the low-pass is what the hairpins test either way
+JUNGLE = dataclasses.replace(ROADS["jungle"], half_width_m=2.5, centre="path")
 FIXED_WINDOW = dataclasses.replace(JUNGLE, centre_max_turn_deg=360.0)  # the 30 m fit everywhere, as before
 
 

@@ -54,10 +54,13 @@ MARKING_LUMA = 45.0      # paint: this much brighter (grey levels) than the asph
 PAINT_MAX_M = 0.4        # and at most this wide
 MIN_THRESHOLD = 10.0     # asphalt: within max(this, 2.5 x its own median spread) of the asphalt ahead (RGB distance)
 STRAIGHT_STEER = 0.05
-CENTRE_ESTIMATES = ("path", "images")
+CENTRE_ESTIMATES = ("path", "images", "paint")
 MIN_MEASUREMENTS = 3       # the image centre line: a row's offset needs this many measurements,
 MEDIAN_ROWS = 5            # then a running median over this many rows
 WIDTH_TOLERANCE = 0.15     # both edges found, this close (a share) to the road's width apart
+CENTRE_PAINT_MAX_M = 0.6   # the painted centre line: at most this wide in the bird's-eye grid (blurred with distance)
+PAINT_MEDIAN_ROWS = 51     # its offsets: a running median over this many rows (5 s at 10 fps, ~25 m on the jungle)
+HUMAN_CORRIDOR_M = 2.5     # and clipped so that the human has at least this much road on each side
 
 
 @dataclass(frozen=True)
@@ -87,8 +90,10 @@ class Road:
 ROADS = {
     "lake": Road(3.99, note="Udacity lake track: ../shared/data/udacity/lake_curves and lake_recover together "
                             "(the 8 public lake recordings one by one: 3.34 to 4.10 m, median 3.62 m)"),
-    "jungle": Road(2.5, note="Udacity jungle track: the two public jungle recordings together (2.65 and 2.35 m one "
-                             "by one), the whole road (their drivers straddle the centre line, so no lane is kept)"),
+    "jungle": Road(5.1, centre="paint",
+                   note="Udacity jungle track: its painted centre line to its edge lines on the two public jungle "
+                        "recordings together (measure_paint_half_width), the whole road of two lanes; the centre "
+                        "line found in the images, so a driver's lane is not taken for the road's middle"),
 }
 
 
@@ -146,32 +151,21 @@ def centre_offsets(path: RecordedPath, window_m: float = CENTRE_WINDOW_M,
     return out
 
 
-def image_centre_offsets(frames, path: RecordedPath, geometry: CameraGeometry, half_width_m: float,
-                         fallback: np.ndarray | None = None, ahead_m: tuple[float, float] = (4.0, 16.0),
-                         cell_m: float = 0.1) -> np.ndarray:
-    """The human's offset from the road's centre at each row (m, + left), measured in the images
-    of the rows behind it. Each row's centre image shows the road 4 to 16 m ahead; where both
-    edges are found (road_edges) and lie the road's width apart (within ``WIDTH_TOLERANCE``),
-    their midpoint is the centre there. The rows the human drives over in those metres are
-    placed in that image's camera frame by the recorded path, and each one's lateral distance
-    from the centre measured at its distance ahead is one measurement of its offset: no
-    extrapolation and no model of the bend; the image and the path meet where both are. A row's
-    offset is the median of its measurements; rows with fewer than ``MIN_MEASUREMENTS`` take
-    `fallback` (default: the path's low-pass, centre_offsets); then a running median over
-    ``MEDIAN_ROWS`` rows. About 5 ms a row."""
+def _measured_offsets(frames, path: RecordedPath, grid, centre_of, ahead_m: tuple[float, float],
+                      cell_m: float) -> list[list[float]]:
+    """Each row's measurements of the human's offset from the road's centre (m, + left): every
+    row's centre image gives the centre's lateral position per bird's-eye row (`centre_of(image,
+    grid)`, m, + right of the camera, NaN where not found); the rows the human drives over in
+    those metres are placed in that image's camera frame by the recorded path, and each one's
+    lateral distance from the centre measured at its distance ahead is one measurement."""
     from models.preprocess import read_image
 
-    fallback = centre_offsets(path) if fallback is None else fallback
-    grid = ground_grid(geometry, ahead_m, cell_m=cell_m)
     found: list[list[float]] = [[] for _ in path.s]
-    out = fallback.copy()
     for lo, hi in path.segments:
         for i in range(lo, hi):
             if frames[i].center is None:
                 continue
-            left, right = road_edges(read_image(frames[i].center), grid, cell_m=cell_m)
-            centre = 0.5 * (left + right)                                          # + right
-            centre[np.abs(right - left - 2 * half_width_m) > WIDTH_TOLERANCE * 2 * half_width_m] = np.nan
+            centre = centre_of(read_image(frames[i].center), grid)                     # + right
             c, s = math.cos(path.heading[i]), math.sin(path.heading[i])
             for j in range(i + 1, hi):
                 dx, dy = path.x[j] - path.x[i], path.y[j] - path.y[i]
@@ -181,10 +175,136 @@ def image_centre_offsets(frames, path: RecordedPath, geometry: CameraGeometry, h
                 r = int(round((fwd - ahead_m[0]) / cell_m))
                 if 0 <= r < len(centre) and math.isfinite(centre[r]):
                     found[j].append(lat + float(centre[r]))
+    return found
+
+
+def _running_median(a: np.ndarray, rows: int) -> np.ndarray:
+    padded = np.pad(a, rows // 2, mode="edge")
+    return np.median(np.lib.stride_tricks.sliding_window_view(padded, rows), axis=1)
+
+
+def image_centre_offsets(frames, path: RecordedPath, geometry: CameraGeometry, half_width_m: float,
+                         fallback: np.ndarray | None = None, ahead_m: tuple[float, float] = (4.0, 16.0),
+                         cell_m: float = 0.1) -> np.ndarray:
+    """The human's offset from the road's centre at each row (m, + left), measured in the images
+    of the rows behind it (_measured_offsets): the centre 4 to 16 m ahead is the midpoint of the
+    road's edges where both are found (road_edges) and lie the road's width apart (within
+    ``WIDTH_TOLERANCE``). No extrapolation and no model of the bend; the image and the path meet
+    where both are. A row's offset is the median of its measurements; rows with fewer than
+    ``MIN_MEASUREMENTS`` take `fallback` (default: the path's low-pass, centre_offsets); then a
+    running median over ``MEDIAN_ROWS`` rows. About 5 ms a row."""
+    def centre_of(image, grid):
+        left, right = road_edges(image, grid, cell_m=cell_m)
+        centre = 0.5 * (left + right)
+        centre[np.abs(right - left - 2 * half_width_m) > WIDTH_TOLERANCE * 2 * half_width_m] = np.nan
+        return centre
+
+    fallback = centre_offsets(path) if fallback is None else fallback
+    found = _measured_offsets(frames, path, ground_grid(geometry, ahead_m, cell_m=cell_m), centre_of, ahead_m, cell_m)
+    out = fallback.copy()
+    for lo, hi in path.segments:
         seg = np.array([np.median(m) if len(m) >= MIN_MEASUREMENTS else np.nan for m in found[lo:hi]])
-        seg = np.where(np.isfinite(seg), seg, fallback[lo:hi])
-        padded = np.pad(seg, MEDIAN_ROWS // 2, mode="edge")
-        out[lo:hi] = np.median(np.lib.stride_tricks.sliding_window_view(padded, MEDIAN_ROWS), axis=1)
+        out[lo:hi] = _running_median(np.where(np.isfinite(seg), seg, fallback[lo:hi]), MEDIAN_ROWS)
+    return out
+
+
+def paint_lines(image: np.ndarray, grid, cell_m: float = 0.1) -> tuple[np.ndarray, list[tuple[int, float, bool]]]:
+    """The painted lines of one RGB frame, 4 m and more ahead on the bird's-eye grid: runs of paint
+    (``MARKING_LUMA`` brighter than the asphalt ahead, at most ``CENTRE_PAINT_MAX_M`` wide).
+    Returns, per bird's-eye row, the lateral position (m, + right of the camera) of the centre
+    line, the run nearest the car's column with asphalt on both sides (over 0.3 to 1.0 m out),
+    NaN where none is in view; and the edge lines, runs with asphalt on the side towards the car
+    only, as (row, lateral m, on the right)."""
+    map_x, map_y, lateral = grid
+    bev = cv2.remap(image.astype(np.float32), map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                    borderValue=(-1e3,) * 3)
+    seen = bev[..., 0] > -1.0
+    mid = len(lateral) // 2
+    near_seen = seen[:, mid - 10:mid + 11]
+    ref = np.median(bev[:, mid - 10:mid + 11][near_seen], axis=0) if near_seen.any() else np.zeros(3, np.float32)
+    luma = bev @ np.float32([0.299, 0.587, 0.114])
+    bright = seen & (luma > float(ref @ np.float32([0.299, 0.587, 0.114])) + MARKING_LUMA)
+    d = np.linalg.norm(bev - ref, axis=-1)
+    threshold = max(MIN_THRESHOLD, 2.5 * float(np.median(d[:, mid - 10:mid + 11][near_seen]))) if near_seen.any() \
+        else MIN_THRESHOLD
+    asphalt = np.pad(np.cumsum(seen & (d < threshold), axis=1), ((0, 0), (1, 0)))  # asphalt cells left of each column
+    steps = np.diff(np.pad(bright.view(np.int8), ((0, 0), (1, 1))), axis=1)
+    rows, starts = np.nonzero(steps == 1)
+    ends = np.nonzero(steps == -1)[1]  # row-major, so each run's end pairs with its start
+    near_m, far_m, widest = (int(round(m / cell_m)) for m in (0.3, 1.0, CENTRE_PAINT_MAX_M))
+    ok = (ends - starts <= widest) & (starts - far_m >= 0) & (ends + far_m <= asphalt.shape[1] - 1)
+    rows, starts, ends = rows[ok], starts[ok], ends[ok]
+    left = (asphalt[rows, starts - near_m] - asphalt[rows, starts - far_m]) / (far_m - near_m)
+    right = (asphalt[rows, ends + far_m] - asphalt[rows, ends + near_m]) / (far_m - near_m)
+    x = lateral[(starts + ends - 1) // 2]
+    centre = np.full(len(bev), np.nan)
+    both = (left > 0.7) & (right > 0.7)
+    for r, v in sorted(zip(rows[both], x[both]), key=lambda t: -abs(t[1])):  # the nearest is written last
+        centre[r] = v
+    inner_left, inner_right = (left > 0.7) & (right < 0.3), (right > 0.7) & (left < 0.3)
+    edges = [(int(r), float(v), True) for r, v in zip(rows[inner_left], x[inner_left]) if v > 0] + \
+            [(int(r), float(v), False) for r, v in zip(rows[inner_right], x[inner_right]) if v < 0]
+    return centre, edges
+
+
+def centre_paint(image: np.ndarray, grid, cell_m: float = 0.1) -> np.ndarray:
+    """Per bird's-eye row, the lateral position (m, + right of the camera) of the road's painted
+    centre line in one RGB frame (paint_lines), NaN where none is in view."""
+    return paint_lines(image, grid, cell_m)[0]
+
+
+def measure_paint_half_width(logs, geometry: CameraGeometry, frames: int = 400) -> float:
+    """The half-width (m) of a road with a painted centre line, from the centre images of
+    recordings: per bird's-eye row 4 to 10 m ahead, the distance across from the centre line to
+    the nearest edge line past 1.5 m on each side (paint_lines), the median over rows and
+    `frames` of the frames driven straight."""
+    from models.preprocess import read_image
+    from recordings.logs.driving_log import read_driving_log
+
+    rows = [f for log in logs for f in read_driving_log(log).frames if abs(f.steering) <= STRAIGHT_STEER]
+    if not rows:
+        raise ValueError("no frame driven straight")
+    grid = ground_grid(geometry, (4.0, 10.0), side_m=7.0)
+    widths = []
+    for i in np.linspace(0, len(rows) - 1, min(frames, len(rows))).astype(int):
+        centre, edges = paint_lines(read_image(rows[i].center), grid)
+        for side in (True, False):
+            nearest: dict[int, float] = {}
+            for r, x, right in edges:
+                w = abs(x - centre[r]) if right == side and math.isfinite(centre[r]) else 0.0
+                if w > 1.5 and w < nearest.get(r, math.inf):
+                    nearest[r] = w
+            widths += nearest.values()
+    if not widths:
+        raise ValueError("no centre and edge lines were found together in any frame")
+    return float(np.median(widths))
+
+
+def paint_centre_offsets(frames, path: RecordedPath, geometry: CameraGeometry, half_width_m: float | None = None,
+                         fallback: np.ndarray | None = None, ahead_m: tuple[float, float] = (4.0, 7.0),
+                         cell_m: float = 0.1) -> np.ndarray:
+    """The human's offset from the road's painted centre line at each row (m, + left), measured
+    in the images of the rows behind it (centre_paint 4 to 7 m ahead met with the path,
+    _measured_offsets): a row's offset is the median of its measurements (at least
+    ``MIN_MEASUREMENTS``), rows without them interpolated between the measured rows of their
+    segment (a segment with none takes `fallback`, default the path's low-pass), then a running
+    median over ``PAINT_MEDIAN_ROWS`` rows. With `half_width_m`, clipped to +-(half_width_m -
+    ``HUMAN_CORRIDOR_M``): a misread line never puts the human nearer an edge than that. For a
+    road with a centre line and two lanes, the Udacity jungle: the human's lane is found, not
+    assumed. About 1 ms a row."""
+    fallback = centre_offsets(path) if fallback is None else fallback
+    found = _measured_offsets(frames, path, ground_grid(geometry, ahead_m, cell_m=cell_m), centre_paint, ahead_m,
+                              cell_m)
+    out = fallback.copy()
+    for lo, hi in path.segments:
+        seg = np.array([np.median(m) if len(m) >= MIN_MEASUREMENTS else np.nan for m in found[lo:hi]])
+        measured = np.flatnonzero(np.isfinite(seg))
+        if len(measured):
+            seg = np.interp(path.s[lo:hi], path.s[lo:hi][measured], seg[measured])
+            out[lo:hi] = _running_median(seg, PAINT_MEDIAN_ROWS)
+    if half_width_m is not None:
+        limit = max(0.0, half_width_m - HUMAN_CORRIDOR_M)
+        out = np.clip(out, -limit, limit)
     return out
 
 

@@ -64,7 +64,7 @@ from recordings.logs.driving_log import DrivingLog, read_driving_log
 from recordings.logs.path import MPH, STEER_LIMIT_DEG, curvature, frame_rate, recorded_path
 from recordings.logs.segments import val_start
 from recordings.worlds.car import PHYSICS_DT_S, accelerate
-from recordings.worlds.recorded.road import ROADS, Road, centre_offsets, image_centre_offsets
+from recordings.worlds.recorded.road import ROADS, Road, centre_offsets, image_centre_offsets, paint_centre_offsets
 
 PATH_LIMIT_M = 1.0        # NVIDIA's intervention: this far from the recorded path
 MAX_HEADING_DEG = 30.0
@@ -134,6 +134,9 @@ class RecordedWorld:
         self.centre = centre_offsets(self.path, self.road.centre_window_m, self.road.centre_max_turn_deg)
         if self.road.centre == "images":
             self.centre = image_centre_offsets(rows, self.path, self.geometry, self.road.half_width_m, fallback=self.centre)
+        elif self.road.centre == "paint":
+            self.centre = paint_centre_offsets(rows, self.path, self.geometry, self.road.half_width_m,
+                                               fallback=self.centre)
         self.row_locked = self.speed_mode == "recorded" and self.fps is None  # one frame per recorded row
         self.fps = float(self.fps or np.clip(frame_rate(self.path.t), *FPS_RANGE))
         if not FPS_RANGE[0] <= self.fps <= FPS_RANGE[1]:
