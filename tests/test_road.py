@@ -11,9 +11,11 @@ import pytest
 from recordings.logs.driving_log import DrivingLogWriter, read_driving_log
 from recordings.logs.camera import RENDERER_CAMERA, UDACITY_CAMERA
 from recordings.logs.path import recorded_path
-from recordings.worlds.recorded.road import ROADS, centre_offsets, image_centre_offsets, measure_half_width
+from recordings.logs.public import JUNGLE_RECORDINGS, found
+from recordings.worlds.recorded.road import (ROADS, centre_offsets, image_centre_offsets, measure_half_width,
+                                             measure_paint_half_width, paint_centre_offsets)
 from recordings.worlds.synthetic.track import TRACKS
-from recordings.worlds.synthetic.world import FRAME_HZ, drive_track, expert_control
+from recordings.worlds.synthetic.world import FRAME_HZ, drive_track, expert_control, pure_pursuit
 from tests.conftest import SAMPLE, UDACITY, need, run_cli
 
 
@@ -76,6 +78,50 @@ def test_the_half_width_measured_from_images_matches_the_renderers_road():
 def test_the_lake_tracks_half_width_is_what_the_shared_logs_measure():
     logs = [need(UDACITY / "lake_curves"), need(UDACITY / "lake_recover")]
     assert measure_half_width(logs, UDACITY_CAMERA) == pytest.approx(ROADS["lake"].half_width_m, abs=0.05)
+
+
+@pytest.fixture(scope="module")
+def lane_keeper(tmp_path_factory):
+    """0.3 laps of bidil-sim's jungle by a driver who keeps 1.5 m right of the painted centre line
+    (a lane): the log, and bidil-sim's own cross-track error (m, + left of the centre line)."""
+    out = tmp_path_factory.mktemp("lane") / "log"
+    track = TRACKS["jungle"]
+
+    def control(obs):
+        car = obs.info["car"]
+        return pure_pursuit(track, car, obs.info["index"], offset_m=-1.5), max(-1.0, min(1.0, 0.3 * (12 - car.speed_mph)))
+
+    with DrivingLogWriter(out) as writer:
+        rep = drive_track(track, "day", 0.3, control, recorder=writer, seed=3, clock_start=datetime(2026, 1, 1, 12))
+    return read_driving_log(out), np.array(rep.cross_track)
+
+
+def test_the_painted_centre_line_finds_the_drivers_lane_where_the_low_pass_takes_it_for_the_middle(lane_keeper):
+    log, truth = lane_keeper
+    path = recorded_path(log.frames)
+    assert np.median(truth) == pytest.approx(-1.5, abs=0.2)
+    paint, lowpass = (np.abs(f - truth) for f in (paint_centre_offsets(log.frames, path, RENDERER_CAMERA),
+                                                  centre_offsets(path)))
+    assert np.median(paint) < 0.1 and np.percentile(paint, 95) < 0.6, (np.median(paint), np.percentile(paint, 95))
+    assert np.median(lowpass) > 1.2  # the low-pass puts the road's middle on the driver's lane
+    # clipped with a half-width: the driver is kept 2.5 m of road from either edge, 3.6 - 2.5 = 1.1 m from the centre
+    clipped = paint_centre_offsets(log.frames, path, RENDERER_CAMERA, TRACKS["jungle"].half_width_m)
+    assert clipped.min() == pytest.approx(-1.1) and np.median(clipped) == pytest.approx(-1.1)
+
+
+def test_the_half_width_to_the_edge_lines_matches_the_renderers(lane_keeper):
+    """bidil-sim paints its edge lines 0.13 to 0.37 m inside the road's edge: their centre is 0.25 m in."""
+    log, _ = lane_keeper
+    assert measure_paint_half_width([log.root], RENDERER_CAMERA) == pytest.approx(
+        TRACKS["jungle"].half_width_m - 0.25, abs=0.15)
+
+
+def test_the_jungle_tracks_half_width_is_what_its_public_recordings_measure():
+    logs = [p for r, p in found(recordings=JUNGLE_RECORDINGS[:2])]
+    if len(logs) < 2:
+        pytest.skip("the public jungle recordings are not present (see recordings/logs/public.py)")
+    assert ROADS["jungle"].centre == "paint"
+    assert measure_paint_half_width(logs, UDACITY_CAMERA) == pytest.approx(ROADS["jungle"].half_width_m, abs=0.05)
 
 
 def test_bidil_sim_record_stamps_simulated_time(tmp_path):

@@ -5,12 +5,14 @@
 1. **bidil-sim**, where the truth is known: 0.4 laps of each track by bidil-sim's drifting expert
    (seed 3, 12 mph), recorded as a log; the centre line estimated from that log against
    bidil-sim's own cross-track error at each row, as median and 95th-percentile absolute error
-   (m), for the path's low-pass (the narrowing fit the world uses, and the fixed 30 m fit it
-   narrows from) and for the image estimate (road edges met with the path ahead).
+   (m), for the path's low-pass (the narrowing fit the lake's world uses, and the fixed 30 m fit
+   it narrows from), the image estimate (road edges met with the path ahead) and the painted
+   centre line (the jungle's world: the centre line's paint met with the path ahead).
 2. **Real recordings** (TRACK lake or jungle), where the truth is not known but the human drove
    on the road: the share of rows (%) whose human each estimate puts past the road's edge, and
    the road's half-width measured from their images (m; recordings.worlds.recorded.road, each
-   recording alone and a track's together), beside the one the world uses (ROADS).
+   recording alone and a track's together; a track whose world reads the painted centre line,
+   from it to the edge lines), beside the one the world uses (ROADS).
    Default: the shared lake logs and the public jungle recordings (recordings.logs.public) present.
 
 Prints a table per part; --json writes them with the commit, date, machine and command
@@ -41,7 +43,7 @@ def sim_track(track_name: str, laps: float = 0.4, seed: int = 3) -> dict:
     from recordings.logs.camera import RENDERER_CAMERA
     from recordings.logs.driving_log import DrivingLogWriter, read_driving_log
     from recordings.logs.path import recorded_path
-    from recordings.worlds.recorded.road import centre_offsets, image_centre_offsets
+    from recordings.worlds.recorded.road import centre_offsets, image_centre_offsets, paint_centre_offsets
     from recordings.worlds.synthetic.track import TRACKS
     from recordings.worlds.synthetic.world import drive_track, expert_control
 
@@ -56,7 +58,8 @@ def sim_track(track_name: str, laps: float = 0.4, seed: int = 3) -> dict:
         truth = np.array(rep.cross_track)
         return {"rows": len(log.frames), "lowpass": errors(centre_offsets(path), truth),
                 "lowpass_fixed": errors(centre_offsets(path, max_turn_deg=FIXED_FIT_DEG), truth),
-                "images": errors(image_centre_offsets(log.frames, path, RENDERER_CAMERA, track.half_width_m), truth)}
+                "images": errors(image_centre_offsets(log.frames, path, RENDERER_CAMERA, track.half_width_m), truth),
+                "paint": errors(paint_centre_offsets(log.frames, path, RENDERER_CAMERA), truth)}
 
 
 def human_past_edge(track: str, log_dir: Path) -> dict:
@@ -65,8 +68,9 @@ def human_past_edge(track: str, log_dir: Path) -> dict:
     from recordings.worlds.recorded.world import RecordedWorld
 
     road = ROADS[track]
-    roads = {"lowpass": road, "lowpass_fixed": replace(road, centre_max_turn_deg=FIXED_FIT_DEG),
-             "images": replace(road, centre="images")}
+    lowpass = replace(road, centre="path")
+    roads = {"lowpass": lowpass, "lowpass_fixed": replace(lowpass, centre_max_turn_deg=FIXED_FIT_DEG),
+             "images": replace(road, centre="images"), "paint": replace(road, centre="paint")}
     out = {}
     for name, r in roads.items():
         world = RecordedWorld.from_dir(log_dir, road=r)
@@ -79,14 +83,15 @@ def half_widths(logs: list[tuple[str, Path]]) -> dict:
     """Per track: the half-width (m) the world uses, and that measured from the images of its
     recordings together and of each alone."""
     from recordings.logs.camera import UDACITY_CAMERA
-    from recordings.worlds.recorded.road import ROADS, measure_half_width
+    from recordings.worlds.recorded.road import ROADS, measure_half_width, measure_paint_half_width
 
     out = {}
     for track in dict.fromkeys(t for t, _ in logs):
         mine = [q for t, q in logs if t == track]
-        out[track] = {"used_m": ROADS[track].half_width_m,
-                      "together_m": round(measure_half_width(mine, UDACITY_CAMERA), 2),
-                      "each_m": {str(q): round(measure_half_width([q], UDACITY_CAMERA), 2) for q in mine}}
+        measure = measure_paint_half_width if ROADS[track].centre == "paint" else measure_half_width
+        out[track] = {"used_m": ROADS[track].half_width_m, "to": "edge lines" if measure is measure_paint_half_width
+                      else "asphalt", "together_m": round(measure(mine, UDACITY_CAMERA), 2),
+                      "each_m": {str(q): round(measure([q], UDACITY_CAMERA), 2) for q in mine}}
     return out
 
 
@@ -95,13 +100,14 @@ def tables(result: dict) -> str:
 
     m = lambda e: f"{e['median_m']:.3f} / {e['p95_m']:.2f} m"  # noqa: E731
     return ("bidil-sim's drifting expert, 0.4 laps (seed 3): |estimate - truth|, median / p95\n"
-            + markdown(["track", "low-pass (narrowing fit)", "low-pass (fixed 30 m fit)", "images"],
-                       [[f"bidil-sim {t}", m(r["lowpass"]), m(r["lowpass_fixed"]), m(r["images"])]
+            + markdown(["track", "low-pass (narrowing fit)", "low-pass (fixed 30 m fit)", "images", "paint"],
+                       [[f"bidil-sim {t}", m(r["lowpass"]), m(r["lowpass_fixed"]), m(r["images"]), m(r["paint"])]
                         for t, r in result["sim"].items()])
             + "\nreal recordings: rows whose human the estimate puts past the road's edge\n"
-            + markdown(["recording", "track", "rows", "low-pass (narrowing fit)", "low-pass (fixed 30 m fit)", "images"],
+            + markdown(["recording", "track", "rows", "low-pass (narrowing fit)", "low-pass (fixed 30 m fit)", "images",
+                        "paint"],
                        [[r["recording"], r["track"], r["rows"], *[f"{r[k]:.1f}%" for k in ("lowpass", "lowpass_fixed",
-                                                                                             "images")]]
+                                                                                             "images", "paint")]]
                         for r in result["real"]])
             + "\nthe road's half-width: used by the world, measured from the images\n"
             + markdown(["track", "used", "measured, together", "measured, one by one"],

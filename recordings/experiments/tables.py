@@ -35,6 +35,9 @@ FILES = ("lake-held-out", "jungle-held-out", "jungle-unseen-driver", "domains", 
 NOW = {f: f"{f}-shift" for f in FILES}
 PREVIOUS = {f: f"{f}-labels05" for f in FILES}
 PREVIOUS_NAME = "the unshifted default (2026-12-24)"
+# The jungle's autonomy tables on its whole road (the recorded world since 2026-12-24 reads its painted
+# centre line); the NOW files were measured on the human's lane +-2.5 m, the world before.
+JUNGLE = {f: f"{f}-paint" for f in ("jungle-held-out", "jungle-unseen-driver")}
 BEFORE = "the default of 2026-12-21"
 
 
@@ -74,15 +77,18 @@ def readme_default() -> str:
     sim = lambda f, m: f"{held(f, m)}; {held(f, m, seeds=(0, 1, 2))}"  # noqa: E731
 
     def row(what: str, file: str, authors: str) -> list[str]:
-        return [what.format(s=seconds(NOW[file])), *[cell(autonomy(NOW[file], m)) for m in ("default", "frame_twin")],
-                cell(autonomy(authors, "authors_cnn")), cell(autonomy(NOW[file], EXPERT))]
+        now = JUNGLE.get(file, NOW[file])
+        return [what.format(s=seconds(now)), *[cell(autonomy(now, m)) for m in ("default", "frame_twin")],
+                cell(autonomy(authors, "authors_cnn")), cell(autonomy(now, EXPERT))]
 
     lake = row("lake, the 10 recordings' held-out parts ({s})", "lake-held-out", "lake-held-out-authors-cnn")
     lake[1] = lake[1].replace(")", " departures)")
     return markdown(
         ["frames", "the default", "its frame twin", "the authors' cnn", "the world's ceiling", "command"],
-        [[*lake, link], [*row("jungle, the 2 recordings' held-out parts ({s})", "jungle-held-out", "jungle-held-out"), link],
-         [*row("jungle, a driver none trained on (nicholas-necyk, {s})", "jungle-unseen-driver", "jungle-unseen-driver"),
+        [[*lake, link], [*row("jungle, the 2 recordings' held-out parts ({s})", "jungle-held-out",
+                              JUNGLE["jungle-held-out"]), link],
+         [*row("jungle, a driver none trained on (nicholas-necyk, {s})", "jungle-unseen-driver",
+               JUNGLE["jungle-unseen-driver"]),
           "the same"],
          ["bidil-sim, 3 tracks x 4 weathers, commanded 9 mph, 90 s: cells whose car never leaves the road "
           "(seed 0; seeds 0-2)", sim(NOW["domains"], "default"), sim(NOW["domains"], "frame_twin"),
@@ -90,31 +96,32 @@ def readme_default() -> str:
 
 
 def jungle_judged_again() -> str:
-    """docs/closed-loop.md: every shipped model and the authors' on the jungle, now and before."""
-    files = ("jungle-held-out", "jungle-held-out-before", "jungle-unseen-driver", "jungle-unseen-driver-before")
-    groups = [("**the world's ceiling** (the expert, the human's steering)", [EXPERT], False),
-              ("default (cnn_dncp_v2.pt)", ["default"], True), ("frame twin (cnn_dncp_v2_frame.pt)", ["frame_twin"], True),
-              (f"{BEFORE} / its twin", ["default", "frame_twin"], False),
-              ("cnn / cnn_ncp / cnn_dncp (shipped)", ["cnn", "cnn_ncp", "cnn_dncp"], False),
-              ("cnn_dncp_v3 / cnn_dncp_v4 (shipped)", ["cnn_dncp_v3", "cnn_dncp_v4"], False),
-              ("sim_cnn_dncp_v2 (shipped, bidil-sim's lake only)", ["sim_cnn_dncp_v2"], False),
-              ("authors' cnn", ["authors_cnn"], False),
-              ("authors' cnn_ncp / cnn_dncp", ["authors_cnn_ncp", "authors_cnn_dncp"], False),
-              ("authors' cnn_dncp_v2", ["authors_cnn_dncp_v2"], False),
-              ("authors' cnn_dncp_v3 / cnn_dncp_v4", ["authors_cnn_dncp_v3", "authors_cnn_dncp_v4"], False)]
+    """docs/closed-loop.md: every shipped model and the authors' on the jungle's whole road (the
+    world since 2026-12-24: its painted centre line) and on the human's lane (the world before)."""
+    groups = [("**the world's ceiling** (the expert, the human's steering)", [EXPERT]),
+              ("default (cnn_dncp_v2.pt)", ["default"]), ("frame twin (cnn_dncp_v2_frame.pt)", ["frame_twin"]),
+              ("cnn / cnn_ncp / cnn_dncp (shipped)", ["cnn", "cnn_ncp", "cnn_dncp"]),
+              ("cnn_dncp_v3 / cnn_dncp_v4 (shipped)", ["cnn_dncp_v3", "cnn_dncp_v4"]),
+              ("sim_cnn_dncp_v2 (shipped, bidil-sim's lake only)", ["sim_cnn_dncp_v2"]),
+              ("authors' cnn", ["authors_cnn"]),
+              ("authors' cnn_ncp / cnn_dncp", ["authors_cnn_ncp", "authors_cnn_dncp"]),
+              ("authors' cnn_dncp_v2", ["authors_cnn_dncp_v2"]),
+              ("authors' cnn_dncp_v3 / cnn_dncp_v4", ["authors_cnn_dncp_v3", "authors_cnn_dncp_v4"])]
+    # the lane world's figures: today's default and twin in the NOW files, the rest in the undated ones
+    lane = lambda f, n: NOW[f] if n in ("default", "frame_twin") else f  # noqa: E731
     rows = []
-    for label, names, now in groups:
+    for label, names in groups:
         row = [label]
-        for f in files:
-            f = NOW.get(f, "") if now else f  # the default of today was measured in today's world only
-            have = [n for n in names if f and n in results(f)["models"]]
-            row.append(" / ".join(cell(autonomy(f, n)) for n in have) if have and len(have) == len(names) else "")
+        for f in ("jungle-held-out", "jungle-unseen-driver"):
+            row += [" / ".join(cell(autonomy(JUNGLE[f], n)) for n in names),
+                    " / ".join(cell(autonomy(lane(f, n), n)) for n in names)]
         if names == [EXPERT]:
             row = [label, *[f"**{c}**" if k % 2 == 0 else c for k, c in enumerate(row[1:])]]
         rows.append(row)
-    return markdown(["driver", f"held-out jungle parts (rmunoz78, 7558422012: {seconds(files[0])})",
-                     "before (the fixed fit)", f"nicholas-necyk, a driver no model trained on ({seconds(files[2])})",
-                     "before"], rows)
+    return markdown(["driver", f"held-out jungle parts (rmunoz78, 7558422012: {seconds(JUNGLE['jungle-held-out'])}), "
+                     "the whole road", "the human's lane (before)",
+                     f"nicholas-necyk, a driver no model trained on ({seconds(JUNGLE['jungle-unseen-driver'])}), "
+                     "the whole road", "the human's lane"], rows)
 
 
 LOST_ORDER = ("lake", "jungle", "desert")
@@ -496,18 +503,20 @@ def summary(rows: list[dict], speed: str) -> str:
 
 def ceiling() -> str:
     """docs/closed-loop.md: the world's expert on every training recording, in the world now and before."""
-    files = {("ceiling", "the human's steering"): "narrowing fit (now)",
-             ("ceiling-before", "the human's steering"): "fixed 30 m fit (before)",
-             ("ceiling-labeller", "DAgger's labeller (1.5 s)"): "narrowing fit (now)",
-             ("ceiling-before-labeller", "DAgger's labeller (1.5 s)"): "fixed 30 m fit (before)",
-             ("ceiling-labeller-0.75s", "the labeller at 0.75 s"): "narrowing fit (now)",
-             ("ceiling-labeller-0.5s", "the labeller at 0.5 s"): "narrowing fit (now)"}
+    lane = {"lake": "narrowing fit (now)", "jungle": "narrowing fit, the human's lane (before)"}
+    fixed = {t: "fixed 30 m fit (before)" for t in ("lake", "jungle")}
+    paint = {"jungle": "its painted centre line (now)"}
+    files = [("ceiling-paint", "the human's steering", paint), ("ceiling", "the human's steering", lane),
+             ("ceiling-before", "the human's steering", fixed), ("ceiling-paint-labeller-0.5s", "the labeller at 0.5 s", paint),
+             ("ceiling-labeller-0.5s", "the labeller at 0.5 s", lane),
+             ("ceiling-labeller", "DAgger's labeller (1.5 s)", lane), ("ceiling-before-labeller", "DAgger's labeller (1.5 s)", fixed)]
     rows = []
-    for (f, expert), world in files.items():
+    for f, expert, worlds in files:
         for track, label in (("lake", "the {n} lake ones"), ("jungle", "{names}")):
             group = [r for r in results(f)["rows"] if r["track"] == track]
-            name = label.format(n=len(group), names=" / ".join(short(r["recording"]) for r in group))
-            rows.append([name, world, expert, summary(group, "server"), summary(group, "recorded")])
+            if track in worlds and group:
+                name = label.format(n=len(group), names=" / ".join(short(r["recording"]) for r in group))
+                rows.append([name, worlds[track], expert, summary(group, "server"), summary(group, "recorded")])
     return markdown(["recordings", "the world", "the expert", "9 mph", "the recorded speed"], rows)
 
 
@@ -559,7 +568,8 @@ def road_half_widths() -> str:
 
     def measured(t: str) -> str:
         each = ", ".join(f"{short_path(k)} {w:.2f}" for k, w in now[t]["each_m"].items())
-        return f"{now[t]['together_m']:.2f} m together ({each})"
+        to = " to the edge lines" if now[t].get("to") == "edge lines" else ""
+        return f"{now[t]['together_m']:.2f} m{to} together ({each})"
 
     rows = [[f"Udacity {t}{flag[t]}", f"{road.half_width_m:g} m", road.note.split(": ", 1)[1],
              measured(t) if t in now else "-"] for t, road in ROADS.items()]
@@ -607,15 +617,15 @@ def centre_lines() -> str:
     they put real humans (python -m recordings.experiments.centre_lines --json)."""
     r = results("centre-lines")
     err = lambda e: f"{e['median_m']:.3f} / {e['p95_m']:.2f} m"  # noqa: E731
-    rows = [[f"bidil-sim {t} (error median / p95)", *[err(x[k]) for k in ("lowpass", "lowpass_fixed", "images")]]
-            for t, x in r["sim"].items()]
+    kinds = ("lowpass", "lowpass_fixed", "images", "paint")
+    rows = [[f"bidil-sim {t} (error median / p95)", *[err(x[k]) for k in kinds]] for t, x in r["sim"].items()]
     for track in ("lake", "jungle"):
         real = [x for x in r["real"] if x["track"] == track]
         names = ", ".join(short_path(x["recording"]) for x in real)
         rows.append([f"{track}: {names} (human past the edge)",
-                     *[", ".join(f"{x[k]:.1f}%" for x in real) for k in ("lowpass", "lowpass_fixed", "images")]])
-    return markdown(["recording", "low-pass, the narrowing fit (the default)", "low-pass, the fixed 30 m fit",
-                     "images"], rows)
+                     *[", ".join(f"{x[k]:.1f}%" for x in real) for k in kinds]])
+    return markdown(["recording", "low-pass, the narrowing fit (the lake's)", "low-pass, the fixed 30 m fit",
+                     "images", "painted centre line (the jungle's)"], rows)
 
 
 def architectures() -> str:
