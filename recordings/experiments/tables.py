@@ -415,6 +415,22 @@ def shift_folds() -> str:
                      "held-out parts, jungle"], rows)
 
 
+def jungle_whole_road() -> str:
+    """docs/generalisation.md: the default's recipe on the real jungle's whole road (the world since
+    2026-12-24) against the human's lane (the world before), the same models: the held-out parts,
+    the default's left-out driver, and each other jungle fold's model on the driver it left out."""
+    rows = []
+    for what, paint, lane in [
+            ("held-out parts of rmunoz78, 7558422012 (the default)", autonomy(JUNGLE["jungle-held-out"], "default"),
+             autonomy(NOW["jungle-held-out"], "default")),
+            ("nicholas-necyk, left out (the default: its fold is the default's own run)",
+             autonomy(JUNGLE["jungle-unseen-driver"], "default"), autonomy(NOW["jungle-unseen-driver"], "default")),
+            *[(f"{d}, left out (its fold's model)", autonomy(f"jungle-fold-{d}-paint", "default"),
+               fold_unseen(d, shifted(d))["clean"]["model"]) for d in ("rmunoz78", "7558422012")]]:
+        rows.append([what, f"{paint['elapsed_s']:,.0f} s", cell(paint), cell(lane)])
+    return markdown(["jungle frames", "driven (9 mph)", "the whole road", "the human's lane (before)"], rows)
+
+
 def shift_lake_perturbations() -> str:
     """docs/light.md: the lake folds' left-out drivers under each camera perturbation, the recipe
     without the shift and with it in the frame stage and DAgger round, paired over the two drivers."""
@@ -685,6 +701,7 @@ TABLES = {
     "camera-geometry": camera_geometry,
     "camera-photometric": camera_photometric,
     "centre-lines": centre_lines,
+    "jungle-whole-road": jungle_whole_road,
     "architectures": architectures,
     "sharp-steering": sharp_steering,
 }

@@ -15,7 +15,12 @@ the road's width measured from the camera images.
   (image_centre_offsets): each frame's road edges where both are in view and as far apart as
   the road is wide, met with the path of the rows ahead. On bidil-sim's clean roads it is ten
   times closer to the truth than the low-pass; on the real jungle recordings its edges are not
-  found reliably (hills, verges, shadows), so the low-pass is the default (docs/closed-loop.md).
+  found reliably (hills, verges, shadows), so the low-pass is the lake's (docs/closed-loop.md).
+  The third (``Road(centre="paint")``, the jungle's) reads a road's painted centre line
+  (paint_centre_offsets): the run of paint nearest the car with asphalt on both sides, met with
+  the path of the rows ahead the same way; its half-width is from that line to the edge lines
+  (measure_paint_half_width). A two-lane road's middle is then where it is painted, not wherever
+  the human drove: a driver who keeps a lane is not taken for its centre.
 - **The road's width.** From the images, with the calibrated camera geometry: each centre frame
   is resampled onto the ground plane (a bird's-eye grid, 0.1 m cells from 4 to 16 m ahead). The
   road is the cells near the colour of the asphalt straight ahead (the car is on the road;
@@ -29,8 +34,7 @@ the road's width measured from the camera images.
 An intervention is charged where the car's centre would leave the road: VISTA's rule (Amini et
 al. 2020) counts the car's edge, half the road width less half the car width
 (``free_half_width_m``); here the half car width is 0, the event bidil-sim counts as off the
-road, so that the two worlds can be compared. The Udacity jungle track has a centre line, but
-the public jungle recordings' drivers straddle it: its figure is the whole road's.
+road, so that the two worlds can be compared.
 """
 
 from __future__ import annotations
