@@ -43,7 +43,7 @@ from recordings.logs.camera import RENDERER_CAMERA, UDACITY_CAMERA
 from recordings.logs.driving_log import DrivingLogError, read_driving_log
 from recordings.logs.path import frame_rate, row_times
 from recordings.sim_client import ProtocolError, SimulatorClient
-from recordings.worlds.recorded.road import CENTRE_ESTIMATES, ROADS, Road
+from recordings.worlds.recorded.road import CENTRE_ESTIMATES, ROADS
 from recordings.worlds.recorded.world import FPS_RANGE
 from server import protocol
 

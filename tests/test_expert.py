@@ -51,6 +51,20 @@ def test_bidil_replay_expert_writes_the_report_and_needs_no_server(tmp_path, cap
     assert code == 2 and "--expert goes with --closed-loop" in err
 
 
+@pytest.mark.parametrize("args, centre, half_width", [
+    (["--track", "jungle"], "paint", 5.1),                         # the track's own road
+    (["--track", "jungle", "--half-width", "3"], "paint", 3.0),    # a width keeps the track's centre estimate
+    (["--track", "jungle", "--centre", "path"], "path", 5.1),
+    ([], "path", 3.99)])                                            # the lake's
+def test_bidil_replay_judges_on_the_tracks_road_unless_told(tmp_path, args, centre, half_width):
+    try:
+        replay_main([str(SAMPLE), "--closed-loop", "--expert", "--frames", "20", "--report", str(tmp_path / "r"), *args])
+    except SystemExit as e:
+        assert not e.code, e.code
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert summary["centre_line"] == centre and summary["road_half_width_m"] == half_width
+
+
 def test_a_shorter_lookahead_follows_the_human_closer_at_the_recorded_speed():
     log = need(UDACITY / "lake_curves")
     tracked = {rs: expert_drive(RecordedWorld.from_dir(log, speed_mode="recorded", frames=600), return_s=rs).summary()
