@@ -156,12 +156,13 @@ def centre_offsets(path: RecordedPath, window_m: float = CENTRE_WINDOW_M,
 
 
 def _measured_offsets(frames, path: RecordedPath, grid, centre_of, ahead_m: tuple[float, float],
-                      cell_m: float) -> list[list[float]]:
-    """Each row's measurements of the human's offset from the road's centre (m, + left): every
-    row's centre image gives the centre's lateral position per bird's-eye row (`centre_of(image,
-    grid)`, m, + right of the camera, NaN where not found); the rows the human drives over in
-    those metres are placed in that image's camera frame by the recorded path, and each one's
-    lateral distance from the centre measured at its distance ahead is one measurement."""
+                      cell_m: float) -> np.ndarray:
+    """Each row's offset of the human from the road's centre (m, + left), measured: every row's
+    centre image gives the centre's lateral position per bird's-eye row (`centre_of(image, grid)`,
+    m, + right of the camera, NaN where not found); the rows the human drives over in those metres
+    are placed in that image's camera frame by the recorded path, and each one's lateral distance
+    from the centre measured at its distance ahead is one measurement. A row's offset is the median
+    of its measurements, NaN with fewer than ``MIN_MEASUREMENTS``."""
     from models.preprocess import read_image
 
     found: list[list[float]] = [[] for _ in path.s]
@@ -179,7 +180,7 @@ def _measured_offsets(frames, path: RecordedPath, grid, centre_of, ahead_m: tupl
                 r = int(round((fwd - ahead_m[0]) / cell_m))
                 if 0 <= r < len(centre) and math.isfinite(centre[r]):
                     found[j].append(lat + float(centre[r]))
-    return found
+    return np.array([np.median(m) if len(m) >= MIN_MEASUREMENTS else np.nan for m in found])
 
 
 def _running_median(a: np.ndarray, rows: int) -> np.ndarray:
@@ -204,10 +205,11 @@ def image_centre_offsets(frames, path: RecordedPath, geometry: CameraGeometry, h
         return centre
 
     fallback = centre_offsets(path) if fallback is None else fallback
-    found = _measured_offsets(frames, path, ground_grid(geometry, ahead_m, cell_m=cell_m), centre_of, ahead_m, cell_m)
+    measured = _measured_offsets(frames, path, ground_grid(geometry, ahead_m, cell_m=cell_m), centre_of, ahead_m,
+                                 cell_m)
     out = fallback.copy()
     for lo, hi in path.segments:
-        seg = np.array([np.median(m) if len(m) >= MIN_MEASUREMENTS else np.nan for m in found[lo:hi]])
+        seg = measured[lo:hi]
         out[lo:hi] = _running_median(np.where(np.isfinite(seg), seg, fallback[lo:hi]), MEDIAN_ROWS)
     return out
 
@@ -297,15 +299,14 @@ def paint_centre_offsets(frames, path: RecordedPath, geometry: CameraGeometry, h
     road with a centre line and two lanes, the Udacity jungle: the human's lane is found, not
     assumed. About 1 ms a row."""
     fallback = centre_offsets(path) if fallback is None else fallback
-    found = _measured_offsets(frames, path, ground_grid(geometry, ahead_m, cell_m=cell_m), centre_paint, ahead_m,
-                              cell_m)
+    measured = _measured_offsets(frames, path, ground_grid(geometry, ahead_m, cell_m=cell_m), centre_paint, ahead_m,
+                                 cell_m)
     out = fallback.copy()
     for lo, hi in path.segments:
-        seg = np.array([np.median(m) if len(m) >= MIN_MEASUREMENTS else np.nan for m in found[lo:hi]])
-        measured = np.flatnonzero(np.isfinite(seg))
-        if len(measured):
-            seg = np.interp(path.s[lo:hi], path.s[lo:hi][measured], seg[measured])
-            out[lo:hi] = _running_median(seg, PAINT_MEDIAN_ROWS)
+        seg = measured[lo:hi]
+        rows = np.flatnonzero(np.isfinite(seg))
+        if len(rows):
+            out[lo:hi] = _running_median(np.interp(path.s[lo:hi], path.s[lo:hi][rows], seg[rows]), PAINT_MEDIAN_ROWS)
     if half_width_m is not None:
         limit = max(0.0, half_width_m - HUMAN_CORRIDOR_M)
         out = np.clip(out, -limit, limit)
