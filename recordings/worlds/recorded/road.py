@@ -155,16 +155,18 @@ def centre_offsets(path: RecordedPath, window_m: float = CENTRE_WINDOW_M,
     return out
 
 
-def _measured_offsets(frames, path: RecordedPath, grid, centre_of, ahead_m: tuple[float, float],
+def _measured_offsets(frames, path: RecordedPath, geometry: CameraGeometry, centre_of, ahead_m: tuple[float, float],
                       cell_m: float) -> np.ndarray:
     """Each row's offset of the human from the road's centre (m, + left), measured: every row's
-    centre image gives the centre's lateral position per bird's-eye row (`centre_of(image, grid)`,
-    m, + right of the camera, NaN where not found); the rows the human drives over in those metres
-    are placed in that image's camera frame by the recorded path, and each one's lateral distance
-    from the centre measured at its distance ahead is one measurement. A row's offset is the median
-    of its measurements, NaN with fewer than ``MIN_MEASUREMENTS``."""
+    centre image gives the centre's lateral position per row of the bird's-eye grid `ahead_m`
+    ahead (`centre_of(image, grid)`, m, + right of the camera, NaN where not found); the rows the
+    human drives over in those metres are placed in that image's camera frame by the recorded
+    path, and each one's lateral distance from the centre measured at its distance ahead is one
+    measurement. A row's offset is the median of its measurements, NaN with fewer than
+    ``MIN_MEASUREMENTS``."""
     from models.preprocess import read_image
 
+    grid = ground_grid(geometry, ahead_m, cell_m=cell_m)
     found: list[list[float]] = [[] for _ in path.s]
     for lo, hi in path.segments:
         for i in range(lo, hi):
@@ -205,8 +207,7 @@ def image_centre_offsets(frames, path: RecordedPath, geometry: CameraGeometry, h
         return centre
 
     fallback = centre_offsets(path) if fallback is None else fallback
-    measured = _measured_offsets(frames, path, ground_grid(geometry, ahead_m, cell_m=cell_m), centre_of, ahead_m,
-                                 cell_m)
+    measured = _measured_offsets(frames, path, geometry, centre_of, ahead_m, cell_m)
     out = fallback.copy()
     for lo, hi in path.segments:
         seg = measured[lo:hi]
@@ -299,8 +300,7 @@ def paint_centre_offsets(frames, path: RecordedPath, geometry: CameraGeometry, h
     road with a centre line and two lanes, the Udacity jungle: the human's lane is found, not
     assumed. About 1 ms a row."""
     fallback = centre_offsets(path) if fallback is None else fallback
-    measured = _measured_offsets(frames, path, ground_grid(geometry, ahead_m, cell_m=cell_m), centre_paint, ahead_m,
-                                 cell_m)
+    measured = _measured_offsets(frames, path, geometry, centre_paint, ahead_m, cell_m)
     out = fallback.copy()
     for lo, hi in path.segments:
         seg = measured[lo:hi]
