@@ -6,7 +6,8 @@ from the stored config (nanoGPT style) and the stored wiring adjacency.
 
 Keys: format, format_version, arch, input_hw, wirings, ode_unfolds, epsilon, preprocess,
 time_unit ("frame": every step is dt 1.0, as the authors trained; "second": real elapsed
-seconds), nominal_dt_s (the training frame period, fed on a drive's first frame), steering (how labels were normalised), provenance, metrics, state_dict.
+seconds), nominal_dt_s (the training frame period, fed on a drive's first frame), steering (how labels were normalised), provenance, metrics, state_dict;
+bins and readout only for a network whose head predicts steering bins (models.nets).
 """
 
 from __future__ import annotations
@@ -60,6 +61,7 @@ def model_record(net: DriveNet, *, preprocess: dict = UDACITY_YUV, time_unit: st
         "provenance": dict(provenance or {}),
         "metrics": dict(metrics or {}),
         "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
+        **({"bins": net.bins, "readout": net.readout} if net.bins else {}),
     }
 
 
@@ -114,7 +116,7 @@ def load_model(path: str | os.PathLike, device: str | torch.device = "cpu") -> t
     rec = read_record(path)
     try:
         net = DriveNet(rec["arch"], rec["input_hw"], [Wiring.from_dict(w) for w in rec["wirings"]],
-                       rec["ode_unfolds"], rec["epsilon"])
+                       rec["ode_unfolds"], rec["epsilon"], rec.get("bins", 0), rec.get("readout", "mean"))
         net.load_state_dict(rec["state_dict"])
     except (KeyError, ValueError, TypeError, RuntimeError) as e:
         line = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__

@@ -8,11 +8,20 @@ The same interface serves all of them:
 
 ``state`` is a tuple with one (B, units) tensor per NCP (empty for the plain CNN); ``None``
 means the zero state. dt is in the model's time unit.
+
+A network with ``bins`` > 0 predicts a distribution over steering instead of its mean: ``bins``
+logits over bin centres evenly spaced on [-1, 1] (one motor neuron per bin in each NCP, their
+logits averaged), trained with soft labels (a Gaussian of one bin's width around the label), and
+read out as ``readout`` says: "mean", the distribution's expectation, or "mode", the expectation
+over the most likely bin and its two neighbours. Training calls ``forward``/``decide``, which
+return the head's raw output, and ``loss``; everything that drives calls ``step`` (or
+``steering`` on that raw output), which gives normalised steering whatever the head.
 """
 
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from models.ltc import LtcCell, run_cells
@@ -35,22 +44,26 @@ ARCHITECTURES: dict[str, dict] = {
 }
 FEATURES = 100  # width of the dense layer that feeds the NCPs (and the CNN's head)
 CNN_HEAD = [50, 10]
+READOUTS = ("mean", "mode")
 
 State = tuple[torch.Tensor, ...]
 
 
-def default_wirings(arch: str, seed: int = DEFAULT_SEED) -> list[Wiring]:
-    """The wirings the authors' code builds for `arch` (seeded like ``ncps.wirings.NCP``)."""
-    return [ncp_wiring(FEATURES, *p, seed=seed) for p in ARCHITECTURES[arch]["ncps"]]
+def default_wirings(arch: str, seed: int = DEFAULT_SEED, bins: int = 0) -> list[Wiring]:
+    """The wirings the authors' code builds for `arch` (seeded like ``ncps.wirings.NCP``); with
+    `bins`, that many motor neurons in each instead of one."""
+    return [ncp_wiring(FEATURES, inter, command, bins or motor, *rest, seed=seed)
+            for inter, command, motor, *rest in ARCHITECTURES[arch]["ncps"]]
 
 
-def scaled_wirings(arch: str, scale: float, seed: int = DEFAULT_SEED) -> list[Wiring]:
+def scaled_wirings(arch: str, scale: float, seed: int = DEFAULT_SEED, bins: int = 0) -> list[Wiring]:
     """`arch`'s wirings with `scale` times its inter and command neurons (at least the fanouts
-    into them), the fanouts as the architecture's: the same circuit, more neurons per layer."""
+    into them), the fanouts as the architecture's: the same circuit, more neurons per layer
+    (`bins`: as default_wirings)."""
     out = []
     for inter, command, motor, s_fan, i_fan, rec, m_fan in ARCHITECTURES[arch]["ncps"]:
         inter, command = max(s_fan, round(inter * scale)), max(i_fan, m_fan, round(command * scale))
-        out.append(ncp_wiring(FEATURES, inter, command, motor, s_fan, i_fan, rec, m_fan, seed=seed))
+        out.append(ncp_wiring(FEATURES, inter, command, bins or motor, s_fan, i_fan, rec, m_fan, seed=seed))
     return out
 
 
@@ -69,20 +82,37 @@ def _trunk(layers, in_channels: int) -> nn.Sequential:
     return nn.Sequential(*mods)
 
 
+def fit_mse(net: "DriveNet", out: torch.Tensor, labels: torch.Tensor, loss: torch.Tensor) -> float:
+    """A training batch's mean squared steering error, for the logs: `loss` itself (net.loss),
+    unless the head predicts bins (then its readout's error)."""
+    if not net.bins:
+        return loss.item()
+    with torch.no_grad():
+        return F.mse_loss(net.steering(out), labels).item()
+
+
 class DriveNet(nn.Module):
-    """PilotNet-style trunk, dense 100, then a dense head (cnn) or NCPs whose outputs are averaged."""
+    """PilotNet-style trunk, dense 100, then a dense head (cnn) or NCPs whose outputs are averaged;
+    with `bins` > 0 the head predicts that many logits over steering bins (see the module's
+    docstring), read out by `readout`."""
 
     def __init__(self, arch: str, input_hw=(66, 200), wirings: list[Wiring] | None = None,
-                 ode_unfolds: int = 6, epsilon: float = 1e-8) -> None:
+                 ode_unfolds: int = 6, epsilon: float = 1e-8, bins: int = 0, readout: str = "mean") -> None:
         super().__init__()
         if arch not in ARCHITECTURES:
             raise ValueError(f"unknown architecture {arch!r}; choose from {', '.join(ARCHITECTURES)}")
+        if bins == 1 or bins < 0 or readout not in READOUTS:
+            raise ValueError(f"bins must be 0 (one steering output) or >= 2, readout one of {READOUTS}; "
+                             f"got {bins}, {readout!r}")
         self.arch = arch
         self.input_hw = tuple(input_hw)
+        self.bins, self.readout = bins, readout
         cfg = ARCHITECTURES[arch]
-        wirings = default_wirings(arch) if wirings is None else wirings
+        wirings = default_wirings(arch, bins=bins) if wirings is None else wirings
         if len(wirings) != len(cfg["ncps"]):
             raise ValueError(f"{arch} takes {len(cfg['ncps'])} wirings, got {len(wirings)}")
+        if any(w.motor_size != (bins or 1) for w in wirings):
+            raise ValueError(f"each wiring needs {bins or 1} motor neurons (bins {bins})")
         # channels-last: frames arrive (H, W, C), so the permute below costs nothing, and
         # oneDNN's convolutions are faster in this layout on CPU
         self.trunk = _trunk(cfg["trunk"], 3).to(memory_format=torch.channels_last)
@@ -97,8 +127,9 @@ class DriveNet(nn.Module):
             layers: list[nn.Module] = []
             for a, b in zip(sizes, sizes[1:]):
                 layers += [nn.Linear(a, b), nn.ReLU()]
-            self.head = nn.Sequential(*layers, nn.Linear(sizes[-1], 1))
+            self.head = nn.Sequential(*layers, nn.Linear(sizes[-1], bins or 1))
             self.ncps = nn.ModuleList()
+        self.register_buffer("centres", torch.linspace(-1.0, 1.0, max(bins, 2)), persistent=False)
 
     @property
     def wirings(self) -> list[Wiring]:
@@ -119,27 +150,50 @@ class DriveNet(nn.Module):
         return torch.relu(self.features(self.trunk_output(frames)))
 
     def forward(self, frames: torch.Tensor, state: State | None = None, dt=1.0):
-        """Frames (B, T, H, W, 3) -> steering (B, T) and the state after the last frame."""
+        """Frames (B, T, H, W, 3) -> the head's output (steering (B, T), or logits (B, T, bins))
+        and the state after the last frame."""
         batch, steps = frames.shape[:2]
         f = self.encode(frames.reshape(batch * steps, *frames.shape[2:])).reshape(batch, steps, -1)
         return self.decide(f, state, dt)
 
     def decide(self, features: torch.Tensor, state: State | None = None, dt=1.0):
-        """Features (B, T, 100) -> steering (B, T) and the state after the last step: the head or NCPs."""
+        """Features (B, T, 100) -> the head's output (as forward) and the state after the last
+        step: the head or NCPs."""
         # under autocast (bidil-train --precision bf16) only the CNN trunk runs in low precision:
         # the head and the LTC ODE stay in float32
         with torch.autocast(device_type=features.device.type, enabled=False):
             f = features.float()
             if self.head is not None:
-                return self.head(f)[..., 0], ()
+                y = self.head(f)
+                return (y if self.bins else y[..., 0]), ()
             ys, new_state = run_cells(list(self.ncps), f, list(state) if state else [None] * len(self.ncps), dt)
-            return torch.stack([y[..., 0] for y in ys]).mean(0), tuple(new_state)
+            y = torch.stack(ys).mean(0)
+            return (y if self.bins else y[..., 0]), tuple(new_state)
+
+    def steering(self, out: torch.Tensor) -> torch.Tensor:
+        """The head's output (forward's) -> normalised steering, its shape less the bins axis."""
+        if not self.bins:
+            return out
+        p = torch.softmax(out, dim=-1)
+        if self.readout == "mode":  # the most likely bin and its neighbours
+            near = (torch.arange(self.bins, device=out.device) - p.argmax(-1, keepdim=True)).abs() <= 1
+            p = p * near
+        return (p * self.centres).sum(-1) / p.sum(-1)
+
+    def loss(self, out: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+        """The training loss of the head's output against normalised steering labels: the mean
+        squared error, or with bins the cross-entropy to soft labels (a Gaussian of one bin's width)."""
+        if not self.bins:
+            return F.mse_loss(out, labels)
+        width = 2.0 / (self.bins - 1)
+        soft = torch.softmax(-0.5 * ((labels.unsqueeze(-1) - self.centres) / width) ** 2, dim=-1)
+        return -(soft * torch.log_softmax(out, dim=-1)).sum(-1).mean()
 
     def step(self, frame: torch.Tensor, state: State | None = None, dt=1.0):
         """One frame (B, H, W, 3) -> steering (B,) and the new state."""
         dt = torch.as_tensor(dt, dtype=torch.float32).reshape(-1, 1)
         y, state = self.forward(frame.unsqueeze(1), state, dt)
-        return y[:, 0], state
+        return self.steering(y[:, 0]), state
 
     @torch.no_grad()
     def apply_weight_constraints(self, min_tau: float = 0.0) -> None:

@@ -26,7 +26,7 @@ from tqdm import tqdm
 from models.checkpoint import model_record, read_record, save_model
 from models.dataset import (DEFAULT_COMMA_SCALE_DEG, Joined, WindowDataset, balance_weights, load_recordings,
                             nominal_dt_s, resolved, segments, smoothed, split)
-from models.nets import ARCHITECTURES, DriveNet
+from models.nets import ARCHITECTURES, READOUTS, DriveNet, fit_mse
 from models.perturb import NOISE_P, parse_perturbation
 from models.policy import resolve_device
 from models.recovery import HEADING_DEG, check_ranges
@@ -81,7 +81,7 @@ def evaluate_windows(net, ds: WindowDataset, batch: int, ddp: Ddp, workers: int)
     order = np.arange(ddp.rank, len(ds), ddp.world)
     with torch.no_grad():
         for x, y, dt in batches(ds, batch, order, workers):
-            pred, _ = net(x.to(ddp.device), None, dt.to(ddp.device))
+            pred = net.steering(net(x.to(ddp.device), None, dt.to(ddp.device))[0])
             sq += float(((pred - y.to(ddp.device)) ** 2).sum())
             n += y.numel()
     sq, n = ddp.sum(sq, n)
@@ -104,6 +104,9 @@ def train(cfg: TrainConfig) -> Path:
     if (cfg.recovery_mph or cfg.recovery_heading_deg != HEADING_DEG) and (cfg.freeze_trunk or not cfg.recovery):
         raise ValueError("--recovery-mph and --recovery-heading-deg need --recovery in frame mode")
     check_ranges(cfg.recovery_mph, cfg.recovery_heading_deg)
+    if cfg.bins and (cfg.init or cfg.bins < 2) or cfg.readout not in READOUTS:
+        raise ValueError(f"--bins is 2 or more, for a network trained from scratch (an --init keeps its own head); "
+                         f"--readout one of {', '.join(READOUTS)}")
     if not 0 <= cfg.brightness_shift <= 1 or (cfg.brightness_shift and (cfg.freeze_trunk or not cfg.augment_p)):
         raise ValueError("--brightness-shift is a fraction of full scale, 0 to 1, for augmented frames "
                          "(--augment-p > 0, not --freeze-trunk)")
@@ -148,7 +151,7 @@ def train(cfg: TrainConfig) -> Path:
     weights = balance_weights(ds_train.labels(), cfg.balance, ds_train.weights()) if drawn else None
     val_zero_mse = zero_mse(val_segs)
     net = (initial_net(cfg.init, cfg.arch, spec, time_unit, dt0) if cfg.init
-           else DriveNet(cfg.arch, spec["size_hw"])).to(ddp.device)
+           else DriveNet(cfg.arch, spec["size_hw"], bins=cfg.bins, readout=cfg.readout)).to(ddp.device)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     start_epoch, best, rows = 0, math.inf, []
     if cfg.resume:
@@ -166,6 +169,7 @@ def train(cfg: TrainConfig) -> Path:
                             "seed": cfg.seed, "augment_p": cfg.augment_p, "val_frac": cfg.val_frac,
                             "precision": cfg.precision, "max_items": cfg.max_items, "smooth_s": cfg.smooth_s,
                             "recovery": cfg.recovery, **({"balance": cfg.balance} if cfg.balance else {}),
+                            **({"bins": cfg.bins, "readout": cfg.readout} if cfg.bins else {}),
                             **({"camera_noise": cfg.camera_noise, "noise_p": NOISE_P} if noise else {}),
                             **({"brightness_shift": cfg.brightness_shift} if cfg.brightness_shift else {}),
                             **({"recovery_mph": cfg.recovery_mph} if cfg.recovery_mph else {}),
@@ -206,13 +210,13 @@ def train(cfg: TrainConfig) -> Path:
                 with torch.autocast(ddp.device.type, dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):
                     pred, state = model(x, state, dt)
                 state = tuple(s.detach() for s in state)
-                loss = torch.nn.functional.mse_loss(pred, y)
+                loss = net.loss(pred, y)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
                 net.apply_weight_constraints()
                 seen += y.numel()
-                loss_sum += loss.item() * y.numel()
+                loss_sum += fit_mse(net, pred, y, loss) * y.numel()
                 bar.update(y.numel())
                 bar.set_postfix(loss=f"{loss_sum / seen:.4f}", fps=f"{seen / (time.perf_counter() - t0):.0f}")
         train_time = time.perf_counter() - t0
@@ -322,6 +326,12 @@ def main(argv=None) -> None:
     p.add_argument("--recovery-heading-deg", type=float, default=HEADING_DEG, metavar="DEG",
                    help=f"--recovery: the synthesised views' heading errors are drawn from +-DEG degrees "
                         f"(default {HEADING_DEG:g})")
+    p.add_argument("--bins", type=int, default=0, metavar="K",
+                   help="predict a distribution over K steering bins on [-1, 1] (soft labels, cross-entropy) "
+                        "instead of the mean (default 0: one output, mean squared error)")
+    p.add_argument("--readout", choices=READOUTS, default="mean",
+                   help="--bins: steer by the distribution's mean, or by its mode (the most likely bin and its "
+                        "neighbours); stored in the model file")
     p.add_argument("--on-policy", nargs="+", default=[], metavar="DIR",
                    help="also train on these logs of frames a model reached closed loop, as labelled (the DAgger "
                         "rounds of bidil-dagger), in full: no split, no augmentation (sequence mode: windows of "

@@ -53,7 +53,7 @@ from tqdm import tqdm
 from models.augment import Augmentation
 from models.checkpoint import read_record, save_model
 from models.dataset import Recording, Segment, elapsed_dt, load_recordings, nominal_dt_s, segments, smoothed, split
-from models.nets import DriveNet, scaled_wirings
+from models.nets import DriveNet, fit_mse, scaled_wirings
 from models.perturb import NOISE_P, Perturbation, parse_perturbation
 from models.preprocess import preprocess
 from models.stage_options import check_stage_options
@@ -165,7 +165,7 @@ def whole_segment_mse(net: DriveNet, segs: list[tuple[Segment, dict]], nominal_d
         dt = torch.from_numpy(elapsed_dt(seg.recording.t[rows], nominal_dt))[None]
         if not stateful:
             x, dt = x.reshape(-1, 1, x.shape[-1]), 1.0
-        pred, _ = net.decide(x, None, dt)
+        pred = net.steering(net.decide(x, None, dt)[0])
         sq += float(((pred.reshape(-1).numpy() - seg.recording.steering[rows]) ** 2).sum())
         n += len(rows)
     return sq / n if n else float("nan")
@@ -175,7 +175,7 @@ def with_fresh_ncps(net: DriveNet, wirings: list, dt_s: float | None) -> DriveNe
     """`net`'s trunk and features layer under fresh NCPs of `wirings` (drawn from torch's
     generator); with `dt_s` (a stateful stage, in seconds) their capacitance scaled by the frame
     period, as initial_net converts a frame model's."""
-    wide = DriveNet(net.arch, net.input_hw, wirings, net.ncps[0].ode_unfolds, net.ncps[0].epsilon)
+    wide = DriveNet(net.arch, net.input_hw, wirings, net.ncps[0].ode_unfolds, net.ncps[0].epsilon, net.bins, net.readout)
     wide.trunk.load_state_dict(net.trunk.state_dict())
     wide.features.load_state_dict(net.features.state_dict())
     if dt_s is not None:
@@ -212,7 +212,7 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     net = initial_net(cfg.init, cfg.arch, spec, time_unit, dt0)
     if not net.ncps:
         raise ValueError("--freeze-trunk trains NCPs; the cnn architecture has none")
-    wide = scaled_wirings(cfg.arch, cfg.ncp_scale) if cfg.ncp_scale != 1 else None
+    wide = scaled_wirings(cfg.arch, cfg.ncp_scale, bins=net.bins) if cfg.ncp_scale != 1 else None
     if wide and [w.units for w in net.wirings] != [w.units for w in wide]:  # a later round keeps its own
         net = with_fresh_ncps(net, wide, dt0 if stateful else None)
     min_tau = cfg.min_tau if stateful else cfg.min_tau / dt0  # seconds; the control counts frames
@@ -287,14 +287,14 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
                     state = tuple(s.detach() for s in state)
                 else:  # the control: the same frames, each from the zero state
                     pred, _ = net.decide(x.reshape(-1, 1, x.shape[-1]), None, 1.0)
-                    pred = pred.reshape(y.shape)
-                loss = torch.nn.functional.mse_loss(pred, y)
+                    pred = pred.reshape(y.shape + pred.shape[2:])
+                loss = net.loss(pred, y)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
                 net.apply_weight_constraints(min_tau)
-                n = pred.numel()
-                seen, loss_sum = seen + n, loss_sum + loss.item() * n
+                n = y.numel()
+                seen, loss_sum = seen + n, loss_sum + fit_mse(net, pred, y, loss) * n
                 bar.update(n)
                 bar.set_postfix(loss=f"{loss_sum / seen:.4f}")
         val = whole_segment_mse(net.eval(), val_segs, dt0, stateful)

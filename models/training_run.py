@@ -49,6 +49,8 @@ class TrainConfig:
     recovery_mph: float = 0.0  # --recovery: the labels return to the path in their time at this speed, mph
                                # (0: each row's recorded speed)
     recovery_heading_deg: float = HEADING_DEG  # --recovery: the synthesised views' heading errors, +- degrees
+    bins: int = 0             # > 1: the head predicts this many steering bins (models.nets), not the mean
+    readout: str = "mean"     # --bins: "mean" or "mode", how the bins become steering
     balance: float = 0.0      # draw items with weight count(|label| bin)^-balance (0: uniform; 1: a flat histogram)
     log_weights: dict = field(default_factory=dict)  # a log or --on-policy drive (as given) -> how often each of its
                                                       # items is drawn, relative to the others' 1 (with replacement)

@@ -289,6 +289,27 @@ def test_train_recovery_options_are_in_the_provenance_and_need_recovery(tmp_path
         assert code == 2 and says in err and not (tmp_path / "x.pt").exists()
 
 
+def test_train_a_bins_head_keeps_it_through_the_stateful_stage(tmp_path, capsys):
+    from models.train import train
+    from models.training_run import TrainConfig
+    from models.policy import DrivePolicy
+
+    out = train(TrainConfig(logs=[str(SAMPLE)], arch="cnn_dncp_v2", out=str(tmp_path / "b.pt"), epochs=1,
+                            max_items=40, bins=11, readout="mode", progress=False))
+    net, rec = load_model(out)
+    assert (rec["bins"], rec["readout"], net.bins, net.readout) == (11, "mode", 11, "mode")
+    assert rec["provenance"]["bins"] == 11 and 0 < rec["metrics"]["val_mse"] < 1  # the readout's MSE
+    frame = np.full((160, 320, 3), 120, np.uint8)
+    assert -1 <= DrivePolicy(net, rec).step(frame) <= 1
+    seq = train(TrainConfig(logs=[str(SAMPLE)], arch="cnn_dncp_v2", out=str(tmp_path / "s.pt"), mode="sequence",
+                            seq_len=4, epochs=1, batch=4, init=str(out), freeze_trunk=True, recovery=True,
+                            max_items=8, progress=False))
+    assert load_model(seq)[1]["bins"] == 11
+    for bad in (["--bins", "1"], ["--bins", "11", "--init", str(out)], ["--readout", "median"]):
+        code, err = run_main(train_main, [str(SAMPLE), "--out", str(tmp_path / "x.pt"), *bad], capsys)
+        assert code == 2 and not (tmp_path / "x.pt").exists()
+
+
 def test_lodo_runs_sharing_a_work_folder_keep_each_others_results(tmp_path):
     import json
 
