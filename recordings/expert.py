@@ -41,15 +41,22 @@ def smoothed_steering(frames, seconds: float = SMOOTH_S) -> np.ndarray:
     return smooth_steering(np.array([f.steering for f in frames], np.float32), t, seconds).astype(float)
 
 
+LINES = ("path", "centre")
+
+
 class PathExpert:
     """The steering (normalised, + right) that brings `world`'s car (a RecordedWorld) back to
     its recorded path from where it is now, aiming return_s seconds ahead (None: the recovery
     labels' models.recovery.RETURN_S) at return_mph (None: the recorded speed, as those labels by
-    default), from the human's steering smoothed over smooth_s seconds (0: as recorded)."""
+    default), from the human's steering smoothed over smooth_s seconds (0: as recorded).
+    line "centre": back to the world's centre line instead (RecordedWorld.centre_at, taken as
+    parallel to the path where the car is): the line a driver who keeps the road's middle drives."""
 
     def __init__(self, world, return_s: float | None = None, return_mph: float | None = None,
-                 smooth_s: float = SMOOTH_S) -> None:
-        self.world = world
+                 smooth_s: float = SMOOTH_S, line: str = "path") -> None:
+        if line not in LINES:
+            raise ValueError(f"line must be one of {LINES}, got {line!r}")
+        self.world, self.line = world, line
         self.base = (smoothed_steering(world.todo, smooth_s) if smooth_s > 0
                      else np.array([f.steering for f in world.todo], float))
         self.return_s, self.return_mph = return_s, return_mph
@@ -61,18 +68,20 @@ class PathExpert:
         lo, hi = w.path.segments[w.segment]
         j = nearest_row(w.path, lo, hi, w.s)
         ahead = {} if self.return_s is None else {"return_s": self.return_s}
-        return return_steering(w.path, float(self.base[j]), j, w.offset_m, w.heading_rad,
+        offset = w.offset_m + (w.centre_at(w.s) if self.line == "centre" else 0.0)  # m, + left of the line aimed at
+        return return_steering(w.path, float(self.base[j]), j, offset, w.heading_rad,
                                forward_m=w.s - float(w.path.s[j]), return_mph=self.return_mph, **ahead)
 
 
 def expert_drive(world, set_speed_mph: float | None = None, return_s: float | None = None,
-                 return_mph: float | None = None, smooth_s: float = SMOOTH_S):
+                 return_mph: float | None = None, smooth_s: float = SMOOTH_S, line: str = "path"):
     """Drive `world` with the PathExpert (no frames are rendered) at `set_speed_mph` (default:
     bidil-drive's) through the server's PIController; returns the world, with its rows.
-    smooth_s: the labeller's 1.5 s (default), or 0 for the world's ceiling (the human's line)."""
+    smooth_s: the labeller's 1.5 s (default), or 0 for the world's ceiling (the human's line);
+    line: the PathExpert's (the recorded path, or the world's centre line)."""
     from server.controller import PIController
 
-    expert = PathExpert(world, return_s, return_mph, smooth_s)
+    expert = PathExpert(world, return_s, return_mph, smooth_s, line)
     speed = PIController() if set_speed_mph is None else PIController(set_speed_mph)
     while not world.done():
         steering = expert.steering()

@@ -109,6 +109,27 @@ def test_the_painted_centre_line_finds_the_drivers_lane_where_the_low_pass_takes
     assert clipped.min() == pytest.approx(-1.1) and np.median(clipped) == pytest.approx(-1.1)
 
 
+def test_the_centre_line_expert_drives_the_painted_line_where_the_path_expert_keeps_the_lane(lane_keeper):
+    """The world's ceiling along its centre line (ceiling --line centre) on a lane keeper's road: it
+    leaves the driver's lane for the painted line, and the road still holds it."""
+    from recordings.expert import expert_drive
+    from recordings.worlds.recorded.road import Road
+    from recordings.worlds.recorded.world import RecordedWorld
+
+    log, _ = lane_keeper
+    road = Road(TRACKS["jungle"].half_width_m, centre="paint")
+    drives = {line: expert_drive(RecordedWorld.from_dir(log.root, road=road, geometry=RENDERER_CAMERA), smooth_s=0,
+                                 line=line) for line in ("path", "centre")}
+    middle = {line: np.median(np.abs([r.centre_offset_m for r in w.rows])) for line, w in drives.items()}
+    human = {line: np.median(np.abs([r.offset_m for r in w.rows])) for line, w in drives.items()}
+    # the human keeps 1.5 m right of the line; the world's centre line is clipped 1.1 m from them (2.5 m of road)
+    assert middle["path"] > 1.0 and human["path"] < 0.1
+    assert middle["centre"] < 0.3 and human["centre"] > 0.8, (middle, human)
+    assert all(w.summary()["interventions"] == 0 for w in drives.values())
+    with pytest.raises(ValueError, match="line must be"):
+        expert_drive(RecordedWorld.from_dir(log.root, road=road, geometry=RENDERER_CAMERA), line="lane")
+
+
 def test_the_half_width_to_the_edge_lines_matches_the_renderers(lane_keeper):
     """bidil-sim paints its edge lines 0.13 to 0.37 m inside the road's edge: their centre is 0.25 m in."""
     log, _ = lane_keeper

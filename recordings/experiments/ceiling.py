@@ -2,6 +2,7 @@
 
     python -m recordings.experiments.ceiling [LOG_DIR...] [--track lake|jungle] [--out FILE.json]
                                              [--plots DIR] [--check] [--smooth-s S] [--centre-max-turn-deg DEG]
+                                             [--line path|centre]
 
 Each recording (default: every training recording found, recordings.logs.public: the two shared
 lake logs and the public lake and jungle ones), every frame, is driven in the recorded world of
@@ -16,7 +17,10 @@ or ``tracking`` (the expert over 1 m from the human's line, or past the 30-degre
 --check exits 1 when any recording is under the ceiling; --out writes the table as JSON (with
 the commit, date, machine and command); --plots writes each drive's offset.png. --smooth-s 1.5
 drives DAgger's labeller instead; --centre-max-turn-deg 360 judges in the world as it was before
-2026-12-23 (the centre line's 30 m fit everywhere).
+2026-12-23 (the centre line's 30 m fit everywhere). --line centre drives the road's middle instead
+of the human's line (the world's centre line: on the jungle, its painted line): does the world
+let a car that keeps the middle of another driver's road through? Its departures are all called
+tracking when it keeps over a metre from the human.
 """
 
 from __future__ import annotations
@@ -42,11 +46,12 @@ def causes(world) -> dict[str, int]:
 
 
 def ceiling(logs: dict[str, tuple[Path, str]], speed_modes=SPEED_MODES, smooth_s: float = 0.0,
-            plots: Path | None = None, progress: bool = True, centre_max_turn_deg: float | None = None) -> list[dict]:
+            plots: Path | None = None, progress: bool = True, centre_max_turn_deg: float | None = None,
+            line: str = "path") -> list[dict]:
     """name -> (folder, track) of recordings: one row per recording with the expert's summary at
     each speed mode (autonomy %, departures, elapsed s, their causes) and whether it reaches
     MIN_AUTONOMY at every one. centre_max_turn_deg: the road's (None: its track's; 360: the fixed
-    30 m fit of the world before 2026-12-23)."""
+    30 m fit of the world before 2026-12-23); line: the expert's (recordings.expert.PathExpert)."""
 
     from tqdm import tqdm
 
@@ -59,7 +64,8 @@ def ceiling(logs: dict[str, tuple[Path, str]], speed_modes=SPEED_MODES, smooth_s
         row = {"recording": name, "track": track}
         road = track_road(track, centre_max_turn_deg)
         for mode in speed_modes:
-            world = expert_drive(RecordedWorld.from_dir(folder, road=road, speed_mode=mode), smooth_s=smooth_s)
+            world = expert_drive(RecordedWorld.from_dir(folder, road=road, speed_mode=mode), smooth_s=smooth_s,
+                                 line=line)
             s = world.summary()
             row[mode] = {"autonomy_pct": s["autonomy_pct"], "interventions": s["interventions"],
                          "elapsed_s": s["elapsed_s"], "frames": s["frames"], "max_abs_offset_m": s["max_abs_offset_m"],
@@ -88,6 +94,7 @@ def table(rows: list[dict], speed_modes=SPEED_MODES) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     from models.results import stamp, write_results
+    from recordings.expert import LINES
     from recordings.logs.public import training_recordings
     from recordings.worlds.recorded.road import ROADS, track_road
 
@@ -101,6 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--centre-max-turn-deg", type=float, metavar="DEG",
                    help="the centre line's fit narrows where the path turns more than DEG within it (default: the "
                         "track's, 60; 360: never, the world before 2026-12-23)")
+    p.add_argument("--line", choices=LINES, default="path",
+                   help="the line the expert drives: the human's (path, the default) or the world's centre line")
     p.add_argument("--out", type=Path, help="write the rows as JSON here (never overwritten)")
     p.add_argument("--plots", type=Path, help="write each drive's offset.png into this folder")
     p.add_argument("--check", action="store_true", help=f"exit 1 when a recording is under {MIN_AUTONOMY:g}%%")
@@ -117,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     missing = [str(d) for d, _ in logs.values() if not (Path(d) / "driving_log.csv").is_file()]
     if missing:
         p.error(f"no driving_log.csv in {', '.join(missing)}")
-    rows = ceiling(logs, a.speed_modes, a.smooth_s, a.plots, centre_max_turn_deg=a.centre_max_turn_deg)
+    rows = ceiling(logs, a.speed_modes, a.smooth_s, a.plots, centre_max_turn_deg=a.centre_max_turn_deg, line=a.line)
     print(table(rows, a.speed_modes))
     below = [r["recording"] for r in rows if not r["ok"]]
     print(f"{len(rows) - len(below)} of {len(rows)} recordings at or above {MIN_AUTONOMY:g}%"
@@ -125,6 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.out is not None:
         turn = track_road(a.track, a.centre_max_turn_deg).centre_max_turn_deg
         write_results(a.out, {"min_autonomy_pct": MIN_AUTONOMY, "smooth_s": a.smooth_s, "centre_max_turn_deg": turn,
+                              "line": a.line,
                               "rows": rows}, started)
     return 1 if a.check and below else 0
 
