@@ -431,6 +431,48 @@ def jungle_whole_road() -> str:
     return markdown(["jungle frames", "driven (9 mph)", "the whole road", "the human's lane (before)"], rows)
 
 
+def drives_by_log(files: list[str], model: str) -> dict[str, dict]:
+    """`model`'s drives at the server's speed in autonomy-table result files, by log."""
+    return {r["log"]: r for f in files for r in results(f)["models"][model]["server"]["runs"]}
+
+
+def paired_by_log(a: tuple[list[str], str], b: tuple[list[str], str]) -> str:
+    """A against B, each (files, model), paired by the logs both drove: compare.py's brief."""
+    from recordings.experiments.compare import paired_difference, runs_units
+
+    da, db = drives_by_log(*a), drives_by_log(*b)
+    logs = [g for g in da if g in db]
+    return paired_difference(runs_units([da[g] for g in logs]), runs_units([db[g] for g in logs])).brief()
+
+
+FRAME_HEADS = [  # (what, file suffix, model name); the twin's files are the default's
+    ("the twin (MSE, 6 epochs)", None, "frame_twin"),
+    ("bins, mean, 6 epochs", "-bins21-paint", "frame_bins_21_mean"),
+    ("bins, mode, 6 epochs", "-bins21-mode-paint", "frame_bins_21_mode"),
+    ("bins, mean, 12 epochs", "-bins21-e12-paint", "frame_bins_21_e12_mean"),
+    ("bins, mode, 12 epochs", "-bins21-e12-mode-paint", "frame_bins_21_e12_mode"),
+    ("MSE, 12 epochs (the twin's run resumed)", "-frame-e12-paint", "frame_e12"),
+]
+
+
+def frame_heads() -> str:
+    """docs/experiments.md: the default's frame stage with a bins head, and for 12 epochs, against
+    its twin: the jungle's held-out parts and unseen driver, the lake's held-out parts."""
+    def files(suffix: str | None) -> tuple[list[str], list[str]]:
+        if suffix is None:
+            return [JUNGLE["jungle-held-out"], JUNGLE["jungle-unseen-driver"]], [NOW["lake-held-out"]]
+        return [f"jungle-held-out{suffix}", f"jungle-unseen-driver{suffix}"], [f"lake-held-out{suffix}"]
+
+    (tj, tl), rows = files(None), []
+    for what, suffix, name in FRAME_HEADS:
+        jungle, lake = files(suffix)
+        vs = ([paired_by_log((jungle, name), (tj, "frame_twin")), paired_by_log((lake, name), (tl, "frame_twin"))]
+              if suffix else ["", ""])
+        rows.append([what, *(cell(autonomy(f, name)) for f in (*jungle, *lake)), *vs])
+    return markdown(["frame stage", "jungle held-out", "nicholas-necyk", "lake held-out", "jungle, against the twin",
+                     "lake, against the twin"], rows)
+
+
 def shift_lake_perturbations() -> str:
     """docs/light.md: the lake folds' left-out drivers under each camera perturbation, the recipe
     without the shift and with it in the frame stage and DAgger round, paired over the two drivers."""
@@ -702,6 +744,7 @@ TABLES = {
     "camera-photometric": camera_photometric,
     "centre-lines": centre_lines,
     "jungle-whole-road": jungle_whole_road,
+    "frame-heads": frame_heads,
     "architectures": architectures,
     "sharp-steering": sharp_steering,
 }
