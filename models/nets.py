@@ -82,6 +82,13 @@ def _trunk(layers, in_channels: int) -> nn.Sequential:
     return nn.Sequential(*mods)
 
 
+def check_head(bins: int, readout: str) -> None:
+    """ValueError unless `bins` is 0 (one steering output) or 2 or more, and `readout` one of READOUTS."""
+    if bins == 1 or bins < 0 or readout not in READOUTS:
+        raise ValueError(f"bins must be 0 (one steering output) or >= 2, readout one of {READOUTS}; "
+                         f"got {bins}, {readout!r}")
+
+
 def fit_mse(net: "DriveNet", out: torch.Tensor, labels: torch.Tensor, loss: torch.Tensor) -> float:
     """A training batch's mean squared steering error, for the logs: `loss` itself (net.loss),
     unless the head predicts bins (then its readout's error)."""
@@ -101,9 +108,7 @@ class DriveNet(nn.Module):
         super().__init__()
         if arch not in ARCHITECTURES:
             raise ValueError(f"unknown architecture {arch!r}; choose from {', '.join(ARCHITECTURES)}")
-        if bins == 1 or bins < 0 or readout not in READOUTS:
-            raise ValueError(f"bins must be 0 (one steering output) or >= 2, readout one of {READOUTS}; "
-                             f"got {bins}, {readout!r}")
+        check_head(bins, readout)
         self.arch = arch
         self.input_hw = tuple(input_hw)
         self.bins, self.readout = bins, readout
@@ -129,7 +134,7 @@ class DriveNet(nn.Module):
                 layers += [nn.Linear(a, b), nn.ReLU()]
             self.head = nn.Sequential(*layers, nn.Linear(sizes[-1], bins or 1))
             self.ncps = nn.ModuleList()
-        self.register_buffer("centres", torch.linspace(-1.0, 1.0, max(bins, 2)), persistent=False)
+        self.register_buffer("centres", torch.linspace(-1.0, 1.0, bins) if bins else None, persistent=False)
 
     @property
     def wirings(self) -> list[Wiring]:

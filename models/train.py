@@ -26,7 +26,7 @@ from tqdm import tqdm
 from models.checkpoint import model_record, read_record, save_model
 from models.dataset import (DEFAULT_COMMA_SCALE_DEG, Joined, WindowDataset, balance_weights, load_recordings,
                             nominal_dt_s, resolved, segments, smoothed, split)
-from models.nets import ARCHITECTURES, READOUTS, DriveNet, fit_mse
+from models.nets import ARCHITECTURES, READOUTS, DriveNet, check_head, fit_mse
 from models.perturb import NOISE_P, parse_perturbation
 from models.policy import resolve_device
 from models.recovery import HEADING_DEG, check_ranges
@@ -104,9 +104,9 @@ def train(cfg: TrainConfig) -> Path:
     if (cfg.recovery_mph or cfg.recovery_heading_deg != HEADING_DEG) and (cfg.freeze_trunk or not cfg.recovery):
         raise ValueError("--recovery-mph and --recovery-heading-deg need --recovery in frame mode")
     check_ranges(cfg.recovery_mph, cfg.recovery_heading_deg)
-    if cfg.bins and (cfg.init or cfg.bins < 2) or cfg.readout not in READOUTS:
-        raise ValueError(f"--bins is 2 or more, for a network trained from scratch (an --init keeps its own head); "
-                         f"--readout one of {', '.join(READOUTS)}")
+    check_head(cfg.bins, cfg.readout)
+    if cfg.bins and cfg.init:
+        raise ValueError("--bins is for a network trained from scratch: an --init keeps its own head")
     if not 0 <= cfg.brightness_shift <= 1 or (cfg.brightness_shift and (cfg.freeze_trunk or not cfg.augment_p)):
         raise ValueError("--brightness-shift is a fraction of full scale, 0 to 1, for augmented frames "
                          "(--augment-p > 0, not --freeze-trunk)")

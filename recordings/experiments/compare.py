@@ -70,6 +70,18 @@ def runs_units(runs: list[dict]) -> list[Unit]:
     return [(float(r["interventions"]), float(r["elapsed_s"])) for r in runs]
 
 
+def autonomy_drives(data: dict, model: str, speed: str = "server") -> dict[str, dict]:
+    """`model`'s drives at `speed` in an autonomy-table result (autonomy --json), as recorded-world
+    summaries by recording (its resolved path)."""
+    return {str(Path(r["log"]).resolve()): r for r in data["models"][model][speed]["runs"]}
+
+
+def paired_by_log(a: dict[str, dict], b: dict[str, dict]) -> Comparison:
+    """A against B over the recordings both drove (recording -> recorded-world summary)."""
+    logs = [g for g in a if g in b]
+    return paired_difference(runs_units([a[g] for g in logs]), runs_units([b[g] for g in logs]))
+
+
 def report_drives(report: dict, track: str | None = None) -> dict[str, dict]:
     """The drives of a bidil-train --recipe closing report (of `track`'s recordings, or all), as
     recorded-world summaries with the keys runs_units reads, by recording (its resolved path);
@@ -109,12 +121,11 @@ def main(argv: list[str] | None = None) -> None:
             continue
         for name, modes in data["models"].items():
             for d in wanted(name, path) if args.speed in modes else []:
-                drives[d].update({str(Path(r["log"]).resolve()): r for r in modes[args.speed]["runs"]})
-    logs = [log for log in drives[args.a] if log in drives[args.b]]
-    if not logs:
+                drives[d].update(autonomy_drives(data, name, args.speed))
+    if not any(log in drives[args.b] for log in drives[args.a]):
         p.error(f"no log with {args.speed}-speed drives of both {args.a} and {args.b} in {', '.join(map(str, args.results))}")
-    c = paired_difference(runs_units([drives[args.a][g] for g in logs]), runs_units([drives[args.b][g] for g in logs]))
-    print(f"{args.a} against {args.b} ({args.speed} speed, {len(logs)} logs): {c}")
+    c = paired_by_log(drives[args.a], drives[args.b])
+    print(f"{args.a} against {args.b} ({args.speed} speed, {c.units} logs): {c}")
 
 
 if __name__ == "__main__":

@@ -431,18 +431,13 @@ def jungle_whole_road() -> str:
     return markdown(["jungle frames", "driven (9 mph)", "the whole road", "the human's lane (before)"], rows)
 
 
-def drives_by_log(files: list[str], model: str) -> dict[str, dict]:
-    """`model`'s drives at the server's speed in autonomy-table result files, by log."""
-    return {r["log"]: r for f in files for r in results(f)["models"][model]["server"]["runs"]}
-
-
 def paired_by_log(a: tuple[list[str], str], b: tuple[list[str], str]) -> str:
-    """A against B, each (files, model), paired by the logs both drove: compare.py's brief."""
-    from recordings.experiments.compare import paired_difference, runs_units
+    """A against B, each (autonomy-table result files, model), paired by the logs both drove
+    (compare.paired_by_log): the table cell's brief."""
+    from recordings.experiments import compare
 
-    da, db = drives_by_log(*a), drives_by_log(*b)
-    logs = [g for g in da if g in db]
-    return paired_difference(runs_units([da[g] for g in logs]), runs_units([db[g] for g in logs])).brief()
+    drives = lambda files, model: {g: r for f in files for g, r in compare.autonomy_drives(results(f), model).items()}  # noqa: E731
+    return compare.paired_by_log(drives(*a), drives(*b)).brief()
 
 
 FRAME_HEADS = [  # (what, file suffix, model name); the twin's files are the default's
