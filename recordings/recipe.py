@@ -13,6 +13,10 @@ A recipe is a file of settings (models/recipes/default.toml, or the path of a co
    the real dt), on the recordings and the drives, then a round of the stage's own drives.
 4. ``end_to_end``: the whole network fine-tuned on runs of frames, the state carried.
 
+A recipe runs the stages whose tables it has, which must be the first ones: a file with only
+``[frame]`` and ``[dagger]`` ends at the DAgger round, a model served every frame from the zero
+state (its time unit "frame").
+
 Then the closing report: the model's closed-loop autonomy on the held-out part (the last
 ``val_frac`` of rows, never trained on) of each of your recordings, in the recorded world at the
 server's set speed (9 mph) with the road rule, beside the world's expert on the same frames (the
@@ -72,6 +76,11 @@ class Recipe:
     file: str          # the settings file, as named in the model's provenance
     settings: dict     # its tables, as read
 
+    @property
+    def stages(self) -> tuple[str, ...]:
+        """The stages this recipe runs, in order: the first ones of STAGES, as many as it has tables."""
+        return tuple(name for name in STAGES if name in self.settings)
+
     def __getitem__(self, table: str) -> dict:
         """A table's settings, an OPTIONAL one left out at its value there (`settings` stays as read)."""
         return {**OPTIONAL.get(table, {}), **self.settings[table]}
@@ -79,8 +88,7 @@ class Recipe:
     @property
     def run_len(self) -> int:
         """The longest run of consecutive frames a stage trains or validates on."""
-        return max(self["stateful"]["seq_len"] * self["stateful"]["carry"],
-                   self["end_to_end"]["seq_len"] * self["end_to_end"]["carry"])
+        return max([1] + [self[t]["seq_len"] * self[t]["carry"] for t in ("stateful", "end_to_end") if t in self.settings])
 
 
 def load_recipe(name_or_path: str) -> Recipe:
@@ -98,7 +106,13 @@ def load_recipe(name_or_path: str) -> Recipe:
         raise RecipeError(f"{path}: {e}") from None
     top = {k: v for k, v in data.items() if not isinstance(v, dict)}
     settings = {"": top, **{k: v for k, v in data.items() if isinstance(v, dict)}}
+    stages = [name for name in STAGES if name in settings]
+    if stages != list(STAGES[:len(stages)]) or len(stages) < 2:
+        raise RecipeError(f"{path}: a recipe's stages are the first ones of {', '.join(STAGES)}, in that order, "
+                          f"at least frame and dagger; it has {', '.join(stages) or 'none'}")
     for table, keys in SETTINGS.items():
+        if table in STAGES and table not in settings:
+            continue  # a stage this recipe does not run
         have = set(settings.get(table, {})) - set(OPTIONAL.get(table, {}))
         if have != keys:
             where = f"[{table}]" if table else "the top level"
@@ -255,17 +269,18 @@ class RecipeRun:
         if done:
             self.say(f"resuming {self.work}: {', '.join(done)} done")
         previous: dict | None = None
-        for k, name in enumerate(STAGES, 1):
+        stages = self.recipe.stages
+        for k, name in enumerate(stages, 1):
             if name in done:
                 previous = done[name]
                 continue
-            self.say(f"stage {k}/{len(STAGES)}: {name}")
+            self.say(f"stage {k}/{len(stages)}: {name}")
             t0 = time.perf_counter()
             stage = getattr(self, name)
             result, figure = stage(previous) if previous is not None else stage()
             done[name] = previous = {**result, "figure": figure, "minutes": round((time.perf_counter() - t0) / 60, 1)}
             self.state_file.write_text(json.dumps(done, indent=1))
-            self.say(f"stage {k}/{len(STAGES)}: {name} done in {done[name]['minutes']} min: {figure}")
+            self.say(f"stage {k}/{len(stages)}: {name} done in {done[name]['minutes']} min: {figure}")
         return Path(previous["model"])
 
 

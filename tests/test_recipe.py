@@ -125,6 +125,11 @@ def test_a_recording_or_recipe_it_cannot_use_is_refused_before_any_stage(tmp_pat
     for recipe, why in (("nonesuch", "no recipe 'nonesuch'"), (str(bad), "unknown: learning_rate")):
         code, err = run_main(train_main, [str(SAMPLE), "--recipe", recipe, "--out", str(out)], capsys)
         assert code == 2 and why in err, err
+    gap = tmp_path / "gap.toml"  # the end-to-end stage without the stateful one it starts from
+    gap.write_text(TINY.split("[stateful]")[0] + "[end_to_end]" + TINY.split("[end_to_end]")[1])
+    code, err = run_main(train_main, [str(SAMPLE), "--recipe", str(gap), "--out", str(out)], capsys)
+    assert code == 2 and "the first ones of frame, dagger, stateful, end_to_end" in err and "it has frame, dagger, " \
+        "end_to_end" in err, err
     code, err = run_main(train_main, ["--recipe", str(tiny), "--out", str(out)], capsys)
     assert code == 2 and "no recordings" in err
     out.write_bytes(b"mine")
@@ -137,6 +142,22 @@ def test_a_recording_or_recipe_it_cannot_use_is_refused_before_any_stage(tmp_pat
                                       "--work", str(work)], capsys)
     assert code == 2 and "other settings" in err and not (tmp_path / "n.pt").exists()
     assert [p for p in tmp_path.rglob("*.pt")] == [out]  # no stage ran
+
+
+def test_a_recipe_without_the_stateful_tables_ends_at_its_dagger_round_a_frame_model(tmp_path, capsys):
+    path = tmp_path / "frame_only.toml"
+    path.write_text(TINY.split("[stateful]")[0] + "[report]" + TINY.split("[report]")[1])
+    recipe = load_recipe(str(path))
+    assert recipe.stages == ("frame", "dagger") and recipe.run_len == 1
+    out = tmp_path / "m.pt"
+    train_main([str(SAMPLE), "--recipe", str(path), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert "stage 2/2: dagger done in" in err and "stateful" not in err
+    record = read_record(out)
+    assert record["time_unit"] == "frame"  # served every frame from the zero state
+    assert record["provenance"]["recipe_file"]["settings"] == recipe.settings
+    assert sorted(json.loads((tmp_path / "m.work" / "stages.json").read_text())) == ["dagger", "frame"]
+    assert json.loads(out.with_suffix(".report.json").read_text())["stages"].keys() == {"frame", "dagger"}
 
 
 def recipe_command(tiny: Path, out: Path) -> list[str]:
