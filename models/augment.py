@@ -8,7 +8,10 @@ With probability p (default 0.6) a sample is augmented by all of:
 - brightness scaled by U(0.5, 1.5), clipped to 0..255;
 - with ``brightness_shift`` > 0 (``bidil-train --brightness-shift``, default 0), brightness also
   shifted by U(-brightness_shift, brightness_shift) of the full scale, as models/perturb.py's
-  ``brightness:DELTA`` shifts it.
+  ``brightness:DELTA`` shifts it;
+- with ``colour_gain`` > 0 (``bidil-train --colour-gain``, default 0), each of the R, G and B
+  channels also scaled by its own U(1 - colour_gain, 1 + colour_gain): the road's and the
+  verge's colours move, so that a model learns the road from more than its colour.
 One draw (``Augmentation``) applies to a whole sequence window, so the window stays coherent.
 Steering is normalised [-1, 1].
 """
@@ -37,6 +40,7 @@ class Augmentation:
     shadow: tuple[float, float, float, float] | None = None  # x1, x2 (top, bottom) as fractions, side, darkness
     brightness: float = 1.0
     brightness_shift: float = 0.0  # added to every channel after the gain, a fraction of full scale (255)
+    channel_gains: tuple[float, float, float] | None = None  # R, G, B gains after the brightness (colour_gain)
 
     def steering(self, steering: float | np.ndarray):
         s = steering + CAMERA_OFFSET[self.camera]
@@ -51,7 +55,7 @@ class Augmentation:
         of T frames costs T table look-ups instead of T float passes over every pixel.
         """
         if not (self.flip or self.shift_x or self.shift_y or self.shadow or self.brightness != 1.0
-                or self.brightness_shift):
+                or self.brightness_shift or self.channel_gains):
             return frames  # nothing to draw (the camera itself is chosen by the caller)
         window = frames if frames.ndim == 4 else frames[None]
         h, w = window.shape[1:3]
@@ -69,8 +73,11 @@ class Augmentation:
         return out if frames.ndim == 4 else out[0]
 
     def _tables(self, h: int, w: int):
-        """(lit, shadowed) uint8 look-up tables and the (h, w) uint8 shadow mask, or None."""
+        """(lit, shadowed) uint8 look-up tables (one per channel, (1, 256, 3), with channel_gains)
+        and the (h, w) uint8 shadow mask, or None."""
         v = np.arange(256, dtype=np.float32)
+        if self.channel_gains is not None:
+            v = v[None, :, None] * np.float32(self.channel_gains)[None, None, :]
         offset = np.float32(255 * self.brightness_shift)
         lit = np.clip(v * np.float32(self.brightness) + offset, 0, 255).astype(np.uint8)
         if self.shadow is None:
@@ -92,9 +99,10 @@ def _grid(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def draw(rng: np.random.Generator, p: float = 0.6, cameras: tuple[str, ...] = ("center",),
-         brightness_shift: float = 0.0) -> Augmentation:
+         brightness_shift: float = 0.0, colour_gain: float = 0.0) -> Augmentation:
     """A random Augmentation: identity with probability 1 - p. `brightness_shift` (a fraction of
-    full scale, 0 to 1): the shift's range, drawn last so that 0 leaves every other draw as it was."""
+    full scale, 0 to 1): the shift's range; `colour_gain` (0 to 1): each channel's gain's range
+    around 1. Both are drawn last, so that 0 leaves every other draw as it was."""
     if rng.random() >= p:
         return Augmentation()
     aug = Augmentation(
@@ -106,5 +114,8 @@ def draw(rng: np.random.Generator, p: float = 0.6, cameras: tuple[str, ...] = ("
         brightness=float(rng.uniform(0.5, 1.5)),
     )
     if brightness_shift > 0:
-        return replace(aug, brightness_shift=float(rng.uniform(-brightness_shift, brightness_shift)))
+        aug = replace(aug, brightness_shift=float(rng.uniform(-brightness_shift, brightness_shift)))
+    if colour_gain > 0:
+        gains = rng.uniform(1 - colour_gain, 1 + colour_gain, 3)
+        aug = replace(aug, channel_gains=(float(gains[0]), float(gains[1]), float(gains[2])))
     return aug

@@ -110,6 +110,9 @@ def train(cfg: TrainConfig) -> Path:
     if not 0 <= cfg.brightness_shift <= 1 or (cfg.brightness_shift and (cfg.freeze_trunk or not cfg.augment_p)):
         raise ValueError("--brightness-shift is a fraction of full scale, 0 to 1, for augmented frames "
                          "(--augment-p > 0, not --freeze-trunk)")
+    if not 0 <= cfg.colour_gain < 1 or (cfg.colour_gain and (cfg.freeze_trunk or not cfg.augment_p)):
+        raise ValueError("--colour-gain is a gain's range around 1, from 0 to below 1, for augmented frames "
+                         "(--augment-p > 0, not --freeze-trunk)")
     if cfg.freeze_trunk:
         return train_ncps(cfg)
     noise = parse_perturbation(cfg.camera_noise) if cfg.camera_noise else None  # a bad one fails before any loading
@@ -136,7 +139,7 @@ def train(cfg: TrainConfig) -> Path:
     time_unit = "second" if cfg.mode == "sequence" else "frame"
     dt0 = nominal_dt_s(recordings)
     ds_train = WindowDataset(train_segs, run_len, cfg.stride, time_unit, dt0, cfg.augment_p, cfg.seed, cfg.recovery,
-                             cfg.recovery_mph, cfg.recovery_heading_deg, noise, cfg.brightness_shift)
+                             cfg.recovery_mph, cfg.recovery_heading_deg, noise, cfg.brightness_shift, cfg.colour_gain)
     ds_val = WindowDataset(val_segs, run_len, run_len, time_unit, dt0)
     if cfg.on_policy:  # in sequence mode, windows of the drives with their simulated dt
         drives = load_recordings(cfg.on_policy, ("center",), weights=cfg.log_weights)
@@ -172,6 +175,7 @@ def train(cfg: TrainConfig) -> Path:
                             **({"bins": cfg.bins, "readout": cfg.readout} if cfg.bins else {}),
                             **({"camera_noise": cfg.camera_noise, "noise_p": NOISE_P} if noise else {}),
                             **({"brightness_shift": cfg.brightness_shift} if cfg.brightness_shift else {}),
+                            **({"colour_gain": cfg.colour_gain} if cfg.colour_gain else {}),
                             **({"recovery_mph": cfg.recovery_mph} if cfg.recovery_mph else {}),
                             **({"recovery_heading_deg": cfg.recovery_heading_deg}
                                if cfg.recovery_heading_deg != HEADING_DEG else {}),
@@ -351,6 +355,9 @@ def main(argv=None) -> None:
     p.add_argument("--brightness-shift", type=float, default=0.0, metavar="DELTA",
                    help="augmented frames' brightness also shifted by U(-DELTA, DELTA) of full scale, as "
                         "bidil-eval --perturb brightness:DELTA shifts it (default 0: scaled by 0.5 to 1.5 only)")
+    p.add_argument("--colour-gain", type=float, default=0.0, metavar="C",
+                   help="augmented frames' R, G and B channels each also scaled by U(1-C, 1+C), so that the "
+                        "road's colour moves (default 0: none)")
     add_stage_options(p, "--freeze-trunk")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--force", action="store_true", help="replace an existing --out")

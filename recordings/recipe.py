@@ -62,7 +62,7 @@ SETTINGS = {  # every setting a recipe file holds, by table ("" the top level)
     "end_to_end": {"epochs", "frames", "lr", "seq_len", "carry"},
     "report": {"frames"},
 }
-OPTIONAL = {"frame": {"brightness_shift": 0.0}}  # settings a file may leave out, and their values then
+OPTIONAL = {"frame": {"brightness_shift": 0.0, "colour_gain": 0.0}}  # settings a file may leave out, and their values then
 MIN_MEDIAN_MPH = 0.5  # a recording whose car stands still has no path to drive or label
 
 
@@ -220,6 +220,7 @@ class RecipeRun:
         s, top = self.recipe["frame"], self.recipe[""]
         out = frame_stage(self.logs, self.work / "frame.pt", self.seed, s["epochs"], s["max_items"], arch=top["arch"],
                           lr=s["lr"], recovery_mph=s["recovery_mph"], brightness_shift=s["brightness_shift"],
+                          colour_gain=s["colour_gain"],
                           smooth_s=top["smooth_s"],
                           val_frac=top["val_frac"], log_weights=self.weights(), progress=self.progress,
                           label="frame", extra={"source": "bidil-train --recipe frame"})

@@ -17,12 +17,13 @@ def frame_stage(logs: list[Path], out: Path, seed: int, epochs: int, max_items: 
                 lr: float = 3e-4, recovery: bool = True, recovery_mph: float = 0.0,
                 recovery_heading_deg: float | None = None, smooth_s: float | None = None, val_frac: float = 0.2,
                 balance: float = 0.0, log_weights: dict[str, float] | None = None, brightness_shift: float = 0.0,
-                bins: int = 0, progress: bool = False, label: str = "", extra: dict | None = None) -> Path:
+                colour_gain: float = 0.0, bins: int = 0, progress: bool = False, label: str = "", extra: dict | None = None) -> Path:
     """The frame stage: `arch` trained in frame mode on `logs` (bidil-train) for `epochs` of
     `max_items` fresh frames at Adam's `lr`, --precision auto, the labels smoothed over `smooth_s`
     seconds (default recordings.expert.SMOOTH_S); with `recovery`, views synthesised off the path
     with labels back to it in 2 s at `recovery_mph` (0: each row's recorded speed), else the side
-    cameras and pixel shifts; `brightness_shift`: bidil-train --brightness-shift; `bins`: bidil-train
+    cameras and pixel shifts; `brightness_shift`, `colour_gain`: bidil-train --brightness-shift,
+    --colour-gain; `bins`: bidil-train
     --bins (the mean read out). A run stopped part
     way goes on from its last finished epoch; a finished one is kept."""
     from models.recovery import HEADING_DEG
@@ -36,7 +37,8 @@ def frame_stage(logs: list[Path], out: Path, seed: int, epochs: int, max_items: 
     return train(TrainConfig(logs=[str(p) for p in logs], arch=arch, out=str(out), epochs=epochs, max_items=max_items,
                              lr=lr, precision="auto", smooth_s=SMOOTH_S if smooth_s is None else smooth_s,
                              val_frac=val_frac, seed=seed, recovery=recovery, **views, balance=balance,
-                             log_weights=log_weights or {}, brightness_shift=brightness_shift, bins=bins,
+                             log_weights=log_weights or {}, brightness_shift=brightness_shift,
+                             colour_gain=colour_gain, bins=bins,
                              progress=progress,
                              progress_label=label,
                              **restart_flags(out), extra=extra or {}))

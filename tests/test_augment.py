@@ -62,6 +62,21 @@ def test_a_brightness_shift_is_drawn_last_and_shifts_as_the_perturbation_does():
     assert np.abs(ours - theirs).max() <= 1 and (ours == 0).mean() > 0.25  # a dark third clipped to black
 
 
+def test_a_colour_gain_is_drawn_last_and_scales_each_channel_on_its_own():
+    cameras = ("center", "left", "right")
+    plain = [draw(np.random.default_rng(s), 1.0, cameras, brightness_shift=0.2) for s in range(50)]
+    coloured = [draw(np.random.default_rng(s), 1.0, cameras, brightness_shift=0.2, colour_gain=0.3) for s in range(50)]
+    assert all(p.channel_gains is None for p in plain)
+    assert all(c == Augmentation(**{**vars(p), "channel_gains": c.channel_gains}) for p, c in zip(plain, coloured))
+    gains = np.array([c.channel_gains for c in coloured])
+    assert gains.min() >= 0.7 and gains.max() <= 1.3 and gains.min() < 0.8 and gains.max() > 1.2
+    assert np.abs(np.corrcoef(gains.T) - np.eye(3)).max() < 0.5  # the channels drawn apart
+    grey = np.full((160, 320, 3), 100, np.uint8)
+    out = Augmentation(channel_gains=(0.8, 1.0, 1.25)).apply(grey)
+    assert out[..., 0].max() == out[..., 0].min() == 80 and (out[..., 1] == 100).all() and (out[..., 2] == 125).all()
+    assert draw(np.random.default_rng(0), 0.0, cameras, colour_gain=0.3) == Augmentation()  # p still decides
+
+
 def reference_apply(a: Augmentation, img: np.ndarray) -> np.ndarray:
     """The recipe written plainly, in float32, one frame at a time (the oracle for the fast path)."""
     import cv2
@@ -72,6 +87,8 @@ def reference_apply(a: Augmentation, img: np.ndarray) -> np.ndarray:
         m = np.float32([[1, 0, a.shift_x], [0, 1, a.shift_y]])
         img = cv2.warpAffine(np.ascontiguousarray(img), m, (w, h), borderMode=cv2.BORDER_REPLICATE)
     img = img.astype(np.float32)
+    if a.channel_gains is not None:
+        img = img * np.float32(a.channel_gains)
     if a.shadow is not None:
         x1, x2, side, dark = a.shadow
         ys, xs = np.mgrid[0:h, 0:w]
@@ -84,9 +101,9 @@ def reference_apply(a: Augmentation, img: np.ndarray) -> np.ndarray:
 def test_window_path_equals_the_plain_recipe_bit_for_bit():
     rng = np.random.default_rng(1)
     for i in range(40):
-        a = draw(rng, 1.0, ("center",), brightness_shift=0.3 if i % 2 else 0.0)
+        a = draw(rng, 1.0, ("center",), brightness_shift=0.3 if i % 2 else 0.0, colour_gain=0.3 if i % 3 else 0.0)
         if i % 4 == 0:
-            a = Augmentation(flip=a.flip, brightness=a.brightness)  # no shadow, no shift
+            a = Augmentation(flip=a.flip, brightness=a.brightness, channel_gains=a.channel_gains)  # no shadow, no shift
         # channel-first storage seen through a transposed view, as comma.ai frames are
         window = rng.integers(0, 256, (3, 3, 160, 320), dtype=np.uint8).transpose(0, 2, 3, 1)
         expected = np.stack([reference_apply(a, f) for f in window])

@@ -112,11 +112,11 @@ def test_a_round_fine_tunes_with_the_recipe_its_init_names(tmp_path):
 
     init = train(TrainConfig(logs=[str(SAMPLE)], arch="cnn", out=str(tmp_path / "init.pt"), epochs=1, max_items=20,
                              smooth_s=1.5, recovery=True, recovery_mph=9.0, balance=0.5, lr=3e-4, brightness_shift=0.2,
-                             progress=False))
+                             colour_gain=0.25, progress=False))
     out = fine_tune(init, [SAMPLE], {}, tmp_path / "round.pt", epochs=1, max_items=20, seed=0)
     prov = read_record(out)["provenance"]
     assert (prov["balance"], prov["recovery"], prov["recovery_mph"], prov["smooth_s"], prov["lr"],
-            prov["brightness_shift"]) == (0.5, True, 9.0, 1.5, 3e-4, 0.2)
+            prov["brightness_shift"], prov["colour_gain"]) == (0.5, True, 9.0, 1.5, 3e-4, 0.2, 0.25)
 
 
 def test_a_round_weighs_a_recording_and_its_drives_as_its_init_did(tmp_path):

@@ -32,6 +32,7 @@ max_items = 96
 lr = 3e-4
 recovery_mph = 0
 brightness_shift = 0.1
+colour_gain = 0.2
 [dagger]
 rounds = 1
 frames = 20
@@ -204,6 +205,7 @@ def test_the_recipe_stopped_mid_stage_and_between_stages_resumes_to_the_uninterr
     assert "| recordings/sample |" in r.stdout or f"| {SAMPLE} |" in r.stdout
     prov = read_record(whole)["provenance"]
     assert read_record(whole.with_suffix(".work") / "frame.pt")["provenance"]["brightness_shift"] == 0.1
+    assert read_record(whole.with_suffix(".work") / "dagger" / "model.pt")["provenance"]["colour_gain"] == 0.2
     assert prov["recipe_file"]["file"] == str(tiny.resolve()) and prov["recipe_file"]["settings"] == load_recipe(
         str(tiny)).settings
 

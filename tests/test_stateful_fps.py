@@ -3,13 +3,11 @@ and ages it by the elapsed time, so driven closed loop at 10 and at 60 frames pe
 steers the same road the same way. Through a real bidil-drive told each frame period, in the
 recorded world of a shared lake log (skipped without ../shared)."""
 
-import numpy as np
 import pytest
 
 from models.checkpoint import read_record
 from models.defaults import DEFAULT_MODEL
-from recordings.replay import closed_loop_replay, drive_server
-from recordings.worlds.recorded.world import RecordedWorld
+from recordings.experiments.frame_rates import compare_rates
 from tests.conftest import UDACITY, need
 
 SECONDS = 30.0          # simulated seconds driven at each rate
@@ -19,22 +17,12 @@ STEERING_TOLERANCE = 0.015  # mean |steering difference| at the same simulated t
                            # 3c51336: 0.0044 to 0.0052 and 0.0078 to 0.0085)
 
 
-def drive_at(model, log, fps: float):
-    world = RecordedWorld.from_dir(log, fps=fps, frames=int(SECONDS * fps))
-    with drive_server([str(model), "--fixed-dt", f"{1 / fps:.6f}", "--threads", "1"]) as server:
-        closed_loop_replay(world, server.url, progress=False)
-    return world
-
-
 @pytest.mark.parametrize("log", ["lake_curves"])
 @pytest.mark.slow
 def test_the_stateful_default_steers_the_same_at_10_and_60_fps(log):
     assert read_record(DEFAULT_MODEL)["time_unit"] == "second"  # it keeps and ages its state (--state auto: keep)
-    slow, fast = (drive_at(DEFAULT_MODEL, need(UDACITY / log), fps) for fps in (10, 60))
-    t_slow = np.array([r.time_s for r in slow.rows])
-    t_fast = np.array([r.time_s for r in fast.rows])
-    steer_fast = np.interp(t_slow, t_fast, [r.steering for r in fast.rows])
-    diff = float(np.abs(steer_fast - np.array([r.steering for r in slow.rows])).mean())
-    assert diff < STEERING_TOLERANCE, diff
-    assert abs(slow.summary()["autonomy_pct"] - fast.summary()["autonomy_pct"]) <= 2.0
-    assert abs(slow.driven_m() - fast.driven_m()) < 0.05 * slow.driven_m()  # the same stretch of road
+    r = compare_rates(DEFAULT_MODEL, need(UDACITY / log), SECONDS)
+    assert r["mean_abs_steering_difference"] < STEERING_TOLERANCE, r
+    assert abs(r["10_fps"]["autonomy_pct"] - r["60_fps"]["autonomy_pct"]) <= 2.0
+    slow_m, fast_m = r["driven_m"]["10_fps"], r["driven_m"]["60_fps"]
+    assert abs(slow_m - fast_m) < 0.05 * slow_m  # the same stretch of road

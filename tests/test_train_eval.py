@@ -284,7 +284,8 @@ def test_train_recovery_options_are_in_the_provenance_and_need_recovery(tmp_path
                       (["--recovery", "--recovery-heading-deg", "40"], "(0, 30]"),
                       (["--recovery-heading-deg", "20"], "need --recovery"),
                       (["--brightness-shift", "1.5"], "0 to 1"), (["--brightness-shift", "0.2", "--augment-p", "0"],
-                                                                  "--augment-p > 0")):
+                                                                  "--augment-p > 0"),
+                      (["--colour-gain", "1"], "below 1"), (["--colour-gain", "0.2", "--augment-p", "0"], "--augment-p > 0")):
         code, err = run_main(train_main, [str(SAMPLE), "--arch", "cnn", "--out", str(tmp_path / "x.pt"), *bad], capsys)
         assert code == 2 and says in err and not (tmp_path / "x.pt").exists()
 
