@@ -51,13 +51,19 @@ def compare_rates(model: Path, log: Path, seconds: float = 30.0) -> dict:
 
 
 def table(rows: list[dict], names: dict[str, str]) -> str:
+    """One row per model, its logs' figures side by side ("a / b", in the order driven)."""
     from models.results import markdown
 
-    return markdown(["model", "log", "steering difference, 10 against 60 fps", "steering change a second: 10 fps",
-                     "60 fps", "departures: 10 fps", "60 fps"],
-                    [[names[r["model"]], Path(r["log"]).name, f"{r['mean_abs_steering_difference']:.4f}",
-                      *(f"{r[f'{f:g}_fps']['steering_change_per_s']:.3f}" for f in RATES),
-                      *(str(r[f"{f:g}_fps"]["interventions"]) for f in RATES)] for r in rows]).rstrip("\n")
+    by_model: dict[str, list[dict]] = {}
+    for r in rows:
+        by_model.setdefault(r["model"], []).append(r)
+    joined = lambda rs, f: " / ".join(f(r) for r in rs)  # noqa: E731
+    return markdown(["model", "steering difference, 10 against 60 fps", "steering change a second: 10 fps", "60 fps",
+                     "departures: 10 fps", "60 fps"],
+                    [[names[m], joined(rs, lambda r: f"{r['mean_abs_steering_difference']:.4f}"),
+                      *(joined(rs, lambda r, f=f: f"{r[f'{f:g}_fps']['steering_change_per_s']:.3f}") for f in RATES),
+                      *(joined(rs, lambda r, f=f: str(r[f"{f:g}_fps"]["interventions"])) for f in RATES)]
+                     for m, rs in by_model.items()])
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -86,7 +92,8 @@ def main(argv: list[str] | None = None) -> None:
         for log in a.log:
             rows.append(compare_rates(model, log, a.seconds))
             print(f"{model} on {log}: done", file=sys.stderr)
-    print(table(rows, {str(m): n for m, n in zip(a.models, names)}))
+    print(f"logs: {' / '.join(str(log) for log in a.log)}")
+    print(table(rows, {str(m): n for m, n in zip(a.models, names)}), end="")
     if a.json:
         write_results(a.json, {"names": dict(zip(names, map(str, a.models))), "rows": rows}, started)
 

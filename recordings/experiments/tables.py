@@ -715,6 +715,14 @@ def sharp_steering() -> str:
                       f"{x['share']:.2f}", f"{x['max_abs']:.2f}"] for name, x in r["models"].items()])
 
 
+def frame_rates_e12() -> str:
+    """docs/generalisation.md: the 12-epoch models, stateful and not, and the shipped pair at 10 and 60 fps."""
+    from recordings.experiments.frame_rates import table
+
+    r = results("frame-rates-e12")
+    return table(r["rows"], {path: name for name, path in r["names"].items()})
+
+
 TABLES = {
     "readme-default": readme_default,
     "jungle-judged-again": jungle_judged_again,
@@ -742,6 +750,7 @@ TABLES = {
     "frame-heads": frame_heads,
     "architectures": architectures,
     "sharp-steering": sharp_steering,
+    "frame-rates-e12": frame_rates_e12,
 }
 
 
