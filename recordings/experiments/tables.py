@@ -723,6 +723,46 @@ def frame_rates_e12() -> str:
     return table(r["rows"], {path: name for name, path in r["names"].items()})
 
 
+E12_SEEDS = (  # (row, training seed, bidil-sim's file and name, the real frames: autonomy files' suffix and name,
+    # or a closing report's file; the unseen driver's file and name, or None where not driven)
+    ("the 12-epoch recipe", 0, "domains-e12-candidate", "default", ("-e12-candidate", "default"),
+     ("jungle-unseen-driver-e12-candidate", "default")),
+    ("its frame twin (DAgger)", 0, "domains-e12-candidate", "frame_twin", ("-e12-candidate", "frame_twin"),
+     ("jungle-unseen-driver-e12-candidate", "frame_twin")),
+    ("the 12-epoch recipe", 1, "domains-e12-s1", "stateful_s1", "recipe-e12-s1", None),
+    ("its frame twin (DAgger)", 1, "domains-e12-s1", "twin_s1", None, None),
+    ("with colour gains, every stage", 0, "domains-e12-colour-stateful", "colour_stateful_s0",
+     "recipe-e12-colour-stateful-s0", ("jungle-unseen-driver-e12-colour-stateful", "colour_stateful_s0")),
+    ("with colour gains, to its DAgger round", 0, "domains-e12-colour", "colour_twin_s0", "recipe-e12-colour-s0",
+     ("jungle-unseen-driver-e12-colour", "colour_twin_s0")),
+    ("with colour gains, to its DAgger round", 1, "domains-e12-colour", "colour_twin_s1", "recipe-e12-colour-s1",
+     ("jungle-unseen-driver-e12-colour", "colour_twin_s1")),
+)
+
+
+def pooled_report_cell(report: str, track: str) -> str:
+    """A closing report's pooled row of `track` as the tables write a drive: "98.2% (8)"."""
+    row = next(r for r in results(report)["rows"] if r["recording"] == f"all {track} recordings (pooled)")
+    return f"{row['autonomy_pct']:.1f}% ({row['departures']})"
+
+
+def e12_seeds() -> str:
+    """docs/generalisation.md: the 12-epoch recipe at two training seeds, stateful and its twin, and
+    with colour gains: bidil-sim's cells over renderer seeds 0 to 2 by track, the real frames."""
+    rows = []
+    for what, seed, sim, name, real, unseen in E12_SEEDS:
+        if isinstance(real, tuple):
+            lake, jungle = (cell(autonomy(f"{t}-held-out{real[0]}", real[1])) for t in ("lake", "jungle"))
+        elif real:
+            lake, jungle = (pooled_report_cell(real, t) for t in ("lake", "jungle"))
+        else:
+            lake = jungle = "-"
+        rows.append([what, str(seed), *[held(sim, name, t, (0, 1, 2)) for t in LOST_ORDER],
+                     held(sim, name, seeds=(0, 1, 2)), lake, jungle, cell(autonomy(*unseen)) if unseen else "-"])
+    return markdown(["model", "training seed", "bidil-sim, seeds 0-2: lake", "jungle", "desert", "all 36",
+                     "lake held-out parts", "jungle held-out parts", "nicholas-necyk (unseen)"], rows)
+
+
 TABLES = {
     "readme-default": readme_default,
     "jungle-judged-again": jungle_judged_again,
@@ -751,6 +791,7 @@ TABLES = {
     "architectures": architectures,
     "sharp-steering": sharp_steering,
     "frame-rates-e12": frame_rates_e12,
+    "e12-seeds": e12_seeds,
 }
 
 
