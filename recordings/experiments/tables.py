@@ -736,6 +736,8 @@ E12_SEEDS = (  # (row, training seed, bidil-sim's file and name, the real frames
     ("with colour gains, every stage but the end-to-end fine-tune", 0, "domains-e12-colour-stages",
      "colour_stateful_r1_s0", ("-e12-colour-stage", "colour_stateful_stage_s0"),
      ("jungle-unseen-driver-e12-colour-stage", "colour_stateful_stage_s0")),
+    ("with colour gains, every stage but the end-to-end fine-tune", 1, "domains-e12-colour-stage-s1",
+     "colour_stateful_stage_s1", "recipe-e12-colour-stage-s1", None),
     ("with colour gains, to its DAgger round", 0, "domains-e12-colour", "colour_twin_s0", "recipe-e12-colour-s0",
      ("jungle-unseen-driver-e12-colour", "colour_twin_s0")),
     ("with colour gains, to its DAgger round", 1, "domains-e12-colour", "colour_twin_s1", "recipe-e12-colour-s1",
