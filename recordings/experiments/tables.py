@@ -255,11 +255,14 @@ def ladder() -> str:
 
 
 def report_cell(report: str, track: str) -> str:
-    """A closing report's drives of `track`'s recordings, pooled, as cell() writes them (the older
-    reports have no pooled row)."""
+    """A closing report's drives of `track`'s recordings, pooled, as cell() writes them: its pooled
+    row where it has one, else (the older reports, or one recording) its drives summed."""
     from recordings.experiments.compare import report_drives, runs_units
     from recordings.worlds.recorded.world import INTERVENTION_S
 
+    pooled = [r for r in results(report)["rows"] if r["recording"] == f"all {track} recordings (pooled)"]
+    if pooled:
+        return f"{pooled[0]['autonomy_pct']:.1f}% ({pooled[0]['departures']})"
     u = runs_units(list(report_drives(results(report), track).values()))
     d, t = sum(x for x, _ in u), sum(y for _, y in u)
     return f"{100 * (1 - INTERVENTION_S * d / t):.1f}% ({d:.0f})"
@@ -745,12 +748,6 @@ E12_SEEDS = (  # (row, training seed, bidil-sim's file and name, the real frames
 )
 
 
-def pooled_report_cell(report: str, track: str) -> str:
-    """A closing report's pooled row of `track` as the tables write a drive: "98.2% (8)"."""
-    row = next(r for r in results(report)["rows"] if r["recording"] == f"all {track} recordings (pooled)")
-    return f"{row['autonomy_pct']:.1f}% ({row['departures']})"
-
-
 def e12_seeds() -> str:
     """docs/generalisation.md: the 12-epoch recipe at two training seeds, stateful and its twin, and
     with colour gains: bidil-sim's cells over renderer seeds 0 to 2 by track, the real frames."""
@@ -759,7 +756,7 @@ def e12_seeds() -> str:
         if isinstance(real, tuple):
             lake, jungle = (cell(autonomy(f"{t}-held-out{real[0]}", real[1])) for t in ("lake", "jungle"))
         elif real:
-            lake, jungle = (pooled_report_cell(real, t) for t in ("lake", "jungle"))
+            lake, jungle = (report_cell(real, t) for t in ("lake", "jungle"))
         else:
             lake = jungle = "-"
         rows.append([what, str(seed), *[held(sim, name, t, (0, 1, 2)) for t in LOST_ORDER],
