@@ -98,6 +98,16 @@ def _grid(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
     return ys, xs
 
 
+def check_light(brightness_shift: float, colour_gain: float, augment_p: float) -> None:
+    """Raise ValueError, naming the option, for a light setting out of its range, or one set where
+    no frame is augmented (`augment_p` 0)."""
+    if not 0 <= brightness_shift <= 1 or (brightness_shift and not augment_p):
+        raise ValueError("--brightness-shift is a fraction of full scale, 0 to 1, for augmented frames (--augment-p > 0)")
+    if not 0 <= colour_gain < 1 or (colour_gain and not augment_p):
+        raise ValueError("--colour-gain is a gain's range around 1, from 0 to below 1, for augmented frames "
+                         "(--augment-p > 0)")
+
+
 def draw(rng: np.random.Generator, p: float = 0.6, cameras: tuple[str, ...] = ("center",),
          brightness_shift: float = 0.0, colour_gain: float = 0.0) -> Augmentation:
     """A random Augmentation: identity with probability 1 - p. `brightness_shift` (a fraction of
@@ -105,11 +115,18 @@ def draw(rng: np.random.Generator, p: float = 0.6, cameras: tuple[str, ...] = ("
     around 1. Both are drawn last, so that 0 leaves every other draw as it was."""
     if rng.random() >= p:
         return Augmentation()
+    camera = str(rng.choice(cameras))
+    flip = bool(rng.random() < 0.5)
+    shift_x, shift_y = float(rng.uniform(-SHIFT_X, SHIFT_X)), float(rng.uniform(-SHIFT_Y, SHIFT_Y))
+    light = draw_light(rng, brightness_shift, colour_gain)
+    return replace(light, camera=camera, flip=flip, shift_x=shift_x, shift_y=shift_y)
+
+
+def draw_light(rng: np.random.Generator, brightness_shift: float = 0.0, colour_gain: float = 0.0) -> Augmentation:
+    """The light of a random Augmentation only, drawn as `draw` draws it: a shadow, the brightness
+    scaled by U(0.5, 1.5), then shifted and each channel's gain drawn as `draw`'s arguments say.
+    The NCP stage reads features of frames lit so (models/train_ncps.py, --colour-gain)."""
     aug = Augmentation(
-        camera=str(rng.choice(cameras)),
-        flip=bool(rng.random() < 0.5),
-        shift_x=float(rng.uniform(-SHIFT_X, SHIFT_X)),
-        shift_y=float(rng.uniform(-SHIFT_Y, SHIFT_Y)),
         shadow=(float(rng.random()), float(rng.random()), float(rng.random()), float(rng.uniform(0.4, 0.8))),
         brightness=float(rng.uniform(0.5, 1.5)),
     )

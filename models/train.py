@@ -23,6 +23,7 @@ import torch
 import torch.distributed as dist
 from tqdm import tqdm
 
+from models.augment import check_light
 from models.checkpoint import model_record, read_record, save_model
 from models.dataset import (DEFAULT_COMMA_SCALE_DEG, Joined, WindowDataset, balance_weights, load_recordings,
                             nominal_dt_s, resolved, segments, smoothed, split)
@@ -107,12 +108,7 @@ def train(cfg: TrainConfig) -> Path:
     check_head(cfg.bins, cfg.readout)
     if cfg.bins and cfg.init:
         raise ValueError("--bins is for a network trained from scratch: an --init keeps its own head")
-    if not 0 <= cfg.brightness_shift <= 1 or (cfg.brightness_shift and (cfg.freeze_trunk or not cfg.augment_p)):
-        raise ValueError("--brightness-shift is a fraction of full scale, 0 to 1, for augmented frames "
-                         "(--augment-p > 0, not --freeze-trunk)")
-    if not 0 <= cfg.colour_gain < 1 or (cfg.colour_gain and (cfg.freeze_trunk or not cfg.augment_p)):
-        raise ValueError("--colour-gain is a gain's range around 1, from 0 to below 1, for augmented frames "
-                         "(--augment-p > 0, not --freeze-trunk)")
+    check_light(cfg.brightness_shift, cfg.colour_gain, cfg.augment_p)
     if cfg.freeze_trunk:
         return train_ncps(cfg)
     noise = parse_perturbation(cfg.camera_noise) if cfg.camera_noise else None  # a bad one fails before any loading
@@ -357,7 +353,9 @@ def main(argv=None) -> None:
                         "bidil-eval --perturb brightness:DELTA shifts it (default 0: scaled by 0.5 to 1.5 only)")
     p.add_argument("--colour-gain", type=float, default=0.0, metavar="C",
                    help="augmented frames' R, G and B channels each also scaled by U(1-C, 1+C), so that the "
-                        "road's colour moves (default 0: none)")
+                        "road's colour moves (default 0: none). With --freeze-trunk either one gives the NCPs, "
+                        "in a share --augment-p of the runs, features of centre frames lit as the frame stage's "
+                        "augmentation draws it (a shadow, the brightness scaled, shifted, the channels' gains)")
     add_stage_options(p, "--freeze-trunk")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--force", action="store_true", help="replace an existing --out")

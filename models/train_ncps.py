@@ -26,6 +26,13 @@ centre camera of every frame, perturbed (seeded), and a share of runs (``NOISE_P
 those: the NCPs learn what a noisy camera does to the features they integrate, with the clean
 labels.
 
+``--brightness-shift`` and ``--colour-gain`` (the frame stage's light, models/augment.py) compute it
+a second time for the centre camera lit as the frame stage's augmentation draws it
+(augment.draw_light: a shadow, the brightness scaled, then shifted and each channel's gain
+drawn, one draw every ``LIGHT_BLOCK`` frames so that a run mostly sees one light), and a share
+``--augment-p`` of the runs reads those. Trained on clean features only, the stage's fresh NCPs
+lose light the frame stage's model held (docs/generalisation.md).
+
 ``--max-frame-step K`` widens the dt range: the share of runs that skip frames (``RATE_P``) take
 every k-th frame, k drawn from 2 to K (default 2), so the LTCs learn at down to 1/K of the frame
 rate. ``--ncp-scale F`` trains fresh NCPs with F times the architecture's inter and command neurons
@@ -50,7 +57,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from models.augment import Augmentation
+from models.augment import Augmentation, check_light, draw_light
 from models.checkpoint import read_record, save_model
 from models.dataset import Recording, Segment, elapsed_dt, load_recordings, nominal_dt_s, segments, smoothed, split
 from models.nets import DriveNet, fit_mse, scaled_wirings
@@ -63,26 +70,38 @@ CAMERA_P = {"center": 0.6, "left": 0.2, "right": 0.2}  # as frame-mode augmentat
 MIRROR_P = 0.3
 RATE_P = 0.25  # share of runs at every 2nd frame (dt doubled)
 NOISY = "center+noise"  # the bank's camera name for those
+LIT = "center+light"  # the bank's camera name for the frames lit as the frame stage's augmentation
+LIGHT_BLOCK = 64  # frames of a recording that share one draw of that light (a run is seq_len x carry)
 STAGE_SOURCE = "bidil-train --freeze-trunk"  # a stage's provenance source; its init is the frame twin
 
 
 @torch.no_grad()
 def feature_bank(net: DriveNet, rec: Recording, batch: int = 256, noise: Perturbation | None = None,
-                 seed: int = 0) -> dict[tuple[str, bool], np.ndarray]:
+                 seed: int = 0, light: tuple[float, float] | None = None) -> dict[tuple[str, bool], np.ndarray]:
     """The frozen trunk's output (N, flat) float16 for every row, per (camera, mirrored), in eval
     mode (before the trunk's closing dropout and the dense features layer), so that training can
     drop out as stage one did (`features`). With `noise`, also the centre camera's frames
-    perturbed by it (camera NOISY), the noise drawn from `seed`."""
+    perturbed by it (camera NOISY), the noise drawn from `seed`. With `light` (brightness_shift,
+    colour_gain), also the centre camera's frames lit by augment.draw_light, a draw every
+    LIGHT_BLOCK rows (camera LIT), drawn from `seed`."""
     net.eval()
     out = {}
     rng = np.random.default_rng(seed)
     views = [(c, frames, None) for c, frames in rec.cameras.items()]
-    views += [(NOISY, rec.cameras["center"], noise)] if noise is not None and "center" in rec.cameras else []
+    if "center" in rec.cameras:
+        views += [(NOISY, rec.cameras["center"], noise)] if noise is not None else []
+        views += [(LIT, rec.cameras["center"], "light")] if light is not None else []
+    if light is not None:
+        lit_rng = np.random.default_rng([seed, 1])
+        lights = [draw_light(lit_rng, *light) for _ in range(0, len(rec), LIGHT_BLOCK)]
     for camera, frames, perturb in views:
         parts = {False: [], True: []}
         for lo in range(0, len(rec), batch):
             raw = [frames[int(i)] for i in rec.frame_index[lo:lo + batch]]
-            raw = [perturb.apply(np.asarray(f), rng) for f in raw] if perturb is not None else raw
+            if perturb == "light":
+                raw = [lights[(lo + k) // LIGHT_BLOCK].apply(np.asarray(f)) for k, f in enumerate(raw)]
+            elif perturb is not None:
+                raw = [perturb.apply(np.asarray(f), rng) for f in raw]
             x = np.stack([preprocess(f, rec.spec, np.uint8) for f in raw])
             x = torch.from_numpy(x)
             for mirrored, view in ((False, x), (True, x.flip(2))):  # mirrored: the crop and resize are symmetric
@@ -121,9 +140,9 @@ class FeatureRuns:
     """Random runs of `length` steps through the training segments' features, a fresh draw each time."""
 
     def __init__(self, segs: list[tuple[Segment, dict]], length: int, nominal_dt: float, seed: int,
-                 side_cameras: bool = True, max_step: int = 2) -> None:
+                 side_cameras: bool = True, max_step: int = 2, light_p: float = 0.0) -> None:
         self.segs = [(s, bank) for s, bank in segs if len(s) >= length]
-        self.side_cameras, self.max_step = side_cameras, max_step
+        self.side_cameras, self.max_step, self.light_p = side_cameras, max_step, light_p
         if not self.segs:
             raise ValueError(f"no training segment holds {length} frames; lower --seq-len or --carry")
         self.length, self.nominal_dt = length, nominal_dt
@@ -147,7 +166,8 @@ class FeatureRuns:
             camera = str(self.rng.choice(cameras, p=p / p.sum()))
             mirrored = bool(self.rng.random() < MIRROR_P)
             noisy = camera == "center" and (NOISY, False) in bank and self.rng.random() < NOISE_P
-            xs.append(bank[(NOISY if noisy else camera, mirrored)][rows])
+            lit = not noisy and camera == "center" and (LIT, False) in bank and self.rng.random() < self.light_p
+            xs.append(bank[(NOISY if noisy else LIT if lit else camera, mirrored)][rows])
             steering = Augmentation(camera=camera, flip=mirrored).steering(seg.recording.steering[rows])
             ys.append(np.clip(steering, -1.0, 1.0).astype(np.float32))  # as WindowDataset labels
             dts.append(elapsed_dt(seg.recording.t[rows], self.nominal_dt))
@@ -196,12 +216,14 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     if not cfg.init:
         raise ValueError("--freeze-trunk needs --init MODEL.pt (a frame-mode model)")
     check_stage_options(cfg.min_tau, cfg.max_frame_step, cfg.ncp_scale)
+    check_light(cfg.brightness_shift, cfg.colour_gain, cfg.augment_p)
     stateful = cfg.mode == "sequence"
     time_unit = "second" if stateful else "frame"
     out = Path(cfg.out)
     if out.exists() and not cfg.force:
         raise FileExistsError(f"{out} exists; pass --force to replace it")
     noise = parse_perturbation(cfg.camera_noise) if cfg.camera_noise else None
+    light = (cfg.brightness_shift, cfg.colour_gain) if cfg.brightness_shift or cfg.colour_gain else None
     torch.manual_seed(cfg.seed)
     cameras = ("center",) if cfg.recovery else ("center", "left", "right")
     recordings = load_recordings(cfg.logs, cameras, cfg.comma_scale_deg, cfg.log_weights)
@@ -222,10 +244,10 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     trunk, banks = trunk_digest(net), []
     for k, (path, r) in enumerate(zip(tqdm([*cfg.logs, *cfg.on_policy], desc="trunk features", unit="recording",
                                            file=sys.stderr, disable=not cfg.progress), [*recordings, *drives])):
-        noise_seed = (cfg.seed * 1000 + k) if noise else 0
-        key = (trunk, str(path), cfg.camera_noise, noise_seed)
+        noise_seed = (cfg.seed * 1000 + k) if noise or light else 0
+        key = (trunk, str(path), cfg.camera_noise, light, noise_seed)
         if key not in cache:
-            cache[key] = feature_bank(net, r, noise=noise, seed=noise_seed)
+            cache[key] = feature_bank(net, r, noise=noise, seed=noise_seed, light=light)
         banks.append(cache[key])
     feature_s = time.perf_counter() - t0
     banks, drive_banks = banks[:len(recordings)], banks[len(recordings):]
@@ -234,7 +256,8 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     train_segs += [(s, bank) for r, bank in zip(drives, drive_banks) for s in segments(r, 0, len(r))]  # as labelled
     val_segs = [(s, bank) for r, bank in zip(recordings, banks) for s in split([r], cfg.val_frac)[1]]  # raw labels
     run_len = cfg.seq_len * cfg.carry
-    runs = FeatureRuns(train_segs, run_len, dt0, cfg.seed, side_cameras=not cfg.recovery, max_step=cfg.max_frame_step)
+    runs = FeatureRuns(train_segs, run_len, dt0, cfg.seed, side_cameras=not cfg.recovery, max_step=cfg.max_frame_step,
+                       light_p=cfg.augment_p if light else 0.0)
     train_frames = sum(len(s) for s, _ in train_segs)
     per_epoch = cfg.max_items or max(1, train_frames // run_len)
     params = [p for cell in net.ncps for p in cell.parameters()]
@@ -257,6 +280,8 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
                             **({"log_weights": cfg.log_weights} if cfg.log_weights else {}),
                             "feature_dropout": dropout,
                             **({"camera_noise": cfg.camera_noise, "noise_p": NOISE_P} if noise else {}),
+                            **({"brightness_shift": cfg.brightness_shift, "colour_gain": cfg.colour_gain,
+                                "light_p": cfg.augment_p, "light_block": LIGHT_BLOCK} if light else {}),
                             **({"min_tau_s": cfg.min_tau} if cfg.min_tau else {}),
                             **({} if cfg.keep_init else {"keep_init": False}),
                             "val_frac": cfg.val_frac, "smooth_s": cfg.smooth_s, "torch": str(torch.__version__),

@@ -74,13 +74,16 @@ def made_as(init: Path) -> tuple[str, float]:
 def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: Path, stateful: bool, seed: int,
                 epochs: int, features: dict, seq_len: int = SEQ_LEN, carry: int = CARRY, lr: float = 1e-3,
                 camera_noise: str = "", min_tau: float = 0.0, max_frame_step: int = 2, ncp_scale: float = 1.0,
-                keep_init: bool = True, progress: bool = False) -> Path:
+                brightness_shift: float = 0.0, colour_gain: float = 0.0, keep_init: bool = True,
+                progress: bool = False) -> Path:
     """The NCPs of `init` (its architecture and label smoothing kept: made_as) retrained over its
     frozen trunk on `logs` (their centre camera) and the `on_policy` drives (folder -> the
     recording driven), with the state carried (`stateful`) or every frame from zero (the control),
     each recording and its drives weighed as `init` was trained (--log-weight). `features`: the
-    trunk's outputs, kept between the trainings that start from one model file. keep_init: `init`
-    stays where no epoch beats it on validation (False: the best epoch even so)."""
+    trunk's outputs, kept between the trainings that start from one model file. `brightness_shift`,
+    `colour_gain`: a share of the runs reads features of frames lit as the frame stage's
+    augmentation (bidil-train --freeze-trunk --colour-gain). keep_init: `init` stays where no epoch
+    beats it on validation (False: the best epoch even so)."""
     from models.train_ncps import train_ncps
     from models.training_run import TrainConfig, epochs_done
     from recordings.dagger import inherited_weights
@@ -93,7 +96,7 @@ def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: 
                       seq_len=seq_len, carry=carry, epochs=epochs, batch=32, lr=lr, seed=seed, smooth_s=smooth_s,
                       init=str(init), freeze_trunk=True, recovery=True, on_policy=[str(p) for p in on_policy],
                       camera_noise=camera_noise, min_tau=min_tau, max_frame_step=max_frame_step, ncp_scale=ncp_scale,
-                      keep_init=keep_init,
+                      brightness_shift=brightness_shift, colour_gain=colour_gain, keep_init=keep_init,
                       log_weights=inherited_weights(init, logs, on_policy),
                       progress=progress, progress_label=out.stem,
                       extra={"source": "recordings.stages.train_stage"})

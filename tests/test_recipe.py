@@ -46,6 +46,7 @@ seq_len = 4
 carry = 2
 rounds = 1
 drive_frames = 20
+colour_gain = 0.2
 [end_to_end]
 epochs = 2
 frames = 32
@@ -206,6 +207,8 @@ def test_the_recipe_stopped_mid_stage_and_between_stages_resumes_to_the_uninterr
     prov = read_record(whole)["provenance"]
     assert read_record(whole.with_suffix(".work") / "frame.pt")["provenance"]["brightness_shift"] == 0.1
     assert read_record(whole.with_suffix(".work") / "dagger" / "model.pt")["provenance"]["colour_gain"] == 0.2
+    lit = read_record(whole.with_suffix(".work") / "stateful_r0.pt")["provenance"]  # the NCPs read the light too
+    assert (lit["colour_gain"], lit["brightness_shift"], lit["light_p"]) == (0.2, 0, 0.6)
     assert prov["recipe_file"]["file"] == str(tiny.resolve()) and prov["recipe_file"]["settings"] == load_recipe(
         str(tiny)).settings
 

@@ -297,6 +297,48 @@ def test_camera_noise_adds_the_perturbed_centre_view_and_a_share_of_runs_reads_i
         assert code == 2 and "fog:1" in err
 
 
+def test_the_frame_stages_light_adds_a_lit_centre_view_one_draw_a_block_and_a_share_of_runs_reads_it(
+        tmp_path, frame_model, capsys):
+    from models.augment import draw_light
+    from models.preprocess import preprocess
+    from models.train_ncps import LIGHT_BLOCK, LIT
+
+    net, _ = load_model(frame_model)
+    (rec,) = load_recordings([SAMPLE], ("center",))
+    bank = feature_bank(net, rec, batch=64, seed=5, light=(0.2, 0.3))
+    assert set(bank) == {("center", False), ("center", True), (LIT, False), (LIT, True)}
+    assert not np.allclose(bank[(LIT, False)], bank[("center", False)])
+    np.testing.assert_array_equal(feature_bank(net, rec, batch=64, seed=5, light=(0.2, 0.3))[(LIT, False)],
+                                  bank[(LIT, False)])  # seeded
+    rng = np.random.default_rng([5, 1])
+    lights = [draw_light(rng, 0.2, 0.3) for _ in range(0, len(rec), LIGHT_BLOCK)]
+    assert len(rec) > LIGHT_BLOCK + 10 and lights[0] != lights[1]
+    for row in (3, LIGHT_BLOCK + 5):  # each row lit by its block's draw
+        frame = lights[row // LIGHT_BLOCK].apply(np.asarray(rec.cameras["center"][int(rec.frame_index[row])]))
+        with torch.no_grad():
+            expected = net.trunk_output(torch.from_numpy(preprocess(frame, rec.spec, np.uint8))[None])[0].numpy()
+        np.testing.assert_allclose(bank[(LIT, False)][row].astype(np.float32), expected, rtol=0.02, atol=0.02)
+    n, codes = len(rec), {"center": 0, LIT: 2}
+    coded = {(c, m): np.full((n, 1), codes[c], np.float32) for c in codes for m in (False, True)}
+    segs = [(s, coded) for s in segments(rec, 0, n)]
+    x, _, _ = FeatureRuns(segs, 20, 1 / 15, seed=1, side_cameras=False, light_p=0.6).draw(400)
+    assert abs(float((x[:, 0, 0] == 2).float().mean()) - 0.6) < 0.07
+    x, _, _ = FeatureRuns(segs, 20, 1 / 15, seed=1, side_cameras=False).draw(100)
+    assert not (x == 2).any()  # light_p 0: never read
+    out = tmp_path / "lit.pt"
+    r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(out), "--mode", "sequence",
+                "--init", str(frame_model), "--freeze-trunk", "--recovery", "--seq-len", "8", "--epochs", "1",
+                "--max-items", "8", "--colour-gain", "0.3", timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    prov = load_model(out)[1]["provenance"]
+    assert (prov["colour_gain"], prov["brightness_shift"], prov["light_p"], prov["light_block"]) == (0.3, 0, 0.6,
+                                                                                                     LIGHT_BLOCK)
+    code, err = run_main(train_main, [str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(tmp_path / "bad.pt"),
+                                      "--freeze-trunk", "--init", str(frame_model), "--mode", "sequence",
+                                      "--colour-gain", "0.3", "--augment-p", "0"], capsys)
+    assert code == 2 and "--augment-p > 0" in err and not (tmp_path / "bad.pt").exists()
+
+
 def test_min_tau_floors_every_neurons_leak_time_constant_from_the_first_step(tmp_path, frame_model):
     """--min-tau S: cm >= S * gleak in every LTC, in seconds for the stateful model and in frames
     (S / the nominal frame period) for its control; a neuron already slower is left alone."""
