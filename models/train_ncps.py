@@ -30,8 +30,8 @@ labels.
 a second time for the centre camera lit as the frame stage's augmentation draws it
 (augment.draw_light: a shadow, the brightness scaled, then shifted and each channel's gain
 drawn, one draw every ``LIGHT_BLOCK`` frames so that a run mostly sees one light), and a share
-``--augment-p`` of the runs reads those. Trained on clean features only, the stage's fresh NCPs
-lose light the frame stage's model held (docs/generalisation.md).
+``--augment-p`` of the runs reads those. Over the colour recipe's DAgger model it did not keep the
+bidil-sim cells the stage loses (docs/state.md).
 
 ``--max-frame-step K`` widens the dt range: the share of runs that skip frames (``RATE_P``) take
 every k-th frame, k drawn from 2 to K (default 2), so the LTCs learn at down to 1/K of the frame

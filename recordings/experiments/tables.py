@@ -127,6 +127,16 @@ def jungle_judged_again() -> str:
 LOST_ORDER = ("lake", "jungle", "desert")
 
 
+def lost_by_cell(file: str, model: str) -> dict[tuple[str, str], tuple[int, int]]:
+    """bidil-sim's cells of `model` in a domains file: (track, weather) -> (seeds lost, seeds driven)."""
+    lost: dict = {}
+    for key, c in results(file)["sim"][model].items():
+        track, weather, _ = key.split("/")
+        n, of = lost.get((track, weather), (0, 0))
+        lost[(track, weather)] = (n + (not c["held"]), of + 1)
+    return lost
+
+
 def domains_cells() -> str:
     """docs/generalisation.md: bidil-sim's cells, seed 0 by track and seeds 0 to 2."""
     labels = {"default": BEFORE, "frame_twin": f"{BEFORE}'s frame twin", "sim_cnn_dncp_v2":
@@ -144,12 +154,7 @@ def domains_cells() -> str:
               for m in sorted((m for m in sim if m not in ("default", "frame_twin")), key=rank)]
     rows = []
     for file, model, label in order:
-        cells = results(file)["sim"][model]
-        lost = {}
-        for key, c in cells.items():
-            track, weather, _ = key.split("/")
-            lost.setdefault((track, weather), []).append(not c["held"])
-        always = [(t, w) for (t, w), v in lost.items() if all(v)]
+        always = [(t, w) for (t, w), (n, of) in lost_by_cell(file, model).items() if n == of]
         by_track = "; ".join(f"{t} " + ", ".join(w for tt, w in always if tt == t) for t in LOST_ORDER
                              if any(tt == t for tt, _ in always))
         for t in LOST_ORDER:
@@ -748,21 +753,97 @@ E12_SEEDS = (  # (row, training seed, bidil-sim's file and name, the real frames
 )
 
 
+def held_out_cells(real: tuple[str, str] | str | None) -> list[str]:
+    """The lake's and the jungle's held-out parts: from autonomy files (their suffix, the model), a
+    closing report's file, or "-" where not driven."""
+    if isinstance(real, tuple):
+        return [cell(autonomy(f"{t}-held-out{real[0]}", real[1])) for t in ("lake", "jungle")]
+    return [report_cell(real, t) for t in ("lake", "jungle")] if real else ["-", "-"]
+
+
 def e12_seeds() -> str:
     """docs/generalisation.md: the 12-epoch recipe at two training seeds, stateful and its twin, and
     with colour gains: bidil-sim's cells over renderer seeds 0 to 2 by track, the real frames."""
     rows = []
     for what, seed, sim, name, real, unseen in E12_SEEDS:
-        if isinstance(real, tuple):
-            lake, jungle = (cell(autonomy(f"{t}-held-out{real[0]}", real[1])) for t in ("lake", "jungle"))
-        elif real:
-            lake, jungle = (report_cell(real, t) for t in ("lake", "jungle"))
-        else:
-            lake = jungle = "-"
         rows.append([what, str(seed), *[held(sim, name, t, (0, 1, 2)) for t in LOST_ORDER],
-                     held(sim, name, seeds=(0, 1, 2)), lake, jungle, cell(autonomy(*unseen)) if unseen else "-"])
+                     held(sim, name, seeds=(0, 1, 2)), *held_out_cells(real),
+                     cell(autonomy(*unseen)) if unseen else "-"])
     return markdown(["model", "training seed", "bidil-sim, seeds 0-2: lake", "jungle", "desert", "all 36",
                      "lake held-out parts", "jungle held-out parts", "nicholas-necyk (unseen)"], rows)
+
+
+STAGE_VARIANTS = (  # (row, training seed, bidil-sim's file and name, the real frames as held_out_cells takes them)
+    ("the DAgger model (the twin)", 1, "domains-e12-colour", "colour_twin_s1", "recipe-e12-colour-s1"),
+    ("its stateful stage", 1, "domains-e12-colour-stage-s1", "colour_stateful_stage_s1", "recipe-e12-colour-stage-s1"),
+    ("the stage reading the light", 1, "domains-e12-colour-light-s1", "colour_light_s1", "recipe-e12-colour-light-s1"),
+    ("the stage on runs of 256 frames", 1, "domains-e12-colour-carry16-s1", "colour_carry16_s1",
+     "recipe-e12-colour-carry16-s1"),
+    ("the DAgger model (the twin)", 0, "domains-e12-colour", "colour_twin_s0", "recipe-e12-colour-s0"),
+    ("its stateful stage", 0, "domains-e12-colour-stages", "colour_stateful_r1_s0",
+     ("-e12-colour-stage", "colour_stateful_stage_s0")),
+    ("the stage reading the light", 0, "domains-e12-colour-light-s0", "colour_light_s0", "recipe-e12-colour-light-s0"),
+)
+
+
+def stage_variants() -> str:
+    """docs/state.md: the colour recipe's stateful stage, as shipped and changed, against the DAgger
+    model it starts from: bidil-sim's cells over renderer seeds 0 to 2, the ones lost, the real frames."""
+    rows = []
+    for what, seed, sim, name, real in STAGE_VARIANTS:
+        lost = ", ".join(f"{t} {w} ({n} of {of})" for (t, w), (n, of) in lost_by_cell(sim, name).items() if n)
+        rows.append([what, str(seed), *[held(sim, name, t, (0, 1, 2)) for t in LOST_ORDER],
+                     held(sim, name, seeds=(0, 1, 2)), lost or "none", *held_out_cells(real)])
+    return markdown(["model (the colour recipe)", "training seed", "bidil-sim, seeds 0-2: lake", "jungle", "desert",
+                     "all 36", "cells lost (renderer seeds)", "lake held-out parts", "jungle held-out parts"], rows)
+
+
+COLOUR_FOLDS = ("nicholas-necyk", "rmunoz78")  # the folds measured
+NICK_COLOUR = {"colour_twin": ("jungle-unseen-driver-e12-colour", "domains-e12-colour", "colour_twin_s0"),
+               "colour_light": ("jungle-unseen-driver-e12-colour-light", "domains-e12-colour-light-s0",
+                                "colour_light_s0")}  # the nicholas-necyk fold is the recipe's own run (seed 0)
+
+
+def colour_folds() -> str:
+    """docs/state.md: the colour recipe (its DAgger model, and its stateful stage reading the light)
+    against the shipped recipe on each leave-one-driver-out fold: the left-out driver's whole
+    recording (the worst camera perturbation where measured), bidil-sim's 12 cells at renderer seed 0;
+    the stateful one against the default's fold, paired by driver, and pooled by track."""
+    from recordings.experiments.compare import paired_difference, runs_units
+
+    rows, pairs = [], {}
+    for driver in COLOUR_FOLDS:
+        track, _, file = FOLDS[driver]
+        if driver == "nicholas-necyk":
+            base, base_sim = autonomy(JUNGLE["jungle-unseen-driver"], "default"), held(NOW["domains"], "default")
+            ours = {k: autonomy(a, m) for k, (a, _, m) in NICK_COLOUR.items()}
+            sims = {k: held(d, m) for k, (_, d, m) in NICK_COLOUR.items()}
+            worst = ("-", "-")
+        else:
+            unseen = fold_unseen(driver, shifted(driver))
+            base = autonomy(f"jungle-fold-{driver}-paint", "default") if track == "jungle" else unseen["clean"]["model"]
+            base_sim = str(sim_held(file + shifted(driver)))
+            colour = {k: fold_unseen(driver, "-colour", k) for k in ("colour_twin", "colour_light")}
+            ours = {k: u["clean"]["model"] for k, u in colour.items()}
+            sims = {k: held(file + "-colour", k) for k in colour}
+            worst = (worst_perturbation(unseen), worst_perturbation(colour["colour_light"]))
+        pairs[driver] = (ours["colour_light"], base)
+        rows.append([driver, track, f"{base['elapsed_s']:,.0f} s", cell(base), cell(ours["colour_twin"]),
+                     cell(ours["colour_light"]),
+                     f"{paired_difference(runs_units([ours['colour_light']]), runs_units([base])).difference:+.2f}",
+                     f"{worst[0]} / {worst[1]}", f"{base_sim.split('/')[0]} / {sims['colour_twin'].split('/')[0]} / "
+                     f"{sims['colour_light'].split('/')[0]}"])
+    for track in ("jungle", "lake"):
+        drivers = [d for d in COLOUR_FOLDS if FOLDS[d][0] == track]
+        if len(drivers) < 3:  # two units' bootstrap only spans their two differences: no interval worth the name
+            continue
+        a, b = ([pairs[d][k] for d in drivers] for k in (0, 1))
+        rows.append([f"the {len(drivers)} {track} drivers, pooled", track, "", "", "", "",
+                     paired_difference(runs_units(a), runs_units(b)).brief(), "", ""])
+    return markdown(["driver left out", "track", "its drive (9 mph)", "the default's fold", "colour: the DAgger model",
+                     "colour: the stateful stage with the light", "the latter against the default's fold: "
+                     "departures per 100 s (pooled: 95% interval)", "worst camera perturbation: the default's fold / the stateful "
+                     "colour model", "bidil-sim cells of 12, seed 0: default / DAgger / stateful"], rows)
 
 
 TABLES = {
@@ -794,6 +875,8 @@ TABLES = {
     "sharp-steering": sharp_steering,
     "frame-rates-e12": frame_rates_e12,
     "e12-seeds": e12_seeds,
+    "stage-variants": stage_variants,
+    "colour-folds": colour_folds,
 }
 
 
