@@ -266,6 +266,21 @@ def test_a_stage_and_its_rounds_label_their_drives_as_their_frame_twin(tmp_path)
     assert labelling(plain) == {"return_mph": None, "smooth_s": 1.5}  # each row's recorded speed; the recipe's 1.5 s
 
 
+def coded_segments(rec, codes: dict) -> list:
+    """The recording's segments, each view's features one number: its code in `codes` (view -> code)."""
+    coded = {(c, m): np.full((len(rec), 1), codes[c], np.float32) for c in codes for m in (False, True)}
+    return [(s, coded) for s in segments(rec, 0, len(rec))]
+
+
+def frozen_trunk_cli(out: Path, frame_model, *extra: str) -> dict:
+    """bidil-train's stateful stage over the frozen trunk, one short epoch with `extra`: the model's provenance."""
+    r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(out), "--mode", "sequence",
+                "--init", str(frame_model), "--freeze-trunk", "--recovery", "--seq-len", "8", "--epochs", "1",
+                "--max-items", "8", *extra, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return load_model(out)[1]["provenance"]
+
+
 @pytest.mark.slow
 def test_camera_noise_adds_the_perturbed_centre_view_and_a_share_of_runs_reads_it(tmp_path, frame_model, capsys):
     from models.perturb import parse_perturbation
@@ -279,17 +294,10 @@ def test_camera_noise_adds_the_perturbed_centre_view_and_a_share_of_runs_reads_i
     assert not np.allclose(bank[(NOISY, False)], bank[("center", False)])
     np.testing.assert_array_equal(feature_bank(net, rec, batch=64, noise=noise, seed=5)[(NOISY, False)],
                                   bank[(NOISY, False)])  # seeded
-    n, codes = len(rec), {"center": 0, NOISY: 1}
-    coded = {(c, m): np.full((n, 1), codes[c], np.float32) for c in codes for m in (False, True)}
-    x, y, _ = FeatureRuns([(s, coded) for s in segments(rec, 0, n)], 20, 1 / 15, seed=1, side_cameras=False).draw(400)
+    x, y, _ = FeatureRuns(coded_segments(rec, {"center": 0, NOISY: 1}), 20, 1 / 15, seed=1, side_cameras=False).draw(400)
     share = float((x[:, 0, 0] == 1).float().mean())
     assert abs(share - NOISE_P) < 0.07  # the noisy runs keep the centre camera's clean labels
-    out = tmp_path / "noisy.pt"
-    r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(out), "--mode", "sequence",
-                "--init", str(frame_model), "--freeze-trunk", "--recovery", "--seq-len", "8", "--epochs", "1",
-                "--max-items", "8", "--camera-noise", "gaussian:0.1", timeout=300)
-    assert r.returncode == 0, r.stderr[-2000:]
-    prov = load_model(out)[1]["provenance"]
+    prov = frozen_trunk_cli(tmp_path / "noisy.pt", frame_model, "--camera-noise", "gaussian:0.1")
     assert prov["camera_noise"] == "gaussian:0.1" and prov["noise_p"] == NOISE_P
     for bad in (["--freeze-trunk", "--init", str(frame_model), "--mode", "sequence"], []):
         code, err = run_main(train_main, [str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(tmp_path / "bad.pt"),
@@ -318,19 +326,12 @@ def test_the_frame_stages_light_adds_a_lit_centre_view_one_draw_a_block_and_a_sh
         with torch.no_grad():
             expected = net.trunk_output(torch.from_numpy(preprocess(frame, rec.spec, np.uint8))[None])[0].numpy()
         np.testing.assert_allclose(bank[(LIT, False)][row].astype(np.float32), expected, rtol=0.02, atol=0.02)
-    n, codes = len(rec), {"center": 0, LIT: 2}
-    coded = {(c, m): np.full((n, 1), codes[c], np.float32) for c in codes for m in (False, True)}
-    segs = [(s, coded) for s in segments(rec, 0, n)]
+    segs = coded_segments(rec, {"center": 0, LIT: 2})
     x, _, _ = FeatureRuns(segs, 20, 1 / 15, seed=1, side_cameras=False, light_p=0.6).draw(400)
     assert abs(float((x[:, 0, 0] == 2).float().mean()) - 0.6) < 0.07
     x, _, _ = FeatureRuns(segs, 20, 1 / 15, seed=1, side_cameras=False).draw(100)
     assert not (x == 2).any()  # light_p 0: never read
-    out = tmp_path / "lit.pt"
-    r = run_cli("bidil-train", str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(out), "--mode", "sequence",
-                "--init", str(frame_model), "--freeze-trunk", "--recovery", "--seq-len", "8", "--epochs", "1",
-                "--max-items", "8", "--colour-gain", "0.3", timeout=300)
-    assert r.returncode == 0, r.stderr[-2000:]
-    prov = load_model(out)[1]["provenance"]
+    prov = frozen_trunk_cli(tmp_path / "lit.pt", frame_model, "--colour-gain", "0.3")
     assert (prov["colour_gain"], prov["brightness_shift"], prov["light_p"], prov["light_block"]) == (0.3, 0, 0.6,
                                                                                                      LIGHT_BLOCK)
     code, err = run_main(train_main, [str(SAMPLE), "--arch", "cnn_dncp_v2", "--out", str(tmp_path / "bad.pt"),

@@ -335,11 +335,12 @@ FOLDS = {  # the driver left out -> (its track, the fold's closing report, its d
 def fold_unseen(driver: str, suffix: str = "", name: str | None = None) -> dict:
     """A fold's drives of the driver it left out, by perturbation ("clean" first): {"model", "ceiling"};
     `suffix`: another run of the fold (its domains file's name ends so); `name`: the model of that
-    file to read (None: its one model)."""
+    file to read (None: its one model), the drives it has no figures for left out."""
     track, _, file = FOLDS[driver]
     return {k.split("/")[1]: {"model": r[name] if name else next(v for n, v in r.items() if n != "ceiling"),
                               **({"ceiling": r["ceiling"]} if "ceiling" in r else {})}
-            for k, r in results(file + suffix)["recorded"].items() if k.startswith(f"{track}-unseen-driver/")}
+            for k, r in results(file + suffix)["recorded"].items()
+            if k.startswith(f"{track}-unseen-driver/") and (name is None or name in r)}
 
 
 def worst_perturbation(unseen: dict) -> str:
@@ -783,6 +784,8 @@ STAGE_VARIANTS = (  # (row, training seed, bidil-sim's file and name, the real f
     ("its stateful stage", 0, "domains-e12-colour-stages", "colour_stateful_r1_s0",
      ("-e12-colour-stage", "colour_stateful_stage_s0")),
     ("the stage reading the light", 0, "domains-e12-colour-light-s0", "colour_light_s0", "recipe-e12-colour-light-s0"),
+    ("the DAgger model (the twin)", 2, "domains-e12-colour-light-s2", "colour_twin_s2", None),
+    ("the stage reading the light", 2, "domains-e12-colour-light-s2", "colour_light_s2", "recipe-e12-colour-light-s2"),
 )
 
 
@@ -798,7 +801,7 @@ def stage_variants() -> str:
                      "all 36", "cells lost (renderer seeds)", "lake held-out parts", "jungle held-out parts"], rows)
 
 
-COLOUR_FOLDS = ("nicholas-necyk", "rmunoz78")  # the folds measured
+COLOUR_FOLDS = ("nicholas-necyk", "rmunoz78", "7558422012")  # the folds measured
 NICK_COLOUR = {"colour_twin": ("jungle-unseen-driver-e12-colour", "domains-e12-colour", "colour_twin_s0"),
                "colour_light": ("jungle-unseen-driver-e12-colour-light", "domains-e12-colour-light-s0",
                                 "colour_light_s0")}  # the nicholas-necyk fold is the recipe's own run (seed 0)
