@@ -801,7 +801,7 @@ def stage_variants() -> str:
                      "all 36", "cells lost (renderer seeds)", "lake held-out parts", "jungle held-out parts"], rows)
 
 
-COLOUR_FOLDS = ("nicholas-necyk", "rmunoz78", "7558422012", "2002Esala")  # the folds measured
+COLOUR_FOLDS = ("nicholas-necyk", "rmunoz78", "7558422012", "2002Esala", "Chengal14")
 NICK_COLOUR = {"colour_twin": ("jungle-unseen-driver-e12-colour", "domains-e12-colour", "colour_twin_s0"),
                "colour_light": ("jungle-unseen-driver-e12-colour-light", "domains-e12-colour-light-s0",
                                 "colour_light_s0")}  # the nicholas-necyk fold is the recipe's own run (seed 0)
