@@ -784,7 +784,7 @@ STAGE_VARIANTS = (  # (row, training seed, bidil-sim's file and name, the real f
     ("its stateful stage", 0, "domains-e12-colour-stages", "colour_stateful_r1_s0",
      ("-e12-colour-stage", "colour_stateful_stage_s0")),
     ("the stage reading the light", 0, "domains-e12-colour-light-s0", "colour_light_s0", "recipe-e12-colour-light-s0"),
-    ("the DAgger model (the twin)", 2, "domains-e12-colour-light-s2", "colour_twin_s2", None),
+    ("the DAgger model (the twin)", 2, "domains-e12-colour-light-s2", "colour_twin_s2", ("-e12-colour-twin-s2", "colour_twin_s2")),
     ("the stage reading the light", 2, "domains-e12-colour-light-s2", "colour_light_s2", "recipe-e12-colour-light-s2"),
 )
 
