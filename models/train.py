@@ -108,9 +108,9 @@ def train(cfg: TrainConfig) -> Path:
     check_head(cfg.bins, cfg.readout)
     if cfg.bins and cfg.init:
         raise ValueError("--bins is for a network trained from scratch: an --init keeps its own head")
-    check_light(cfg.brightness_shift, cfg.colour_gain, cfg.augment_p)
     if cfg.freeze_trunk:
-        return train_ncps(cfg)
+        return train_ncps(cfg)  # it checks the light itself: recordings.stages calls it directly
+    check_light(cfg.brightness_shift, cfg.colour_gain, cfg.augment_p)
     noise = parse_perturbation(cfg.camera_noise) if cfg.camera_noise else None  # a bad one fails before any loading
     out = Path(cfg.out)
     files = paths_for(out)

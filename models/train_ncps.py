@@ -87,21 +87,19 @@ def feature_bank(net: DriveNet, rec: Recording, batch: int = 256, noise: Perturb
     net.eval()
     out = {}
     rng = np.random.default_rng(seed)
-    views = [(c, frames, None) for c, frames in rec.cameras.items()]
-    if "center" in rec.cameras:
-        views += [(NOISY, rec.cameras["center"], noise)] if noise is not None else []
-        views += [(LIT, rec.cameras["center"], "light")] if light is not None else []
-    if light is not None:
+    views = [(c, frames, None) for c, frames in rec.cameras.items()]  # (camera, frames, (row, frame) -> frame seen)
+    if "center" in rec.cameras and noise is not None:
+        views.append((NOISY, rec.cameras["center"], lambda row, frame: noise.apply(frame, rng)))
+    if "center" in rec.cameras and light is not None:
         lit_rng = np.random.default_rng([seed, 1])
         lights = [draw_light(lit_rng, *light) for _ in range(0, len(rec), LIGHT_BLOCK)]
-    for camera, frames, perturb in views:
+        views.append((LIT, rec.cameras["center"], lambda row, frame: lights[row // LIGHT_BLOCK].apply(frame)))
+    for camera, frames, seen in views:
         parts = {False: [], True: []}
         for lo in range(0, len(rec), batch):
             raw = [frames[int(i)] for i in rec.frame_index[lo:lo + batch]]
-            if perturb == "light":
-                raw = [lights[(lo + k) // LIGHT_BLOCK].apply(np.asarray(f)) for k, f in enumerate(raw)]
-            elif perturb is not None:
-                raw = [perturb.apply(np.asarray(f), rng) for f in raw]
+            if seen is not None:
+                raw = [seen(lo + k, np.asarray(f)) for k, f in enumerate(raw)]
             x = np.stack([preprocess(f, rec.spec, np.uint8) for f in raw])
             x = torch.from_numpy(x)
             for mirrored, view in ((False, x), (True, x.flip(2))):  # mirrored: the crop and resize are symmetric

@@ -784,7 +784,8 @@ STAGE_VARIANTS = (  # (row, training seed, bidil-sim's file and name, the real f
     ("its stateful stage", 0, "domains-e12-colour-stages", "colour_stateful_r1_s0",
      ("-e12-colour-stage", "colour_stateful_stage_s0")),
     ("the stage reading the light", 0, "domains-e12-colour-light-s0", "colour_light_s0", "recipe-e12-colour-light-s0"),
-    ("the DAgger model (the twin)", 2, "domains-e12-colour-light-s2", "colour_twin_s2", ("-e12-colour-twin-s2", "colour_twin_s2")),
+    ("the DAgger model (the twin)", 2, "domains-e12-colour-light-s2", "colour_twin_s2",
+     ("-e12-colour-twin-s2", "colour_twin_s2")),
     ("the stage reading the light", 2, "domains-e12-colour-light-s2", "colour_light_s2", "recipe-e12-colour-light-s2"),
 )
 
@@ -818,24 +819,23 @@ def colour_folds() -> str:
     for driver in COLOUR_FOLDS:
         track, _, file = FOLDS[driver]
         if driver == "nicholas-necyk":
-            base, base_sim = autonomy(JUNGLE["jungle-unseen-driver"], "default"), held(NOW["domains"], "default")
+            base, base_sim = autonomy(JUNGLE["jungle-unseen-driver"], "default"), sim_cells(NOW["domains"], "default")[0]
             ours = {k: autonomy(a, m) for k, (a, _, m) in NICK_COLOUR.items()}
-            sims = {k: held(d, m) for k, (_, d, m) in NICK_COLOUR.items()}
+            sims = {k: sim_cells(d, m)[0] for k, (_, d, m) in NICK_COLOUR.items()}
             worst = ("-", "-")
         else:
             unseen = fold_unseen(driver, shifted(driver))
             base = autonomy(f"jungle-fold-{driver}-paint", "default") if track == "jungle" else unseen["clean"]["model"]
-            base_sim = str(sim_held(file + shifted(driver)))
+            base_sim = sim_held(file + shifted(driver))
             colour = {k: fold_unseen(driver, "-colour", k) for k in ("colour_twin", "colour_light")}
             ours = {k: u["clean"]["model"] for k, u in colour.items()}
-            sims = {k: held(file + "-colour", k) for k in colour}
+            sims = {k: sim_cells(file + "-colour", k)[0] for k in colour}
             worst = (worst_perturbation(unseen), worst_perturbation(colour["colour_light"]))
         pairs[driver] = (ours["colour_light"], base)
         rows.append([driver, track, f"{base['elapsed_s']:,.0f} s", cell(base), cell(ours["colour_twin"]),
                      cell(ours["colour_light"]),
                      f"{paired_difference(runs_units([ours['colour_light']]), runs_units([base])).difference:+.2f}",
-                     f"{worst[0]} / {worst[1]}", f"{base_sim.split('/')[0]} / {sims['colour_twin'].split('/')[0]} / "
-                     f"{sims['colour_light'].split('/')[0]}"])
+                     f"{worst[0]} / {worst[1]}", f"{base_sim} / {sims['colour_twin']} / {sims['colour_light']}"])
     for track in ("jungle", "lake"):
         drivers = [d for d in COLOUR_FOLDS if FOLDS[d][0] == track]
         if len(drivers) < 3:  # two units' bootstrap only spans their two differences: no interval worth the name
