@@ -849,6 +849,63 @@ def colour_folds() -> str:
                      "colour model", "bidil-sim cells of 12, seed 0: default / DAgger / stateful"], rows)
 
 
+def sim_unit(file: str, model: str, seeds=(0,)) -> tuple[float, float]:
+    """bidil-sim's cells of `model` at `seeds` as one unit for compare: (cells lost, simulated s)."""
+    cells = [c for k, c in results(file)["sim"][model].items() if int(k.split("/")[2]) in seeds]
+    return float(sum(not c["held"] for c in cells)), float(sum(c["sim_time_s"] for c in cells))
+
+
+def state_comparisons() -> str:
+    """docs/state.md: the paired comparisons it cites, departures per 100 s with their 95% interval
+    (a bidil-sim cell lost counts one departure over the seconds it drove)."""
+    from recordings.experiments.compare import autonomy_drives, paired_difference, report_drives, runs_units
+
+    light = [f"recipe-e12-colour-light-s{s}" for s in (0, 1, 2)]
+    twins = [report_drives(results("recipe-e12-colour-s0")), report_drives(results("recipe-e12-colour-s1")),
+             {**autonomy_drives(results("lake-held-out-e12-colour-twin-s2"), "colour_twin_s2"),
+              **autonomy_drives(results("jungle-held-out-e12-colour-twin-s2"), "colour_twin_s2")}]
+    a, b = [], []
+    for file, twin in zip(light, twins):
+        ours = report_drives(results(file))
+        a += [ours[g] for g in ours if g in twin]
+        b += [twin[g] for g in ours if g in twin]
+    unseen = [(autonomy("jungle-unseen-driver-e12-colour-light", "colour_light_s0"),
+               autonomy("jungle-unseen-driver-e12-colour", "colour_twin_s0")),
+              (autonomy("jungle-unseen-driver-e12-colour-s2", "colour_light_s2"),
+               autonomy("jungle-unseen-driver-e12-colour-s2", "colour_twin_s2"))]
+    unseen += [(r["colour_light"], r["colour_twin"]) for r in
+               (results(f"domains-fold-{d}-colour")["recorded"]["jungle-unseen-driver/clean"]
+                for d in ("rmunoz78", "7558422012"))]
+    lake = results("domains-lake-e12-colour-light")["recorded"]
+    kinds = [k for k in lake if not k.endswith("/clean")]
+    seeds, all3 = ("s0", "s1", "s2"), (0, 1, 2)
+    sim_light = [sim_unit(f"domains-e12-colour-light-{s}", f"colour_light_{s}", all3) for s in seeds]
+    sim_twin = [sim_unit("domains-e12-colour", "colour_twin_s0", all3),
+                sim_unit("domains-e12-colour", "colour_twin_s1", all3),
+                sim_unit("domains-e12-colour-light-s2", "colour_twin_s2", all3)]
+    folds = [d for d in COLOUR_FOLDS if d != "nicholas-necyk"]
+    sim_folds = [sim_unit("domains-e12-colour-light-s0", "colour_light_s0")] + [
+        sim_unit(f"domains-fold-{d}-colour", "colour_light") for d in folds]
+    sim_default = [sim_unit(NOW["domains"], "default")] + [
+        sim_unit(FOLDS[d][2] + shifted(d), next(iter(results(FOLDS[d][2] + shifted(d))["sim"]))) for d in folds]
+    rows = [
+        ("the stage with the light against its twin: the held-out parts", "3 training seeds x 12 recordings",
+         paired_difference(runs_units(a), runs_units(b))),
+        ("the same: the unseen jungle drivers",
+         "nicholas-necyk at seeds 0 and 2, the rmunoz78 and 7558422012 folds",
+         paired_difference(runs_units([x for x, _ in unseen]), runs_units([y for _, y in unseen]))),
+        ("the same: bidil-sim's 36 cells", "3 training seeds", paired_difference(sim_light, sim_twin)),
+        ("the stage with the light (seed 0) against the default: the lake's six camera perturbations",
+         "the 6 perturbations, the held-out parts pooled",
+         paired_difference(runs_units([lake[k]["colour_light_s0"] for k in kinds]),
+                           runs_units([results(NOW["domains-lake"])["recorded"][k]["default"] for k in kinds]))),
+        ("the colour recipe's folds against the default's: bidil-sim's 12 cells, renderer seed 0", "5 folds",
+         paired_difference(sim_folds, sim_default)),
+    ]
+    return markdown(["comparison", "units", "departures per 100 s, 95% interval"],
+                    [[what, units, comp.brief()] for what, units, comp in rows])
+
+
 TABLES = {
     "readme-default": readme_default,
     "jungle-judged-again": jungle_judged_again,
@@ -880,6 +937,7 @@ TABLES = {
     "e12-seeds": e12_seeds,
     "stage-variants": stage_variants,
     "colour-folds": colour_folds,
+    "state-comparisons": state_comparisons,
 }
 
 
