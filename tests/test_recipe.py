@@ -79,7 +79,9 @@ def recording_like_sample(dst: Path, edit, images: bool = True) -> Path:
 def test_the_default_recipe_file_holds_every_setting_and_is_what_the_shipped_default_was_made_with(tmp_path):
     recipe = load_recipe("default")
     assert recipe.file == "models/recipes/default.toml"
-    assert {t: set(recipe.settings[t]) - set(OPTIONAL.get(t, {})) for t in SETTINGS} == SETTINGS
+    assert set(recipe.settings) == set(SETTINGS) - {"end_to_end"}  # every stage but the end-to-end fine-tune
+    assert {t: set(recipe.settings[t]) - set(OPTIONAL.get(t, {})) for t in recipe.settings} == {
+        t: SETTINGS[t] for t in recipe.settings}
     assert recipe["frame"]["brightness_shift"] == 0.2  # an optional setting the default sets
     text = (ROOT / recipe.file).read_text()
     unshifted_text = "\n".join(x for x in text.splitlines() if not x.startswith("brightness_shift"))
@@ -87,25 +89,29 @@ def test_the_default_recipe_file_holds_every_setting_and_is_what_the_shipped_def
     unshifted = load_recipe(str(tmp_path / "unshifted.toml"))  # an optional setting left out reads as its value there
     assert "brightness_shift" not in unshifted.settings["frame"] and unshifted["frame"]["brightness_shift"] == 0.0
     prov = read_record(ROOT / "models" / "pretrained" / "cnn_dncp_v2.pt")["provenance"]
-    assert prov["recipe_file"]["file"] == recipe.file and prov["recipe_file"]["settings"] == recipe.settings
-    e2e, stage = prov, prov["init"]["provenance"]   # end to end, over the stage's own round
+    assert prov["recipe_file"]["settings"] == recipe.settings  # made with these settings (from a copy of the file or it)
+    s = recipe.settings
+    e2e = prov if "end_to_end" in s else None  # the whole network fine-tuned end to end, where the recipe has the stage
+    stage = prov["init"]["provenance"] if e2e else prov  # the stateful stage's own round
     stage0 = stage["init"]["provenance"]            # the stage's round 0, over the DAgger twin
     twin = stage0["init"]["provenance"]  # the DAgger twin: the kept round's fine-tune over the frame stage, or,
     kept = "init" in twin                # where no round beat it (round 0 kept), the frame stage itself
     frame = twin["init"]["provenance"] if kept else twin
     assert frame["source"] == "bidil-train --recipe frame"
-    s = recipe.settings
     assert (frame["epochs"], frame["max_items"], frame["lr"], frame["recovery"], frame["smooth_s"],
-            frame.get("recovery_mph", 0), frame.get("brightness_shift", 0)) == (
+            frame.get("recovery_mph", 0), frame.get("brightness_shift", 0), frame.get("colour_gain", 0)) == (
         s["frame"]["epochs"], s["frame"]["max_items"], s["frame"]["lr"], True, s[""]["smooth_s"],
-        s["frame"]["recovery_mph"], recipe["frame"]["brightness_shift"])
+        s["frame"]["recovery_mph"], recipe["frame"]["brightness_shift"], recipe["frame"]["colour_gain"])
     assert not kept or (twin["epochs"], twin["max_items"]) == (s["dagger"]["epochs"], s["dagger"]["max_items"])
     assert (stage0["epochs"], stage0["lr"], stage0["seq_len"], stage0["carry"]) == (
         s["stateful"]["epochs"], s["stateful"]["lr"], s["stateful"]["seq_len"], s["stateful"]["carry"])
+    assert (stage0.get("brightness_shift", 0), stage0.get("colour_gain", 0)) == (
+        recipe["stateful"]["brightness_shift"], recipe["stateful"]["colour_gain"])  # the light the NCPs read
     assert stage["epochs"] == s["stateful"]["epochs"] // 2  # its own round: half the epochs
-    assert (e2e["epochs"], e2e["lr"], e2e["seq_len"], e2e["carry"]) == (
-        s["end_to_end"]["epochs"], s["end_to_end"]["lr"], s["end_to_end"]["seq_len"], s["end_to_end"]["carry"])
-    assert e2e["max_items"] * e2e["seq_len"] * e2e["carry"] == pytest.approx(s["end_to_end"]["frames"], rel=0.01)
+    if e2e:
+        assert (e2e["epochs"], e2e["lr"], e2e["seq_len"], e2e["carry"]) == (
+            s["end_to_end"]["epochs"], s["end_to_end"]["lr"], s["end_to_end"]["seq_len"], s["end_to_end"]["carry"])
+        assert e2e["max_items"] * e2e["seq_len"] * e2e["carry"] == pytest.approx(s["end_to_end"]["frames"], rel=0.01)
 
 
 def test_a_recording_or_recipe_it_cannot_use_is_refused_before_any_stage(tmp_path, tiny, capsys):
