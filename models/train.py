@@ -97,8 +97,8 @@ def train(cfg: TrainConfig) -> Path:
         raise ValueError(f"--mode must be one of {MODES}")
     if cfg.min_tau and not cfg.freeze_trunk:
         raise ValueError("--min-tau goes with --freeze-trunk")
-    if (cfg.max_frame_step != 2 or cfg.ncp_scale != 1) and not cfg.freeze_trunk:
-        raise ValueError("--max-frame-step and --ncp-scale go with --freeze-trunk")
+    if (cfg.max_frame_step != 2 or cfg.ncp_scale != 1 or cfg.distill or cfg.teacher) and not cfg.freeze_trunk:
+        raise ValueError("--max-frame-step, --ncp-scale, --distill and --teacher go with --freeze-trunk")
     unknown = sorted(set(resolved(cfg.log_weights)) - {str(Path(p).resolve()) for p in [*cfg.logs, *cfg.on_policy]})
     if unknown or any(not w > 0 for w in cfg.log_weights.values()):
         raise ValueError(f"--log-weight: each needs one of the recordings and a weight > 0 ({', '.join(unknown)})")
@@ -357,6 +357,12 @@ def main(argv=None) -> None:
                         "in a share --augment-p of the runs, features of centre frames lit as the frame stage's "
                         "augmentation draws it (a shadow, the brightness scaled, shifted, the channels' gains)")
     add_stage_options(p, "--freeze-trunk")
+    p.add_argument("--distill", type=float, default=0.0, metavar="W",
+                   help="--freeze-trunk: fit each frame's steering W of the way to what --teacher steers on it from "
+                        "the zero state, 1 - W to the label (default 0: the labels only)")
+    p.add_argument("--teacher", default="", metavar="TWIN.pt",
+                   help="--distill: the frame model whose steering the NCPs also fit; it must have --init's CNN "
+                        "(the stage's DAgger twin, or --init itself)")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--force", action="store_true", help="replace an existing --out")
     a = vars(p.parse_args(argv))

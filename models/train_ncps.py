@@ -43,6 +43,12 @@ init that has NCPs of that size, a stage's earlier round, keeps its own).
 first step on. Trained freely, the stage drives 18 to 41% of the neurons' cm to zero (the shipped
 default and the fold models of 9486e9d, 2026-12-17; its control none), and a neuron without
 capacitance holds nothing from one frame to the next.
+
+``--distill W --teacher TWIN.pt`` fits each run's steering to a blend: (1 - W) of the loss to the
+labels and W of the loss to what the frame model TWIN.pt (the DAgger twin the stage starts from,
+its trunk and features the same) steers on the same frame from the zero state. The twin holds
+bidil-sim's roads the stage loses at some training seeds (docs/state.md): the blend keeps the
+stage near it where the labels leave it free.
 """
 
 from __future__ import annotations
@@ -58,7 +64,7 @@ import torch
 from tqdm import tqdm
 
 from models.augment import Augmentation, check_light, draw_light
-from models.checkpoint import read_record, save_model
+from models.checkpoint import load_model, read_record, save_model
 from models.dataset import Recording, Segment, elapsed_dt, load_recordings, nominal_dt_s, segments, smoothed, split
 from models.nets import DriveNet, fit_mse, scaled_wirings
 from models.perturb import NOISE_P, Perturbation, parse_perturbation
@@ -132,6 +138,20 @@ def features(net: DriveNet, h: torch.Tensor, dropout: float = 0.0) -> torch.Tens
     if dropout:
         h = torch.nn.functional.dropout(h, dropout)
     return torch.relu(net.features(h))
+
+
+def distill_teacher(path: str, net: DriveNet) -> DriveNet:
+    """The frame model whose steering a stage also fits (--teacher): it must read the frozen trunk
+    and the features of `net`, so that one feature bank serves both."""
+    teacher, record = load_model(path)
+    if record.get("time_unit") != "frame":
+        raise ValueError(f"--teacher {path} keeps a state: it must be a frame model (the stage's DAgger twin)")
+    same = trunk_digest(teacher) == trunk_digest(net) and all(
+        torch.equal(a, b) for a, b in zip(teacher.features.state_dict().values(), net.features.state_dict().values()))
+    if not same:
+        raise ValueError(f"--teacher {path} reads another CNN than --init: it must be the model the stage starts from "
+                         "or one with its trunk")
+    return teacher.eval()
 
 
 class FeatureRuns:
@@ -215,6 +235,8 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
         raise ValueError("--freeze-trunk needs --init MODEL.pt (a frame-mode model)")
     check_stage_options(cfg.min_tau, cfg.max_frame_step, cfg.ncp_scale)
     check_light(cfg.brightness_shift, cfg.colour_gain, cfg.augment_p)
+    if not 0 <= cfg.distill <= 1 or bool(cfg.distill) != bool(cfg.teacher):
+        raise ValueError("--distill W (from 0 to 1) and --teacher TWIN.pt go together")
     stateful = cfg.mode == "sequence"
     time_unit = "second" if stateful else "frame"
     out = Path(cfg.out)
@@ -237,6 +259,7 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
         net = with_fresh_ncps(net, wide, dt0 if stateful else None)
     min_tau = cfg.min_tau if stateful else cfg.min_tau / dt0  # seconds; the control counts frames
     net.apply_weight_constraints(min_tau)  # the floor holds from the first step
+    teacher = distill_teacher(cfg.teacher, net) if cfg.distill else None
     t0 = time.perf_counter()
     cache = {} if feature_cache is None else feature_cache
     trunk, banks = trunk_digest(net), []
@@ -281,6 +304,7 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
                             **({"brightness_shift": cfg.brightness_shift, "colour_gain": cfg.colour_gain,
                                 "light_p": cfg.augment_p, "light_block": LIGHT_BLOCK} if light else {}),
                             **({"min_tau_s": cfg.min_tau} if cfg.min_tau else {}),
+                            **({"distill": cfg.distill, "teacher": str(cfg.teacher)} if teacher else {}),
                             **({} if cfg.keep_init else {"keep_init": False}),
                             "val_frac": cfg.val_frac, "smooth_s": cfg.smooth_s, "torch": str(torch.__version__),
                             **cfg.extra})
@@ -304,6 +328,10 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
             for c in range(0, run_len, cfg.seq_len):
                 x, y, dt = (v[:, c:c + cfg.seq_len] for v in (x_run, y_run, dt_run))
                 with torch.no_grad():
+                    if teacher is not None:  # what the twin steers on each frame, from zero, without dropout
+                        f = features(teacher, x)
+                        taught = teacher.steering(teacher.decide(f.reshape(-1, 1, f.shape[-1]), None, 1.0)[0])
+                        taught = taught.reshape(y.shape)
                     x = features(net, x, dropout)
                 if stateful:
                     pred, state = net.decide(x, state, dt)
@@ -312,6 +340,8 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
                     pred, _ = net.decide(x.reshape(-1, 1, x.shape[-1]), None, 1.0)
                     pred = pred.reshape(y.shape + pred.shape[2:])
                 loss = net.loss(pred, y)
+                if teacher is not None:
+                    loss = (1 - cfg.distill) * loss + cfg.distill * net.loss(pred, taught)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()

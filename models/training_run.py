@@ -70,6 +70,8 @@ class TrainConfig:
                               # (False: the best epoch even so)
     ncp_scale: float = 1.0    # --freeze-trunk: fresh NCPs with this many times the inter and command neurons
                               # (1: the init's own NCPs)
+    distill: float = 0.0      # --freeze-trunk: the share of the loss fitted to --teacher's steering (0: none)
+    teacher: str = ""         # --freeze-trunk --distill: the frame model (the stage's twin) whose steering it fits
     progress: bool = True
     progress_label: str = ""  # the progress bar's name (default "train"): one bar for the run, with its ETA
     extra: dict = field(default_factory=dict)  # more provenance for the model file (e.g. the data's origin)

@@ -62,8 +62,9 @@ SETTINGS = {  # every setting a recipe file holds, by table ("" the top level)
     "end_to_end": {"epochs", "frames", "lr", "seq_len", "carry"},
     "report": {"frames"},
 }
+# settings a file may leave out, and their values then
 OPTIONAL = {"frame": {"brightness_shift": 0.0, "colour_gain": 0.0},
-            "stateful": {"brightness_shift": 0.0, "colour_gain": 0.0}}  # settings a file may leave out, and their values then
+            "stateful": {"brightness_shift": 0.0, "colour_gain": 0.0, "distill": 0.0}}
 MIN_MEDIAN_MPH = 0.5  # a recording whose car stands still has no path to drive or label
 
 
@@ -253,6 +254,7 @@ class RecipeRun:
                                    self.seed, s["rounds"], s["drive_frames"], s["epochs"], self.features,
                                    seq_len=s["seq_len"], carry=s["carry"], lr=s["lr"],
                                    brightness_shift=s["brightness_shift"], colour_gain=s["colour_gain"],
+                                   distill=s["distill"],
                                    progress=self.progress)
         return ({"model": str(model), "drives": {str(d): str(src) for d, src in drives.items()}},
                 f"validation MSE {read_record(model)['metrics']['val_mse']:.4f}, the state kept through each segment")

@@ -75,15 +75,16 @@ def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: 
                 epochs: int, features: dict, seq_len: int = SEQ_LEN, carry: int = CARRY, lr: float = 1e-3,
                 camera_noise: str = "", min_tau: float = 0.0, max_frame_step: int = 2, ncp_scale: float = 1.0,
                 brightness_shift: float = 0.0, colour_gain: float = 0.0, keep_init: bool = True,
-                progress: bool = False) -> Path:
+                distill: float = 0.0, teacher: Path | None = None, progress: bool = False) -> Path:
     """The NCPs of `init` (its architecture and label smoothing kept: made_as) retrained over its
     frozen trunk on `logs` (their centre camera) and the `on_policy` drives (folder -> the
     recording driven), with the state carried (`stateful`) or every frame from zero (the control),
     each recording and its drives weighed as `init` was trained (--log-weight). `features`: the
     trunk's outputs, kept between the trainings that start from one model file. `brightness_shift`,
     `colour_gain`: a share of the runs reads features of frames lit as the frame stage's
-    augmentation (bidil-train --freeze-trunk --colour-gain). keep_init: `init` stays where no epoch
-    beats it on validation (False: the best epoch even so)."""
+    augmentation (bidil-train --freeze-trunk --colour-gain). `distill`: that share of the loss fits
+    what the frame model `teacher` steers (bidil-train --distill). keep_init: `init` stays where no
+    epoch beats it on validation (False: the best epoch even so)."""
     from models.train_ncps import train_ncps
     from models.training_run import TrainConfig, epochs_done
     from recordings.dagger import inherited_weights
@@ -97,6 +98,7 @@ def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: 
                       init=str(init), freeze_trunk=True, recovery=True, on_policy=[str(p) for p in on_policy],
                       camera_noise=camera_noise, min_tau=min_tau, max_frame_step=max_frame_step, ncp_scale=ncp_scale,
                       brightness_shift=brightness_shift, colour_gain=colour_gain, keep_init=keep_init,
+                      distill=distill, teacher=str(teacher) if distill else "",
                       log_weights=inherited_weights(init, logs, on_policy),
                       progress=progress, progress_label=out.stem,
                       extra={"source": "recordings.stages.train_stage"})
@@ -109,9 +111,12 @@ def own_rounds(twin: Path, srcs: list, twin_drives: dict[Path, Path], work: Path
     """Round 0: the NCP stage over `twin` on the recordings and the twin's drives; each later
     round drives the model it made (its state kept if `stateful`), adds those drives and
     fine-tunes for half the epochs, keeping its init where no epoch beats it on the recordings'
-    held-out frames (`round_keep` "best") or its own best epoch even so ("own"). Returns the last
-    round's model and the drives it trained on."""
+    held-out frames (`round_keep` "best") or its own best epoch even so ("own"). With a `distill`
+    share in `stage`, every round also fits `twin`'s steering. Returns the last round's model and
+    the drives it trained on."""
     logs = [s.log for s in srcs]
+    if stage.get("distill"):
+        stage["teacher"] = twin
     model = train_stage(twin, logs, twin_drives, work / f"{name}_r0.pt", stateful, seed, epochs, features,
                         progress=progress, **stage)
     on_policy = dict(twin_drives)

@@ -47,6 +47,7 @@ carry = 2
 rounds = 1
 drive_frames = 20
 colour_gain = 0.2
+distill = 0.5
 [end_to_end]
 epochs = 2
 frames = 32
@@ -215,6 +216,9 @@ def test_the_recipe_stopped_mid_stage_and_between_stages_resumes_to_the_uninterr
     assert read_record(whole.with_suffix(".work") / "dagger" / "model.pt")["provenance"]["colour_gain"] == 0.2
     lit = read_record(whole.with_suffix(".work") / "stateful_r0.pt")["provenance"]  # the NCPs read the light too
     assert (lit["colour_gain"], lit["brightness_shift"], lit["light_p"]) == (0.2, 0, 0.6)
+    twin = str(whole.with_suffix(".work") / "dagger" / "model.pt")  # every round of the stage fits the twin's steering
+    own = read_record(whole.with_suffix(".work") / "stateful_r1.pt")["provenance"]
+    assert (lit["distill"], lit["teacher"], own["distill"], own["teacher"]) == (0.5, twin, 0.5, twin)
     assert prov["recipe_file"]["file"] == str(tiny.resolve()) and prov["recipe_file"]["settings"] == load_recipe(
         str(tiny)).settings
 

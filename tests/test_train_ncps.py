@@ -370,3 +370,46 @@ def test_min_tau_floors_every_neurons_leak_time_constant_from_the_first_step(tmp
     with pytest.raises(ValueError, match="--min-tau must be >= 0"):
         train(TrainConfig([str(SAMPLE)], "cnn_dncp_v2", str(tmp_path / "x.pt"), mode="sequence", init=str(frame_model),
                           freeze_trunk=True, min_tau=-1.0))
+
+
+def test_distill_fits_the_stage_to_its_twins_steering_where_the_labels_leave_it_free(tmp_path, frame_model):
+    """--distill W --teacher TWIN: W of the loss fits what TWIN steers on each frame from zero. At
+    W = 1 the stage ends nearer the teacher's steering than the same training on the labels; a
+    teacher with another CNN, a stateful one, or W without a teacher is refused."""
+    from models.train_ncps import whole_segment_mse
+
+    torch.manual_seed(7)
+    twin = load_model(frame_model)[0]
+    twin.ncps = DriveNet("cnn_dncp_v2").ncps  # the same CNN and features, other NCPs: it steers otherwise
+    teacher = save_model(tmp_path / "teacher.pt", twin.eval(), time_unit="frame", nominal_dt_s=1 / 15,
+                         provenance={"source": "test"})
+    (rec,) = load_recordings([SAMPLE], ("center",))
+    bank = feature_bank(twin, rec)
+    with torch.no_grad():
+        x = features(twin, torch.from_numpy(bank[("center", False)]))
+        taught = twin.steering(twin.decide(x[:, None], None, 1.0)[0]).reshape(-1).numpy()
+    rec.steering = taught.astype(rec.steering.dtype)  # scored against the teacher's steering, not the labels
+    seg = [(s, bank) for s in segments(rec, 0, len(rec))]
+    features_cache: dict = {}
+    gap = {}
+    for w in (0.0, 1.0):
+        out = tmp_path / f"w{w}.pt"
+        train_ncps(TrainConfig([str(SAMPLE)], "cnn_dncp_v2", str(out), mode="sequence", seq_len=8, carry=2, epochs=3,
+                               max_items=32, batch=8, lr=1e-2, init=str(frame_model), freeze_trunk=True,
+                               keep_init=False, distill=w, teacher=str(teacher) if w else "", progress=False),
+                   features_cache)
+        net, record = load_model(out)
+        gap[w] = whole_segment_mse(net, seg, nominal_dt_s([rec]), True)
+        assert record["provenance"].get("distill", 0.0) == w
+    assert read_record(tmp_path / "w1.0.pt")["provenance"]["teacher"] == str(teacher)
+    assert gap[1.0] < gap[0.0], gap
+    base = dict(mode="sequence", init=str(frame_model), freeze_trunk=True, progress=False)
+    other = save_model(tmp_path / "other.pt", DriveNet("cnn_dncp_v2").eval(), time_unit="frame",
+                       nominal_dt_s=1 / 15, provenance={"source": "test"})
+    stateful = tmp_path / "w1.0.pt"
+    for kw, why in (({"distill": 0.5}, "go together"), ({"teacher": str(teacher)}, "go together"),
+                    ({"distill": 1.5, "teacher": str(teacher)}, "go together"),
+                    ({"distill": 0.5, "teacher": str(other)}, "reads another CNN"),
+                    ({"distill": 0.5, "teacher": str(stateful)}, "must be a frame model")):
+        with pytest.raises(ValueError, match=why):
+            train_ncps(TrainConfig([str(SAMPLE)], "cnn_dncp_v2", str(tmp_path / "x.pt"), **base, **kw), features_cache)
