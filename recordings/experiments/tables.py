@@ -27,16 +27,21 @@ PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 BLOCK = re.compile(r"(<!-- table: ([\w:-]+) -->\n)(.*?)(<!-- /table -->)", re.DOTALL)
 EXPERT = "the recorded path's expert"  # the autonomy table's name for the world's ceiling
 # The default (and its twin) is measured in the NOW files, under the names "default" and
-# "frame_twin"; the PREVIOUS ones hold the default it replaced on 2026-12-24 (the same recipe
-# without the brightness shift) under the same names, the "-2026-12-24" ones the default before
-# that (labels smoothed over 1.5 s); the undated ones the default shipped 2026-12-21 to
-# 2026-12-24, beside every other model.
+# "frame_twin": the default shipped 2026-12-25 (the colour recipe, its NCPs reading the light). The
+# SHIFTED ones hold the default it replaced (2026-12-24, the brightness shifted; what the
+# experiments of 2026-12-24 and 2026-12-25 were decided against), the UNSHIFTED ones the default
+# before that (the same recipe without the shift) under the same names, the "-2026-12-24" ones the
+# default before that (labels smoothed over 1.5 s); the undated ones the default shipped
+# 2026-12-21 to 2026-12-24, beside every other model.
 FILES = ("lake-held-out", "jungle-held-out", "jungle-unseen-driver", "domains", "domains-lake")
-NOW = {f: f"{f}-shift" for f in FILES}
-PREVIOUS = {f: f"{f}-labels05" for f in FILES}
-PREVIOUS_NAME = "the unshifted default (2026-12-24)"
-# The jungle's autonomy tables on its whole road (the recorded world since 2026-12-24 reads its painted
-# centre line); the NOW files were measured on the human's lane +-2.5 m, the world before.
+NOW = {f: f"{f}-light" for f in FILES}
+SHIFTED = {f: f"{f}-shift" for f in FILES}
+SHIFTED_NAME = "the shifted default (2026-12-24)"
+UNSHIFTED = {f: f"{f}-labels05" for f in FILES}
+UNSHIFTED_NAME = "the unshifted default (2026-12-24)"
+# The jungle's whole road (the recorded world since 2026-12-24 reads its painted centre line): the
+# shifted default and every other model; the SHIFTED files were measured on the human's lane +-2.5 m,
+# the world before. The NOW files are on the whole road.
 JUNGLE = {f: f"{f}-paint" for f in ("jungle-held-out", "jungle-unseen-driver")}
 BEFORE = "the default of 2026-12-21"
 
@@ -77,7 +82,7 @@ def readme_default() -> str:
     sim = lambda f, m: f"{held(f, m)}; {held(f, m, seeds=(0, 1, 2))}"  # noqa: E731
 
     def row(what: str, file: str, authors: str) -> list[str]:
-        now = JUNGLE.get(file, NOW[file])
+        now = NOW[file]
         return [what.format(s=seconds(now)), *[cell(autonomy(now, m)) for m in ("default", "frame_twin")],
                 cell(autonomy(authors, "authors_cnn")), cell(autonomy(now, EXPERT))]
 
@@ -99,7 +104,7 @@ def jungle_judged_again() -> str:
     """docs/closed-loop.md: every shipped model and the authors' on the jungle's whole road (the
     world since 2026-12-24: its painted centre line) and on the human's lane (the world before)."""
     groups = [("**the world's ceiling** (the expert, the human's steering)", [EXPERT]),
-              ("default (cnn_dncp_v2.pt)", ["default"]), ("frame twin (cnn_dncp_v2_frame.pt)", ["frame_twin"]),
+              (SHIFTED_NAME, ["default"]), (f"{SHIFTED_NAME}'s frame twin", ["frame_twin"]),
               ("cnn / cnn_ncp / cnn_dncp (shipped)", ["cnn", "cnn_ncp", "cnn_dncp"]),
               ("cnn_dncp_v3 / cnn_dncp_v4 (shipped)", ["cnn_dncp_v3", "cnn_dncp_v4"]),
               ("sim_cnn_dncp_v2 (shipped, bidil-sim's lake only)", ["sim_cnn_dncp_v2"]),
@@ -107,8 +112,8 @@ def jungle_judged_again() -> str:
               ("authors' cnn_ncp / cnn_dncp", ["authors_cnn_ncp", "authors_cnn_dncp"]),
               ("authors' cnn_dncp_v2", ["authors_cnn_dncp_v2"]),
               ("authors' cnn_dncp_v3 / cnn_dncp_v4", ["authors_cnn_dncp_v3", "authors_cnn_dncp_v4"])]
-    # the lane world's figures: today's default and twin in the NOW files, the rest in the undated ones
-    lane = lambda f, n: NOW[f] if n in ("default", "frame_twin") else f  # noqa: E731
+    # the lane world's figures: the shifted default and twin in the SHIFTED files, the rest in the undated ones
+    lane = lambda f, n: SHIFTED[f] if n in ("default", "frame_twin") else f  # noqa: E731
     rows = []
     for label, names in groups:
         row = [label]
@@ -147,7 +152,9 @@ def domains_cells() -> str:
                       if m.removeprefix("authors_") in archs else len(archs), m)
     order = [(NOW["domains"], "default", "default (cnn_dncp_v2.pt)"),
              (NOW["domains"], "frame_twin", "its frame twin (cnn_dncp_v2_frame.pt)"),
-             (PREVIOUS["domains"], "default", PREVIOUS_NAME), (PREVIOUS["domains"], "frame_twin", f"{PREVIOUS_NAME}'s twin")]
+             (SHIFTED["domains"], "default", SHIFTED_NAME), (SHIFTED["domains"], "frame_twin", f"{SHIFTED_NAME}'s twin"),
+             (UNSHIFTED["domains"], "default", UNSHIFTED_NAME),
+             (UNSHIFTED["domains"], "frame_twin", f"{UNSHIFTED_NAME}'s twin")]
     order += [("domains", m, labels[m]) for m in ("default", "frame_twin") if m in sim]
     order += [("domains", m, labels.get(m, m.replace("authors_", "the authors' ") if m.startswith("authors_")
                                         else f"{m} (shipped)"))
@@ -171,20 +178,22 @@ PERTURBATIONS = {"clean": "clean", "brightness:0.3": "brightness +0.3", "brightn
 
 
 def domains_perturbations() -> str:
-    """docs/generalisation.md: the held-out jungle parts under each camera perturbation."""
-    now, prev, rec = (results(f)["recorded"] for f in (NOW["domains"], PREVIOUS["domains"], "domains"))
-    columns = [(now, "default"), (now, "frame_twin"), (prev, "default"), (rec, "default"), (rec, "authors_cnn"),
+    """docs/generalisation.md: the held-out jungle parts under each camera perturbation, on the human's
+    lane (the world before 2026-12-24 at 5a8e645): the defaults of 2026-12-24 and 2026-12-21, the authors'."""
+    shifted, prev, rec = (results(f)["recorded"] for f in (SHIFTED["domains"], UNSHIFTED["domains"], "domains"))
+    columns = [(shifted, "default"), (shifted, "frame_twin"), (prev, "default"), (rec, "default"), (rec, "authors_cnn"),
                (rec, "authors_cnn_dncp_v2")]
-    return markdown(["camera", "default", "frame twin", PREVIOUS_NAME, BEFORE, "authors' cnn", "authors' cnn_dncp_v2"],
+    return markdown(["camera", SHIFTED_NAME, "its frame twin", UNSHIFTED_NAME, BEFORE, "authors' cnn",
+                     "authors' cnn_dncp_v2"],
                     [[label, *[cell(r[f"jungle-held-out/{p}"][m]) for r, m in columns]]
                      for p, label in PERTURBATIONS.items()])
 
 
 def lake_perturbations() -> str:
-    """docs/generalisation.md: the default and the 1.5 s default on the lake's held-out parts under each perturbation."""
-    rec, prev = (results(f)["recorded"] for f in (NOW["domains-lake"], PREVIOUS["domains-lake"]))
+    """docs/generalisation.md: the default and the one it replaced on the lake's held-out parts under each perturbation."""
+    rec, prev = (results(f)["recorded"] for f in (NOW["domains-lake"], SHIFTED["domains-lake"]))
     return markdown(["camera", f"default (held-out parts of 10 recordings, {rec['lake-held-out/clean']['default']['elapsed_s']:,.0f} s)",
-                     PREVIOUS_NAME],
+                     SHIFTED_NAME],
                     [["(the world's ceiling: its expert reads no frame)", cell(rec["lake-held-out/clean"]["ceiling"]),
                       cell(prev["lake-held-out/clean"]["ceiling"])],
                      *[[label, cell(rec[f"lake-held-out/{p}"]["default"]), cell(prev[f"lake-held-out/{p}"]["default"])]
@@ -430,10 +439,10 @@ def jungle_whole_road() -> str:
     the default's left-out driver, and each other jungle fold's model on the driver it left out."""
     rows = []
     for what, paint, lane in [
-            ("held-out parts of rmunoz78, 7558422012 (the default)", autonomy(JUNGLE["jungle-held-out"], "default"),
-             autonomy(NOW["jungle-held-out"], "default")),
-            ("nicholas-necyk, left out (the default: its fold is the default's own run)",
-             autonomy(JUNGLE["jungle-unseen-driver"], "default"), autonomy(NOW["jungle-unseen-driver"], "default")),
+            ("held-out parts of rmunoz78, 7558422012 (the default of 2026-12-24)", autonomy(JUNGLE["jungle-held-out"], "default"),
+             autonomy(SHIFTED["jungle-held-out"], "default")),
+            ("nicholas-necyk, left out (the default of 2026-12-24: its fold is that default's own run)",
+             autonomy(JUNGLE["jungle-unseen-driver"], "default"), autonomy(SHIFTED["jungle-unseen-driver"], "default")),
             *[(f"{d}, left out (its fold's model)", autonomy(f"jungle-fold-{d}-paint", "default"),
                fold_unseen(d, shifted(d))["clean"]["model"]) for d in ("rmunoz78", "7558422012")]]:
         rows.append([what, f"{paint['elapsed_s']:,.0f} s", cell(paint), cell(lane)])
@@ -464,7 +473,7 @@ def frame_heads() -> str:
     its twin: the jungle's held-out parts and unseen driver, the lake's held-out parts."""
     def files(suffix: str | None) -> tuple[list[str], list[str]]:
         if suffix is None:
-            return [JUNGLE["jungle-held-out"], JUNGLE["jungle-unseen-driver"]], [NOW["lake-held-out"]]
+            return [JUNGLE["jungle-held-out"], JUNGLE["jungle-unseen-driver"]], [SHIFTED["lake-held-out"]]
         return [f"jungle-held-out{suffix}", f"jungle-unseen-driver{suffix}"], [f"lake-held-out{suffix}"]
 
     (tj, tl), rows = files(None), []
@@ -784,9 +793,11 @@ STAGE_VARIANTS = (  # (row, training seed, bidil-sim's file and name, the real f
     ("its stateful stage", 0, "domains-e12-colour-stages", "colour_stateful_r1_s0",
      ("-e12-colour-stage", "colour_stateful_stage_s0")),
     ("the stage reading the light", 0, "domains-e12-colour-light-s0", "colour_light_s0", "recipe-e12-colour-light-s0"),
+    ("the same, fitting its twin half-way (distill 0.5)", 0, "domains-distill-s0", "distill_s0", "recipe-distill-s0"),
     ("the DAgger model (the twin)", 2, "domains-e12-colour-light-s2", "colour_twin_s2",
      ("-e12-colour-twin-s2", "colour_twin_s2")),
     ("the stage reading the light", 2, "domains-e12-colour-light-s2", "colour_light_s2", "recipe-e12-colour-light-s2"),
+    ("the same, fitting its twin half-way (distill 0.5)", 2, "domains-distill-s2", "distill_s2", "recipe-distill-s2"),
 )
 
 
@@ -819,7 +830,7 @@ def colour_folds() -> str:
     for driver in COLOUR_FOLDS:
         track, _, file = FOLDS[driver]
         if driver == "nicholas-necyk":
-            base, base_sim = autonomy(JUNGLE["jungle-unseen-driver"], "default"), sim_cells(NOW["domains"], "default")[0]
+            base, base_sim = autonomy(JUNGLE["jungle-unseen-driver"], "default"), sim_cells(SHIFTED["domains"], "default")[0]
             ours = {k: autonomy(a, m) for k, (a, _, m) in NICK_COLOUR.items()}
             sims = {k: sim_cells(d, m)[0] for k, (_, d, m) in NICK_COLOUR.items()}
             worst = ("-", "-")
@@ -843,10 +854,10 @@ def colour_folds() -> str:
         a, b = ([pairs[d][k] for d in drivers] for k in (0, 1))
         rows.append([f"the {len(drivers)} {track} drivers, pooled", track, "", "", "", "",
                      paired_difference(runs_units(a), runs_units(b)).brief(), "", ""])
-    return markdown(["driver left out", "track", "its drive (9 mph)", "the default's fold", "colour: the DAgger model",
-                     "colour: the stateful stage with the light", "the latter against the default's fold: "
-                     "departures per 100 s (pooled: 95% interval)", "worst camera perturbation: the default's fold / the stateful "
-                     "colour model", "bidil-sim cells of 12, seed 0: default / DAgger / stateful"], rows)
+    return markdown(["driver left out", "track", "its drive (9 mph)", "the shifted default's fold", "colour: the DAgger model",
+                     "colour: the stateful stage with the light", "the latter against the shifted default's fold: "
+                     "departures per 100 s (pooled: 95% interval)", "worst camera perturbation: the shifted default's fold / the stateful "
+                     "colour model", "bidil-sim cells of 12, seed 0: shifted default / DAgger / stateful"], rows)
 
 
 def sim_unit(file: str, model: str, seeds=(0,)) -> tuple[float, float]:
@@ -886,7 +897,7 @@ def state_comparisons() -> str:
     folds = [d for d in COLOUR_FOLDS if d != "nicholas-necyk"]
     sim_folds = [sim_unit("domains-e12-colour-light-s0", "colour_light_s0")] + [
         sim_unit(f"domains-fold-{d}-colour", "colour_light") for d in folds]
-    sim_default = [sim_unit(NOW["domains"], "default")] + [
+    sim_default = [sim_unit(SHIFTED["domains"], "default")] + [
         sim_unit(FOLDS[d][2] + shifted(d), next(iter(results(FOLDS[d][2] + shifted(d))["sim"]))) for d in folds]
     rows = [
         ("the stage with the light against its twin: the held-out parts", "3 training seeds x 12 recordings",
@@ -895,19 +906,53 @@ def state_comparisons() -> str:
          "nicholas-necyk at seeds 0 and 2, the rmunoz78 and 7558422012 folds",
          paired_difference(runs_units([x for x, _ in unseen]), runs_units([y for _, y in unseen]))),
         ("the same: bidil-sim's 36 cells", "3 training seeds", paired_difference(sim_light, sim_twin)),
-        ("the stage with the light (seed 0) against the default: the lake's six camera perturbations",
+        ("the stage with the light (seed 0) against the shifted default: the lake's six camera perturbations",
          "the 6 perturbations, the held-out parts pooled",
          paired_difference(runs_units([lake[k]["colour_light_s0"] for k in kinds]),
-                           runs_units([results(NOW["domains-lake"])["recorded"][k]["default"] for k in kinds]))),
-        ("the colour recipe's folds against the default's: bidil-sim's 12 cells, renderer seed 0", "5 folds",
+                           runs_units([results(SHIFTED["domains-lake"])["recorded"][k]["default"] for k in kinds]))),
+        ("the colour recipe's folds against the shifted default's: bidil-sim's 12 cells, renderer seed 0", "5 folds",
          paired_difference(sim_folds, sim_default)),
     ]
     return markdown(["comparison", "units", "departures per 100 s, 95% interval"],
                     [[what, units, comp.brief()] for what, units, comp in rows])
 
 
+def ship_light() -> str:
+    """docs/state.md: the default shipped 2026-12-25 against the one it replaced, each measured as
+    the default (the jungle on its whole road: the replaced one in the JUNGLE files), paired by log,
+    by renderer seed and by perturbation."""
+    from recordings.experiments.compare import paired_difference, runs_units
+
+    rows = []
+    for what, file, old in [("lake, the 10 recordings' held-out parts", "lake-held-out", SHIFTED["lake-held-out"]),
+                            ("jungle, the 2 recordings' held-out parts", "jungle-held-out", JUNGLE["jungle-held-out"]),
+                            ("jungle, nicholas-necyk (no model trained on him)", "jungle-unseen-driver",
+                             JUNGLE["jungle-unseen-driver"])]:
+        new = NOW[file]
+        rows.append([what, seconds(new), cell(autonomy(new, "default")), cell(autonomy(new, "frame_twin")),
+                     cell(autonomy(old, "default")), paired_by_log(([new], "default"), ([old], "default"))])
+    seeds = (0, 1, 2)
+    rows.append(["bidil-sim, 3 tracks x 4 weathers, renderer seeds 0-2 (cells held)", "",
+                 held(NOW["domains"], "default", seeds=seeds), held(NOW["domains"], "frame_twin", seeds=seeds),
+                 held(SHIFTED["domains"], "default", seeds=seeds),
+                 paired_difference([sim_unit(NOW["domains"], "default", (k,)) for k in seeds],
+                                   [sim_unit(SHIFTED["domains"], "default", (k,)) for k in seeds]).brief()])
+    new, old = (results(f[0])["recorded"] for f in ((NOW["domains-lake"],), (SHIFTED["domains-lake"],)))
+    kinds = [k for k in new if not k.endswith("/clean")]
+    worst = lambda rec: min(kinds, key=lambda k: rec[k]["default"]["autonomy_pct"])  # noqa: E731
+    rows.append(["lake held-out parts under the six camera perturbations (the worst)", "",
+                 f"{PERTURBATIONS[worst(new).split('/')[1]]}: {cell(new[worst(new)]['default'])}", "-",
+                 f"{PERTURBATIONS[worst(old).split('/')[1]]}: {cell(old[worst(old)]['default'])}",
+                 paired_difference(runs_units([new[k]["default"] for k in kinds]),
+                                   runs_units([old[k]["default"] for k in kinds])).brief()])
+    return markdown(["frames (recorded world: every frame, commanded 9 mph, the road rule)", "driven",
+                     "the default (2026-12-25)", "its frame twin", SHIFTED_NAME,
+                     "the default against it: departures per 100 s, 95% interval"], rows)
+
+
 TABLES = {
     "readme-default": readme_default,
+    "ship-light": ship_light,
     "jungle-judged-again": jungle_judged_again,
     "domains-cells": domains_cells,
     "domains-perturbations": domains_perturbations,
