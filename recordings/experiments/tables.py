@@ -733,11 +733,13 @@ def sharp_steering() -> str:
                       f"{x['share']:.2f}", f"{x['max_abs']:.2f}"] for name, x in r["models"].items()])
 
 
-def frame_rates_e12() -> str:
-    """docs/generalisation.md: the 12-epoch models, stateful and not, and the shipped pair at 10 and 60 fps."""
+def frame_rates(file: str) -> str:
+    """A frame_rates result file's table: each model at 10 and 60 fps (docs/generalisation.md: the
+    12-epoch models and the pair shipped then, frame-rates-e12; docs/state.md: the default shipped
+    2026-12-25 and its twin, frame-rates-light)."""
     from recordings.experiments.frame_rates import table
 
-    r = results("frame-rates-e12")
+    r = results(file)
     return table(r["rows"], {path: name for name, path in r["names"].items()})
 
 
@@ -978,7 +980,8 @@ TABLES = {
     "frame-heads": frame_heads,
     "architectures": architectures,
     "sharp-steering": sharp_steering,
-    "frame-rates-e12": frame_rates_e12,
+    "frame-rates-e12": lambda: frame_rates("frame-rates-e12"),
+    "frame-rates-light": lambda: frame_rates("frame-rates-light"),
     "e12-seeds": e12_seeds,
     "stage-variants": stage_variants,
     "colour-folds": colour_folds,
