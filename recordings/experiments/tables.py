@@ -952,6 +952,22 @@ def ship_light() -> str:
                      "the default against it: departures per 100 s, 95% interval"], rows)
 
 
+def jungle_share() -> str:
+    """docs/state.md: the default's recipe with the jungle 0.7 of the draws against the default
+    (a half): the held-out parts, the unseen jungle driver, bidil-sim; paired by log against it."""
+    new, old = "recipe-jungle07-s0", "recipe-e12-colour-light-s0"  # the default is its recipe's seed-0 run
+    rows = [["a half (the default)", report_cell(old, "lake"), report_cell(old, "jungle"),
+             cell(autonomy(NOW["jungle-unseen-driver"], "default")), held(NOW["domains"], "default", seeds=(0, 1, 2)),
+             "", ""],
+            ["0.7", report_cell(new, "lake"), report_cell(new, "jungle"),
+             cell(autonomy("jungle-unseen-driver-jungle07", "jungle07")),
+             held("domains-jungle07", "jungle07", seeds=(0, 1, 2)),
+             *[reports_compared([(new, old)], t) for t in ("lake", "jungle")]]]
+    return markdown(["the jungle's share of the draws (seed 0)", "lake held-out parts", "jungle held-out parts",
+                     "nicholas-necyk (unseen)", "bidil-sim, seeds 0-2", "lake, against the default (per 100 s)",
+                     "jungle, against the default"], rows)
+
+
 TABLES = {
     "readme-default": readme_default,
     "ship-light": ship_light,
@@ -982,6 +998,7 @@ TABLES = {
     "sharp-steering": sharp_steering,
     "frame-rates-e12": lambda: frame_rates("frame-rates-e12"),
     "frame-rates-light": lambda: frame_rates("frame-rates-light"),
+    "jungle-share": jungle_share,
     "e12-seeds": e12_seeds,
     "stage-variants": stage_variants,
     "colour-folds": colour_folds,
