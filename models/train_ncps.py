@@ -47,8 +47,8 @@ capacitance holds nothing from one frame to the next.
 ``--distill W --teacher TWIN.pt`` fits each run's steering to a blend: (1 - W) of the loss to the
 labels and W of the loss to what the frame model TWIN.pt (the DAgger twin the stage starts from,
 its trunk and features the same) steers on the same frame from the zero state. The twin holds
-bidil-sim's roads the stage loses at some training seeds (docs/state.md): the blend keeps the
-stage near it where the labels leave it free.
+bidil-sim's roads the stage loses at some training seeds; at W = 0.5 over the colour recipe the
+stage still lost them (seeds 0 and 2, docs/state.md).
 """
 
 from __future__ import annotations
