@@ -868,6 +868,15 @@ def sim_unit(file: str, model: str, seeds=(0,)) -> tuple[float, float]:
     return float(sum(not c["held"] for c in cells)), float(sum(c["sim_time_s"] for c in cells))
 
 
+def perturbations_compared(a: tuple[dict, str], b: tuple[dict, str]):
+    """A against B, each (a domains file's recorded groups, model), paired over A's camera
+    perturbations (the clean drives left out): compare's Comparison."""
+    from recordings.experiments.compare import paired_difference, runs_units
+
+    kinds = [k for k in a[0] if not k.endswith("/clean")]
+    return paired_difference(*(runs_units([rec[k][model] for k in kinds]) for rec, model in (a, b)))
+
+
 def state_comparisons() -> str:
     """docs/state.md: the paired comparisons it cites, departures per 100 s with their 95% interval
     (a bidil-sim cell lost counts one departure over the seconds it drove)."""
@@ -890,7 +899,6 @@ def state_comparisons() -> str:
                (results(f"domains-fold-{d}-colour")["recorded"]["jungle-unseen-driver/clean"]
                 for d in ("rmunoz78", "7558422012"))]
     lake = results("domains-lake-e12-colour-light")["recorded"]
-    kinds = [k for k in lake if not k.endswith("/clean")]
     seeds, all3 = ("s0", "s1", "s2"), (0, 1, 2)
     sim_light = [sim_unit(f"domains-e12-colour-light-{s}", f"colour_light_{s}", all3) for s in seeds]
     sim_twin = [sim_unit("domains-e12-colour", "colour_twin_s0", all3),
@@ -910,8 +918,7 @@ def state_comparisons() -> str:
         ("the same: bidil-sim's 36 cells", "3 training seeds", paired_difference(sim_light, sim_twin)),
         ("the stage with the light (seed 0) against the shifted default: the lake's six camera perturbations",
          "the 6 perturbations, the held-out parts pooled",
-         paired_difference(runs_units([lake[k]["colour_light_s0"] for k in kinds]),
-                           runs_units([results(SHIFTED["domains-lake"])["recorded"][k]["default"] for k in kinds]))),
+         perturbations_compared((lake, "colour_light_s0"), (results(SHIFTED["domains-lake"])["recorded"], "default"))),
         ("the colour recipe's folds against the shifted default's: bidil-sim's 12 cells, renderer seed 0", "5 folds",
          paired_difference(sim_folds, sim_default)),
     ]
@@ -923,7 +930,7 @@ def ship_light() -> str:
     """docs/state.md: the default shipped 2026-12-25 against the one it replaced, each measured as
     the default (the jungle on its whole road: the replaced one in the JUNGLE files), paired by log,
     by renderer seed and by perturbation."""
-    from recordings.experiments.compare import paired_difference, runs_units
+    from recordings.experiments.compare import paired_difference
 
     rows = []
     for what, file, old in [("lake, the 10 recordings' held-out parts", "lake-held-out", SHIFTED["lake-held-out"]),
@@ -939,14 +946,14 @@ def ship_light() -> str:
                  held(SHIFTED["domains"], "default", seeds=seeds),
                  paired_difference([sim_unit(NOW["domains"], "default", (k,)) for k in seeds],
                                    [sim_unit(SHIFTED["domains"], "default", (k,)) for k in seeds]).brief()])
-    new, old = (results(f[0])["recorded"] for f in ((NOW["domains-lake"],), (SHIFTED["domains-lake"],)))
-    kinds = [k for k in new if not k.endswith("/clean")]
-    worst = lambda rec: min(kinds, key=lambda k: rec[k]["default"]["autonomy_pct"])  # noqa: E731
-    rows.append(["lake held-out parts under the six camera perturbations (the worst)", "",
-                 f"{PERTURBATIONS[worst(new).split('/')[1]]}: {cell(new[worst(new)]['default'])}", "-",
-                 f"{PERTURBATIONS[worst(old).split('/')[1]]}: {cell(old[worst(old)]['default'])}",
-                 paired_difference(runs_units([new[k]["default"] for k in kinds]),
-                                   runs_units([old[k]["default"] for k in kinds])).brief()])
+    new, old = (results(f)["recorded"] for f in (NOW["domains-lake"], SHIFTED["domains-lake"]))
+
+    def worst(rec: dict) -> str:
+        kind = min((k for k in rec if not k.endswith("/clean")), key=lambda k: rec[k]["default"]["autonomy_pct"])
+        return f"{PERTURBATIONS[kind.split('/')[1]]}: {cell(rec[kind]['default'])}"
+
+    rows.append(["lake held-out parts under the six camera perturbations (the worst)", "", worst(new), "-", worst(old),
+                 perturbations_compared((new, "default"), (old, "default")).brief()])
     return markdown(["frames (recorded world: every frame, commanded 9 mph, the road rule)", "driven",
                      "the default (2026-12-25)", "its frame twin", SHIFTED_NAME,
                      "the default against it: departures per 100 s, 95% interval"], rows)
