@@ -282,9 +282,9 @@ def report_cell(report: str, track: str) -> str:
     return f"{100 * (1 - INTERVENTION_S * d / t):.1f}% ({d:.0f})"
 
 
-def reports_compared(pairs: list[tuple[str, str]], track: str) -> str:
+def reports_compared(pairs: list[tuple[str, str]], track: str | None) -> str:
     """A against B over (A's closing report, B's) pairs (training seeds, folds), paired by the
-    recordings of `track` both reports drove: the difference per 100 s, its interval, the verdict."""
+    recordings of `track` (None: every track) both reports drove: the difference per 100 s, its interval, the verdict."""
     from recordings.experiments.compare import paired_difference, report_drives, runs_units
 
     a, b = [], []
@@ -911,19 +911,28 @@ def state_comparisons() -> str:
         sim_unit(FOLDS[d][2] + shifted(d), next(iter(results(FOLDS[d][2] + shifted(d))["sim"]))) for d in folds]
     rows = [
         ("the stage with the light against its twin: the held-out parts", "3 training seeds x 12 recordings",
-         paired_difference(runs_units(a), runs_units(b))),
+         paired_difference(runs_units(a), runs_units(b)).brief()),
         ("the same: the unseen jungle drivers",
          "nicholas-necyk at seeds 0 and 2, the rmunoz78 and 7558422012 folds",
-         paired_difference(runs_units([x for x, _ in unseen]), runs_units([y for _, y in unseen]))),
-        ("the same: bidil-sim's 36 cells", "3 training seeds", paired_difference(sim_light, sim_twin)),
+         paired_difference(runs_units([x for x, _ in unseen]), runs_units([y for _, y in unseen])).brief()),
+        ("the same: bidil-sim's 36 cells", "3 training seeds", paired_difference(sim_light, sim_twin).brief()),
         ("the stage with the light (seed 0) against the shifted default: the lake's six camera perturbations",
          "the 6 perturbations, the held-out parts pooled",
-         perturbations_compared((lake, "colour_light_s0"), (results(SHIFTED["domains-lake"])["recorded"], "default"))),
+         perturbations_compared((lake, "colour_light_s0"), (results(SHIFTED["domains-lake"])["recorded"], "default"))
+         .brief()),
         ("the colour recipe's folds against the shifted default's: bidil-sim's 12 cells, renderer seed 0", "5 folds",
-         paired_difference(sim_folds, sim_default)),
+         paired_difference(sim_folds, sim_default).brief()),
+        ("the stage fitting its twin half-way (distill 0.5) against the stage: the held-out parts",
+         "2 training seeds x 12 recordings",
+         reports_compared([(f"recipe-distill-s{k}", f"recipe-e12-colour-light-s{k}") for k in (0, 2)], None)),
+        ("the same: the unseen jungle driver", "nicholas-necyk at seeds 0 and 2",
+         paired_difference(runs_units([autonomy(f"jungle-unseen-driver-distill-s{k}", f"distill_s{k}") for k in (0, 2)]),
+                           runs_units([light for light, _ in unseen[:2]])).brief()),
+        ("the same: bidil-sim's 36 cells", "2 training seeds",
+         paired_difference([sim_unit(f"domains-distill-s{k}", f"distill_s{k}", all3) for k in (0, 2)],
+                           [sim_light[0], sim_light[2]]).brief()),
     ]
-    return markdown(["comparison", "units", "departures per 100 s, 95% interval"],
-                    [[what, units, comp.brief()] for what, units, comp in rows])
+    return markdown(["comparison", "units", "departures per 100 s, 95% interval"], [list(row) for row in rows])
 
 
 def ship_light() -> str:
