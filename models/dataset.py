@@ -29,7 +29,7 @@ from tqdm import tqdm
 from models import augment, recovery
 from models.perturb import NOISE_P, Perturbation
 from models.policy import DT_RANGE_S
-from models.preprocess import COMMA_RGB, UDACITY_YUV, preprocess, read_image
+from models.preprocess import COMMA_RGB, UDACITY_YUV, is_udacity, preprocess, read_image
 from recordings.logs.comma import read_comma
 from recordings.logs.driving_log import CSV_NAME, read_driving_log
 from recordings.logs.path import path_of
@@ -161,7 +161,7 @@ class Recording:
         return len(self.steering)
 
 
-def load_udacity(path: Path, cameras: tuple[str, ...] = ("center",)) -> Recording:
+def load_udacity(path: Path, cameras: tuple[str, ...] = ("center",), spec: dict = UDACITY_YUV) -> Recording:
     log = read_driving_log(path)
     if not log.frames:
         raise ValueError(f"{path}: no usable frames")
@@ -169,9 +169,9 @@ def load_udacity(path: Path, cameras: tuple[str, ...] = ("center",)) -> Recordin
     for cam in cameras:
         files = [getattr(f, cam) for f in log.frames]
         if all(f is not None for f in files):
-            cams[cam] = decode_all(files, f"decode {path.name}/{cam}", band_rows(UDACITY_YUV))
+            cams[cam] = decode_all(files, f"decode {path.name}/{cam}", band_rows(spec))
     t = np.array([f.timestamp_s if f.timestamp_s is not None else i * 0.1 for i, f in enumerate(log.frames)])
-    return Recording(path.name, UDACITY_YUV, cams, np.arange(len(log.frames)),
+    return Recording(path.name, spec, cams, np.arange(len(log.frames)),
                      np.array([f.steering for f in log.frames], np.float32),
                      np.array([f.speed_mph for f in log.frames], np.float32), t,
                      {"source": "udacity", "unit": "normalized", "degrees_at_1": 25.0})
@@ -192,16 +192,17 @@ def resolved(weights: dict[str, float]) -> dict[str, float]:
 
 
 def load_recordings(paths: list[str | Path], cameras=("center",), comma_scale_deg=DEFAULT_COMMA_SCALE_DEG,
-                    weights: dict[str, float] | None = None):
+                    weights: dict[str, float] | None = None, spec: dict = UDACITY_YUV):
     """Each path: a Udacity recording folder, a comma.ai camera .h5, or a comma.ai root (camera/).
-    `weights`: path -> its recordings' draw weight (Recording.weight; default 1)."""
+    `weights`: path -> its recordings' draw weight (Recording.weight; default 1). `spec`: the
+    Udacity recordings' preprocessing (models.preprocess.udacity_yuv: its crop)."""
     out = []
     weights = resolved(weights or {})
     for given in paths:
         p = Path(given)
         w = weights.get(str(p.resolve()), 1.0)
         if p.is_dir() and (p / CSV_NAME).is_file():
-            got = [load_udacity(p, cameras)]
+            got = [load_udacity(p, cameras, spec)]
         elif p.is_file() and p.suffix == ".h5":
             got = [load_comma(p, comma_scale_deg)]
         elif p.is_dir() and (p / "camera").is_dir():
@@ -317,7 +318,7 @@ class WindowDataset(torch.utils.data.Dataset):
                  brightness_shift: float = 0.0, colour_gain: float = 0.0) -> None:
         if recovery and seq_len != 1:
             raise ValueError("recovery views are for frame mode (one frame per sample)")
-        if recovery and any(seg.recording.spec["name"] != UDACITY_YUV["name"] for seg in segs):
+        if recovery and not all(is_udacity(seg.recording.spec) for seg in segs):
             raise ValueError("recovery views need Udacity recordings (their camera geometry)")
         self.segs, self.seq_len, self.recovery = segs, seq_len, recovery
         self.return_mph, self.heading_deg = recovery_mph, recovery_heading_deg
@@ -377,7 +378,8 @@ class WindowDataset(torch.utils.data.Dataset):
         camera, at = recovery.nearest_camera(rec.cameras, offset)
         frames = rec.cameras[camera]
         band = (frames.lo, frames.lo + frames.band.shape[1]) if isinstance(frames, BandFrames) else None
-        view = recovery.synthesised_view(frames[int(rec.frame_index[row])], offset - at, heading, band)
+        view = recovery.synthesised_view(frames[int(rec.frame_index[row])], offset - at, heading, band,
+                                         sky=rec.spec["rows"][0] < recovery.UDACITY_CAMERA.horizon_row)
         label = recovery.return_steering(self._paths[id(rec)], float(rec.steering[row]), row, offset, heading,
                                          return_mph=self.return_mph)
         return view[None], np.array([label], np.float32)

@@ -27,6 +27,7 @@ from models import metrics
 from models.checkpoint import ModelFileError, load_model
 from models.dataset import DEFAULT_COMMA_SCALE_DEG, Segment, load_recordings, segments
 from models.perturb import Perturbation, parse_perturbation
+from models.preprocess import UDACITY_YUV, is_udacity
 from models.policy import STATE_MODES, DrivePolicy
 from models.threads import add_threads_argument, use_step_threads
 from recordings.logs.segments import val_start
@@ -89,24 +90,28 @@ def evaluate(models: list[Path], logs: list[Path], state: str = "auto", part: st
     the always-zero predictor. Perturbation noise is seeded by (seed, log, perturbation), so
     every model sees the same perturbed frames."""
     loaded = [load_model(m) for m in models]  # a bad model file is refused before any log is decoded
-    recordings = load_recordings(logs, ("center",), comma_scale_deg)
+    crops = {rec["preprocess"]["name"]: rec["preprocess"] for _, rec in loaded if is_udacity(rec["preprocess"])}
+    by_crop = {name: load_recordings(logs, ("center",), comma_scale_deg, spec=spec)  # each model fed as trained
+               for name, spec in (crops or {UDACITY_YUV["name"]: UDACITY_YUV}).items()}
+    recordings = next(iter(by_crop.values()))  # the labels and segments are the same in each
     names = names or [m.stem for m in models]
     results = []
-    for r in recordings:
+    for i, r in enumerate(recordings):
         lo = val_start(r, val_frac) if part == "val" else 0
         segs = cut_every(segments(r, lo, len(r)), reset_every)
         truth = np.concatenate([r.steering[s.lo:s.hi] for s in segs]).astype(np.float64)
         results.append(Result(ZERO, r.name, np.zeros_like(truth), truth))
         for k, pert in enumerate([None, *perturbations]):
             for name, (net, mrec) in zip(names, loaded):
-                if mrec["preprocess"]["name"] != r.spec["name"]:
+                fed = by_crop.get(mrec["preprocess"]["name"], recordings)[i]
+                if mrec["preprocess"]["name"] != fed.spec["name"]:
                     raise ValueError(f"{name} expects {mrec['preprocess']['name']} frames, {r.name} gives "
-                                     f"{r.spec['name']}")
-                rng = np.random.default_rng([seed, recordings.index(r), k])
+                                     f"{fed.spec['name']}")
+                rng = np.random.default_rng([seed, i, k])
                 label = "none" if pert is None else pert.name
                 with torch.no_grad():
-                    pred = predict_segments(DrivePolicy(net, mrec, state), segs, f"{name} on {r.name} ({label})",
-                                            pert, rng)
+                    pred = predict_segments(DrivePolicy(net, mrec, state), [Segment(fed, x.lo, x.hi) for x in segs],
+                                            f"{name} on {r.name} ({label})", pert, rng)
                 results.append(Result(name, r.name, pred, truth, label))
     return results
 

@@ -16,6 +16,23 @@ UDACITY_YUV = {"name": "udacity_yuv", "frame_hw": [160, 320], "rows": [60, -25],
 COMMA_RGB = {"name": "comma_rgb", "frame_hw": [160, 320], "rows": [0, 0], "cols": [40, -40],
              "size_hw": [80, 120], "color": "rgb"}
 SPECS = {s["name"]: s for s in (UDACITY_YUV, COMMA_RGB)}
+PAPER_TOP_ROW = UDACITY_YUV["rows"][0]  # the paper's crop starts at the horizon (row 59.5): the road up a hill is cut
+
+
+def udacity_yuv(top_row: int = PAPER_TOP_ROW) -> dict:
+    """The Udacity pipeline with its crop from row `top_row` (of 160) instead of the paper's 60: a
+    crop from above the horizon keeps the road where it climbs a hill (bidil-train --crop-top).
+    The same 200x66 input, so every architecture takes it; the paper's own spec at 60."""
+    if top_row == PAPER_TOP_ROW:
+        return UDACITY_YUV
+    if not 0 <= top_row < PAPER_TOP_ROW:
+        raise ValueError(f"--crop-top must be a row in [0, {PAPER_TOP_ROW}] (the paper's crop starts at {PAPER_TOP_ROW})")
+    return {**UDACITY_YUV, "name": f"udacity_yuv_top{top_row}", "rows": [top_row, UDACITY_YUV["rows"][1]]}
+
+
+def is_udacity(spec: dict) -> bool:
+    """Whether `spec` preprocesses the Udacity simulator's camera frames (their geometry is known)."""
+    return spec["name"] == UDACITY_YUV["name"] or spec["name"].startswith(UDACITY_YUV["name"] + "_top")
 
 
 def _crop(a: np.ndarray, lo: int, hi: int, axis: int) -> np.ndarray:

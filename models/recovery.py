@@ -83,18 +83,19 @@ def nearest_camera(cameras, offset_m: float, geometry: CameraGeometry = UDACITY_
 
 
 def synthesised_view(frame: np.ndarray, offset_m: float, heading_rad: float, rows: tuple[int, int] | None = None,
-                     geometry: CameraGeometry = UDACITY_CAMERA) -> np.ndarray:
+                     geometry: CameraGeometry = UDACITY_CAMERA, sky: bool = False) -> np.ndarray:
     """The RGB view from a camera offset_m left of the one that took `frame`, turned heading_rad
     left. rows: the band of rows `frame` holds and the view needs (the training cache's; the rest
     is unknown, and comes back black). Below the horizon the ground warp alone is exact; above
-    it, with rows=None, everything is taken as infinitely far away."""
+    it, with rows=None or sky=True (a crop from above the horizon reads those rows), everything
+    is taken as infinitely far away, as the recorded world takes it."""
     if offset_m == 0.0 and heading_rad == 0.0:
         return frame
     if rows is None:
         return fill_unseen(warp_rgba(rgba(frame, geometry), geometry, offset_m, heading_rad))
     lo, hi = rows
     out = warp_ground_box(rgba(np.ascontiguousarray(frame[lo:hi]), geometry, lo), geometry, (lo, hi, 0, frame.shape[1]),
-                          offset_m, heading_rad, source_row0=lo)
+                          offset_m, heading_rad, source_row0=lo, sky=sky)
     view = np.zeros_like(frame)
     view[lo:hi] = fill_unseen(out)
     return view

@@ -30,11 +30,12 @@ from models.dataset import (DEFAULT_COMMA_SCALE_DEG, Joined, WindowDataset, bala
 from models.nets import ARCHITECTURES, READOUTS, DriveNet, check_head, fit_mse
 from models.perturb import NOISE_P, parse_perturbation
 from models.policy import resolve_device
+from models.preprocess import PAPER_TOP_ROW
 from models.recovery import HEADING_DEG, check_ranges
 from models.stage_options import add_stage_options
 from models.train_ncps import train_ncps
 from models.training_run import (COLLAPSED, MODES, PRECISIONS, TrainConfig, init_provenance, initial_net, paths_for,
-                                 plot_losses, resolve_precision, write_metrics, zero_mse)
+                                 plot_losses, resolve_precision, udacity_spec, write_metrics, zero_mse)
 
 class Ddp:
     """torchrun's environment, or a single process."""
@@ -124,7 +125,8 @@ def train(cfg: TrainConfig) -> Path:
     np.random.seed(cfg.seed)
 
     cameras = ("center", "left", "right") if cfg.augment_p > 0 else ("center",)
-    recordings = load_recordings(cfg.logs, cameras, cfg.comma_scale_deg, cfg.log_weights)
+    udacity = udacity_spec(cfg.crop_top, cfg.init)
+    recordings = load_recordings(cfg.logs, cameras, cfg.comma_scale_deg, cfg.log_weights, udacity)
     train_segs, _ = split([smoothed(r, cfg.smooth_s) for r in recordings], cfg.val_frac)
     _, val_segs = split(recordings, cfg.val_frac)  # validation stays on the raw labels
     spec = recordings[0].spec
@@ -138,7 +140,7 @@ def train(cfg: TrainConfig) -> Path:
                              cfg.recovery_mph, cfg.recovery_heading_deg, noise, cfg.brightness_shift, cfg.colour_gain)
     ds_val = WindowDataset(val_segs, run_len, run_len, time_unit, dt0)
     if cfg.on_policy:  # in sequence mode, windows of the drives with their simulated dt
-        drives = load_recordings(cfg.on_policy, ("center",), weights=cfg.log_weights)
+        drives = load_recordings(cfg.on_policy, ("center",), weights=cfg.log_weights, spec=udacity)
         if {r.spec["name"] for r in drives} != {spec["name"]}:
             raise ValueError("--on-policy drives need the recordings' preprocessing")
         ds_train = Joined([ds_train, WindowDataset([s for r in drives for s in segments(r, 0, len(r))], run_len,
@@ -175,6 +177,8 @@ def train(cfg: TrainConfig) -> Path:
                             **({"recovery_mph": cfg.recovery_mph} if cfg.recovery_mph else {}),
                             **({"recovery_heading_deg": cfg.recovery_heading_deg}
                                if cfg.recovery_heading_deg != HEADING_DEG else {}),
+                            **({"crop_top": spec["rows"][0]} if spec == udacity and spec["rows"][0] != PAPER_TOP_ROW
+                               else {}),
                             **({"log_weights": cfg.log_weights} if cfg.log_weights else {}),
                             **({"on_policy": [str(p) for p in cfg.on_policy]} if cfg.on_policy else {}),
                             **({"init": init_provenance(cfg.init)} if cfg.init else {}),
@@ -326,6 +330,10 @@ def main(argv=None) -> None:
     p.add_argument("--recovery-heading-deg", type=float, default=HEADING_DEG, metavar="DEG",
                    help=f"--recovery: the synthesised views' heading errors are drawn from +-DEG degrees "
                         f"(default {HEADING_DEG:g})")
+    p.add_argument("--crop-top", type=int, default=PAPER_TOP_ROW, metavar="ROW",
+                   help=f"Udacity frames: the crop starts at this row of 160 (default {PAPER_TOP_ROW}, the paper's, "
+                        "at the horizon; e.g. 40 keeps the road where it climbs a hill); stored in the model file, "
+                        "so the server and every --init from it crop the same")
     p.add_argument("--bins", type=int, default=0, metavar="K",
                    help="predict a distribution over K steering bins on [-1, 1] (soft labels, cross-entropy) "
                         "instead of the mean (default 0: one output, mean squared error)")

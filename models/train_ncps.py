@@ -70,7 +70,7 @@ from models.nets import DriveNet, fit_mse, scaled_wirings
 from models.perturb import NOISE_P, Perturbation, parse_perturbation
 from models.preprocess import preprocess
 from models.stage_options import check_stage_options
-from models.training_run import initial_net, paths_for, plot_losses, write_metrics
+from models.training_run import initial_net, paths_for, plot_losses, udacity_spec, write_metrics
 
 CAMERA_P = {"center": 0.6, "left": 0.2, "right": 0.2}  # as frame-mode augmentation draws them
 MIRROR_P = 0.3
@@ -246,9 +246,10 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     light = (cfg.brightness_shift, cfg.colour_gain) if cfg.brightness_shift or cfg.colour_gain else None
     torch.manual_seed(cfg.seed)
     cameras = ("center",) if cfg.recovery else ("center", "left", "right")
-    recordings = load_recordings(cfg.logs, cameras, cfg.comma_scale_deg, cfg.log_weights)
+    udacity = udacity_spec(cfg.crop_top, cfg.init)  # the init's crop: the trunk reads what it was trained on
+    recordings = load_recordings(cfg.logs, cameras, cfg.comma_scale_deg, cfg.log_weights, udacity)
     spec, dt0 = recordings[0].spec, nominal_dt_s(recordings)
-    drives = load_recordings(cfg.on_policy, ("center",), weights=cfg.log_weights) if cfg.on_policy else []
+    drives = load_recordings(cfg.on_policy, ("center",), weights=cfg.log_weights, spec=udacity) if cfg.on_policy else []
     if any(r.spec["name"] != spec["name"] for r in drives):
         raise ValueError("--on-policy drives need the recordings' preprocessing")
     net = initial_net(cfg.init, cfg.arch, spec, time_unit, dt0)

@@ -14,8 +14,9 @@ import torch
 
 from models.checkpoint import load_model, read_record
 from models.dataset import DEFAULT_COMMA_SCALE_DEG
-from models.recovery import HEADING_DEG
 from models.nets import DriveNet
+from models.preprocess import PAPER_TOP_ROW, UDACITY_YUV, is_udacity, udacity_yuv
+from models.recovery import HEADING_DEG
 
 MODES = ("frame", "sequence")
 PRECISIONS = ("fp32", "bf16", "auto")
@@ -49,6 +50,7 @@ class TrainConfig:
     recovery_mph: float = 0.0  # --recovery: the labels return to the path in their time at this speed, mph
                                # (0: each row's recorded speed)
     recovery_heading_deg: float = HEADING_DEG  # --recovery: the synthesised views' heading errors, +- degrees
+    crop_top: int = PAPER_TOP_ROW  # the Udacity frames' crop starts at this row of 160 (models.preprocess.udacity_yuv)
     bins: int = 0             # > 1: the head predicts this many steering bins (models.nets), not the mean
     readout: str = "mean"     # --bins: "mean" or "mode", how the bins become steering
     balance: float = 0.0      # draw items with weight count(|label| bin)^-balance (0: uniform; 1: a flat histogram)
@@ -116,6 +118,20 @@ def restart_flags(out: Path) -> dict[str, bool]:
     trained again."""
     resume = out.exists() and paths_for(out)["resume"].exists()
     return {"resume": resume, "force": out.exists() and not resume}
+
+
+def udacity_spec(crop_top: int = PAPER_TOP_ROW, init: str = "") -> dict:
+    """How a run preprocesses Udacity frames: with --crop-top's crop, or, from an --init, as the
+    init was fed (a model is always fed the way it was trained; a --crop-top that differs is refused)."""
+    spec = udacity_yuv(crop_top)
+    if not init:
+        return spec
+    held = read_record(init)["preprocess"]
+    if not is_udacity(held):
+        return UDACITY_YUV  # a comma.ai model: its own recordings say how they are fed
+    if crop_top != PAPER_TOP_ROW and held != spec:
+        raise ValueError(f"--crop-top {crop_top}: --init {init} was trained on the crop from row {held['rows'][0]}")
+    return held
 
 
 def initial_net(path: str, arch: str, spec: dict, time_unit: str, dt_s: float) -> DriveNet:

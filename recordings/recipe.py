@@ -50,6 +50,8 @@ from pathlib import Path
 
 import numpy as np
 
+from models.preprocess import PAPER_TOP_ROW
+from models.recovery import HEADING_DEG
 from models.results import stamp, write_results
 
 RECIPES = Path(__file__).resolve().parents[1] / "models" / "recipes"
@@ -63,7 +65,8 @@ SETTINGS = {  # every setting a recipe file holds, by table ("" the top level)
     "report": {"frames"},
 }
 # settings a file may leave out, and their values then
-OPTIONAL = {"frame": {"brightness_shift": 0.0, "colour_gain": 0.0},
+OPTIONAL = {"frame": {"brightness_shift": 0.0, "colour_gain": 0.0, "recovery_heading_deg": HEADING_DEG,
+                      "crop_top": PAPER_TOP_ROW},
             "stateful": {"brightness_shift": 0.0, "colour_gain": 0.0, "distill": 0.0}}
 MIN_MEDIAN_MPH = 0.5  # a recording whose car stands still has no path to drive or label
 
@@ -221,7 +224,8 @@ class RecipeRun:
 
         s, top = self.recipe["frame"], self.recipe[""]
         out = frame_stage(self.logs, self.work / "frame.pt", self.seed, s["epochs"], s["max_items"], arch=top["arch"],
-                          lr=s["lr"], recovery_mph=s["recovery_mph"], brightness_shift=s["brightness_shift"],
+                          lr=s["lr"], recovery_mph=s["recovery_mph"], recovery_heading_deg=s["recovery_heading_deg"],
+                          crop_top=s["crop_top"], brightness_shift=s["brightness_shift"],
                           colour_gain=s["colour_gain"],
                           smooth_s=top["smooth_s"],
                           val_frac=top["val_frac"], log_weights=self.weights(), progress=self.progress,

@@ -9,21 +9,24 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from models.preprocess import PAPER_TOP_ROW
+
 SEQ_LEN, CARRY = 16, 4  # the NCP stage's runs: CARRY steps of SEQ_LEN frames, the state carried between them
 E2E_EPOCHS, E2E_LR, E2E_BATCH = 2, 1e-4, 8  # the end-to-end fine-tune over a stage: epochs, Adam's rate, runs a batch
 
 
 def frame_stage(logs: list[Path], out: Path, seed: int, epochs: int, max_items: int, *, arch: str = "cnn_dncp_v2",
                 lr: float = 3e-4, recovery: bool = True, recovery_mph: float = 0.0,
-                recovery_heading_deg: float | None = None, smooth_s: float | None = None, val_frac: float = 0.2,
+                recovery_heading_deg: float | None = None, crop_top: int = PAPER_TOP_ROW,
+                smooth_s: float | None = None, val_frac: float = 0.2,
                 balance: float = 0.0, log_weights: dict[str, float] | None = None, brightness_shift: float = 0.0,
                 colour_gain: float = 0.0, bins: int = 0, progress: bool = False, label: str = "", extra: dict | None = None) -> Path:
     """The frame stage: `arch` trained in frame mode on `logs` (bidil-train) for `epochs` of
     `max_items` fresh frames at Adam's `lr`, --precision auto, the labels smoothed over `smooth_s`
     seconds (default recordings.expert.SMOOTH_S); with `recovery`, views synthesised off the path
     with labels back to it in 2 s at `recovery_mph` (0: each row's recorded speed), else the side
-    cameras and pixel shifts; `brightness_shift`, `colour_gain`: bidil-train --brightness-shift,
-    --colour-gain; `bins`: bidil-train
+    cameras and pixel shifts; `crop_top`, `brightness_shift`, `colour_gain`: bidil-train --crop-top,
+    --brightness-shift, --colour-gain; `bins`: bidil-train
     --bins (the mean read out). A run stopped part
     way goes on from its last finished epoch; a finished one is kept."""
     from models.recovery import HEADING_DEG
@@ -36,7 +39,7 @@ def frame_stage(logs: list[Path], out: Path, seed: int, epochs: int, max_items: 
     views = {"recovery_mph": recovery_mph, "recovery_heading_deg": recovery_heading_deg or HEADING_DEG} if recovery else {}
     return train(TrainConfig(logs=[str(p) for p in logs], arch=arch, out=str(out), epochs=epochs, max_items=max_items,
                              lr=lr, precision="auto", smooth_s=SMOOTH_S if smooth_s is None else smooth_s,
-                             val_frac=val_frac, seed=seed, recovery=recovery, **views, balance=balance,
+                             val_frac=val_frac, seed=seed, recovery=recovery, **views, crop_top=crop_top, balance=balance,
                              log_weights=log_weights or {}, brightness_shift=brightness_shift,
                              colour_gain=colour_gain, bins=bins,
                              progress=progress,

@@ -2,7 +2,7 @@ import cv2
 import numpy as np
 import pytest
 
-from models.preprocess import COMMA_RGB, UDACITY_YUV, decode_jpeg, preprocess, read_image
+from models.preprocess import COMMA_RGB, UDACITY_YUV, decode_jpeg, is_udacity, preprocess, read_image, udacity_yuv
 from tests.conftest import KERAS_REFERENCE, UDACITY, need
 
 
@@ -19,6 +19,20 @@ def test_crop_then_resize_then_yuv():
     frame[-25:] = 255  # and so is the bonnet
     x = preprocess(frame, UDACITY_YUV)
     assert np.all(x[..., 0] == 0) and np.all(x[..., 1:] == 128)  # black in YUV
+
+
+def test_a_crop_from_above_the_horizon_sees_the_rows_the_paper_crops_and_keeps_the_input_size():
+    frame = np.zeros((160, 320, 3), dtype=np.uint8)
+    frame[40:60] = 255  # a road climbing a hill, above the horizon (row 59.5)
+    tall = udacity_yuv(40)
+    assert udacity_yuv() is UDACITY_YUV and tall["rows"] == [40, -25] and is_udacity(tall)
+    assert not is_udacity(COMMA_RGB)
+    assert np.all(preprocess(frame, UDACITY_YUV)[..., 0] == 0)  # the paper's crop does not see it
+    x = preprocess(frame, tall)
+    assert x.shape == (66, 200, 3) and x[:10, :, 0].min() > 200 and x[-10:, :, 0].max() == 0
+    for bad in (-1, 61, 100):
+        with pytest.raises(ValueError, match="crop-top"):
+            udacity_yuv(bad)
 
 
 def test_comma_spec():

@@ -16,6 +16,7 @@ import pytest
 import torch
 
 from models.checkpoint import read_record
+from models.recovery import HEADING_DEG
 from recordings.recipe import train_main  # the console script bidil-train, in process
 from recordings.recipe import OPTIONAL, SETTINGS, STAGES, load_recipe
 from tests.conftest import ROOT, SAMPLE, run_main
@@ -31,6 +32,8 @@ epochs = 4
 max_items = 96
 lr = 3e-4
 recovery_mph = 0
+recovery_heading_deg = 20
+crop_top = 40
 brightness_shift = 0.1
 colour_gain = 0.2
 [dagger]
@@ -100,9 +103,11 @@ def test_the_default_recipe_file_holds_every_setting_and_is_what_the_shipped_def
     frame = twin["init"]["provenance"] if kept else twin
     assert frame["source"] == "bidil-train --recipe frame"
     assert (frame["epochs"], frame["max_items"], frame["lr"], frame["recovery"], frame["smooth_s"],
-            frame.get("recovery_mph", 0), frame.get("brightness_shift", 0), frame.get("colour_gain", 0)) == (
+            frame.get("recovery_mph", 0), frame.get("brightness_shift", 0), frame.get("colour_gain", 0),
+            frame.get("recovery_heading_deg", HEADING_DEG)) == (
         s["frame"]["epochs"], s["frame"]["max_items"], s["frame"]["lr"], True, s[""]["smooth_s"],
-        s["frame"]["recovery_mph"], recipe["frame"]["brightness_shift"], recipe["frame"]["colour_gain"])
+        s["frame"]["recovery_mph"], recipe["frame"]["brightness_shift"], recipe["frame"]["colour_gain"],
+        recipe["frame"]["recovery_heading_deg"])
     assert not kept or (twin["epochs"], twin["max_items"]) == (s["dagger"]["epochs"], s["dagger"]["max_items"])
     assert (stage0["epochs"], stage0["lr"], stage0["seq_len"], stage0["carry"]) == (
         s["stateful"]["epochs"], s["stateful"]["lr"], s["stateful"]["seq_len"], s["stateful"]["carry"])
@@ -212,8 +217,11 @@ def test_the_recipe_stopped_mid_stage_and_between_stages_resumes_to_the_uninterr
     assert 0 <= row["autonomy_pct"] <= 100 and row["expert_autonomy_pct"] == 100.0 and row["skill_pct"] < 100
     assert "| recordings/sample |" in r.stdout or f"| {SAMPLE} |" in r.stdout
     prov = read_record(whole)["provenance"]
-    assert read_record(whole.with_suffix(".work") / "frame.pt")["provenance"]["brightness_shift"] == 0.1
-    assert read_record(whole.with_suffix(".work") / "dagger" / "model.pt")["provenance"]["colour_gain"] == 0.2
+    frame = read_record(whole.with_suffix(".work") / "frame.pt")["provenance"]
+    assert (frame["brightness_shift"], frame["recovery_heading_deg"], frame["crop_top"]) == (0.1, 20, 40)
+    assert read_record(whole)["preprocess"]["rows"] == [40, -25]  # every stage after it crops as it did
+    dagger = read_record(whole.with_suffix(".work") / "dagger" / "model.pt")["provenance"]
+    assert (dagger["colour_gain"], dagger["recovery_heading_deg"]) == (0.2, 20)  # its fine-tune's views as the stage's
     lit = read_record(whole.with_suffix(".work") / "stateful_r0.pt")["provenance"]  # the NCPs read the light too
     assert (lit["colour_gain"], lit["brightness_shift"], lit["light_p"]) == (0.2, 0, 0.6)
     twin = str(whole.with_suffix(".work") / "dagger" / "model.pt")  # every round of the stage fits the twin's steering

@@ -65,6 +65,18 @@ def test_the_view_moves_the_road_and_fills_what_no_camera_saw():
     assert np.ptp(band, axis=0).max() == 0
 
 
+def test_a_band_from_above_the_horizon_is_turned_as_the_recorded_world_turns_it():
+    img = np.random.default_rng(0).integers(0, 256, (160, 320, 3), dtype=np.uint8)
+    turn = math.radians(8)
+    world = recovery.synthesised_view(img, 0.5, turn)  # the whole frame: the sky rows by the turn alone
+    band = recovery.synthesised_view(img, 0.5, turn, rows=(35, 140), sky=True)
+    ground = recovery.synthesised_view(img, 0.5, turn, rows=(35, 140))
+    mid = (slice(40, 58), slice(120, 200))  # above the horizon (row 59.5), away from the unseen side
+    assert np.array_equal(band[mid], world[mid])
+    assert np.abs(ground[mid].astype(int) - world[mid]).mean() > 20  # as ground, those rows are garbage
+    assert np.array_equal(band[70:135], ground[70:135])  # below the horizon the same ground warp
+
+
 def test_recovery_samples_in_the_training_data():
     rec = load_recordings([SAMPLE], ("center", "left", "right"))[0]
     segs = segments(rec, 0, len(rec))

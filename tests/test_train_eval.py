@@ -81,6 +81,36 @@ def test_train_on_synthetic_comma_files(tmp_path):
     assert "sunny_a" in r.stdout and ZERO in r.stdout
 
 
+def test_eval_feeds_each_model_its_own_crop(tmp_path):
+    import torch
+
+    from models.checkpoint import save_model
+    from models.nets import DriveNet
+    from models.preprocess import udacity_yuv
+
+    torch.manual_seed(0)
+    net = DriveNet("cnn").eval()
+    paper = save_model(tmp_path / "paper.pt", net)
+    tall = save_model(tmp_path / "tall.pt", net, preprocess=udacity_yuv(40))  # the same weights, a taller crop
+    both = {r.model: r.predictions for r in evaluate([paper, tall], [SAMPLE]) if r.model != ZERO}
+    alone = next(r.predictions for r in evaluate([tall], [SAMPLE]) if r.model != ZERO)
+    assert np.array_equal(both["tall"], alone)  # fed the rows 40:-25 with the other model beside it
+    assert np.abs(both["tall"] - both["paper"]).max() > 1e-4  # and not the paper's rows 60:-25
+
+
+def test_a_run_from_an_init_crops_as_the_init_did_and_refuses_another_crop_top(tmp_path):
+    from models.checkpoint import save_model
+    from models.nets import DriveNet
+    from models.preprocess import UDACITY_YUV, udacity_yuv
+    from models.training_run import udacity_spec
+
+    tall = str(save_model(tmp_path / "tall.pt", DriveNet("cnn").eval(), preprocess=udacity_yuv(40)))
+    assert udacity_spec() is UDACITY_YUV and udacity_spec(30)["rows"] == [30, -25]
+    assert udacity_spec(init=tall) == udacity_spec(40, tall) == udacity_yuv(40)  # a DAgger round, a stage
+    with pytest.raises(ValueError, match="crop-top 30"):
+        udacity_spec(30, tall)
+
+
 @pytest.mark.slow
 def test_eval_table_and_report(tmp_path):
     from models.checkpoint import save_model

@@ -99,15 +99,21 @@ def rgba(image: np.ndarray, geometry: CameraGeometry | None = None, row0: int = 
 
 def warp_ground_box(image_rgba: np.ndarray, geometry: CameraGeometry, box: tuple[int, int, int, int],
                     offset_m: float = 0.0, heading_rad: float = 0.0, forward_m: float = 0.0,
-                    source_row0: int = 0) -> np.ndarray:
+                    source_row0: int = 0, sky: bool = False) -> np.ndarray:
     """The ground warp of warp_rgba for the pixels of box (row0, row1, col0, col1) only, from an
-    image that holds the frame's rows from source_row0 on (a band of it)."""
+    image that holds the frame's rows from source_row0 on (a band of it); with sky=True the box's
+    rows above the horizon as warp_rgba warps them (the turn alone)."""
     r0, r1, c0, c1 = box
-    ground, _ = geometry.homographies(offset_m, heading_rad, forward_m)
+    ground, sky_h = geometry.homographies(offset_m, heading_rad, forward_m)
     to_box = np.array([[1.0, 0, -c0], [0, 1.0, -r0], [0, 0, 1.0]])
     from_band = np.array([[1.0, 0, 0], [0, 1.0, source_row0], [0, 0, 1.0]])
-    return cv2.warpPerspective(image_rgba, to_box @ ground @ from_band, (c1 - c0, r1 - r0), flags=cv2.INTER_LINEAR,
-                               borderMode=cv2.BORDER_CONSTANT)
+    out = cv2.warpPerspective(image_rgba, to_box @ ground @ from_band, (c1 - c0, r1 - r0), flags=cv2.INTER_LINEAR,
+                              borderMode=cv2.BORDER_CONSTANT)
+    h = int(math.ceil(geometry.horizon_row))
+    if sky and r0 < h:
+        out[:h - r0] = cv2.warpPerspective(image_rgba, to_box @ sky_h @ from_band, (c1 - c0, min(h, r1) - r0),
+                                           flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    return out
 
 
 def warp_rgba(image_rgba: np.ndarray, geometry: CameraGeometry, offset_m: float = 0.0, heading_rad: float = 0.0,
