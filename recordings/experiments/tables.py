@@ -990,18 +990,22 @@ def hairpin_tries() -> str:
     the stage and by its DAgger twin."""
     default, nick = "recipe-e12-colour-light-s0", NOW["jungle-unseen-driver"]
     rows = [["the default", report_cell(default, "lake"), report_cell(default, "jungle"),
-             cell(autonomy(nick, "default")), cell(autonomy(nick, "frame_twin")), "", ""],
+             cell(autonomy(nick, "default")), cell(autonomy(nick, "frame_twin")),
+             held(NOW["domains"], "default", seeds=(0, 1, 2)), "", ""],
             ["DAgger: 1,500 frames a drive, 2 epochs (its stage stopped)", "-", "-", "-",
-             cell(autonomy("jungle-unseen-driver-dagger-wide-twin", "dagger_wide_twin")), "", ""]]
+             cell(autonomy("jungle-unseen-driver-dagger-wide-twin", "dagger_wide_twin")), "-", "", ""]]
     for name, label, report in (("dagger-heading25", "heading25", "and the views to +-25 degrees"),
                                 ("crop40", "crop40", "the crop from row 40"),
                                 ("frame24", "frame24", "the frame stage 24 epochs")):
         file = f"jungle-unseen-driver-{name}"
         rows.append([report, report_cell(f"recipe-{name}-s0", "lake"), report_cell(f"recipe-{name}-s0", "jungle"),
                      cell(autonomy(file, label)), cell(autonomy(file, f"{label}_twin")),
+                     held(f"domains-{name}", label, seeds=(0, 1, 2)) if (RESULTS / f"domains-{name}.json").exists()
+                     else "-",
                      *[reports_compared([(f"recipe-{name}-s0", default)], t) for t in ("lake", "jungle")]])
     return markdown(["the default's recipe, seed 0", "lake held-out parts", "jungle held-out parts",
-                     "nicholas-necyk: the stage", "its DAgger twin", "lake, against the default (per 100 s)",
+                     "nicholas-necyk: the stage", "its DAgger twin", "bidil-sim, seeds 0-2",
+                     "lake, against the default (per 100 s)",
                      "jungle, against the default"], rows)
 
 
