@@ -44,6 +44,7 @@ UNSHIFTED_NAME = "the unshifted default (2026-12-24)"
 # the world before. The NOW files are on the whole road.
 JUNGLE = {f: f"{f}-paint" for f in ("jungle-held-out", "jungle-unseen-driver")}
 BEFORE = "the default of 2026-12-21"
+DEFAULT_RUN = "recipe-e12-colour-light-s0"  # the default's closing report: its recipe's seed-0 run
 
 
 @lru_cache(maxsize=None)
@@ -794,7 +795,7 @@ STAGE_VARIANTS = (  # (row, training seed, bidil-sim's file and name, the real f
     ("the DAgger model (the twin)", 0, "domains-e12-colour", "colour_twin_s0", "recipe-e12-colour-s0"),
     ("its stateful stage", 0, "domains-e12-colour-stages", "colour_stateful_r1_s0",
      ("-e12-colour-stage", "colour_stateful_stage_s0")),
-    ("the stage reading the light", 0, "domains-e12-colour-light-s0", "colour_light_s0", "recipe-e12-colour-light-s0"),
+    ("the stage reading the light", 0, "domains-e12-colour-light-s0", "colour_light_s0", DEFAULT_RUN),
     ("the same, fitting its twin half-way (distill 0.5)", 0, "domains-distill-s0", "distill_s0", "recipe-distill-s0"),
     ("the DAgger model (the twin)", 2, "domains-e12-colour-light-s2", "colour_twin_s2",
      ("-e12-colour-twin-s2", "colour_twin_s2")),
@@ -968,17 +969,25 @@ def ship_light() -> str:
                      "the default against it: departures per 100 s, 95% interval"], rows)
 
 
+def held_out_parts(report: str) -> list[str]:
+    """A recipe run's closing report on the lake's and the jungle's held-out parts, as cell() writes them."""
+    return [report_cell(report, track) for track in ("lake", "jungle")]
+
+
+def against_default(report: str) -> list[str]:
+    """A recipe run's closing report against the default's, paired by log, on the lake and on the jungle."""
+    return [reports_compared([(report, DEFAULT_RUN)], track) for track in ("lake", "jungle")]
+
+
 def jungle_share() -> str:
     """docs/state.md: the default's recipe with the jungle 0.7 of the draws against the default
     (a half): the held-out parts, the unseen jungle driver, bidil-sim; paired by log against it."""
-    new, old = "recipe-jungle07-s0", "recipe-e12-colour-light-s0"  # the default is its recipe's seed-0 run
-    rows = [["a half (the default)", report_cell(old, "lake"), report_cell(old, "jungle"),
+    new = "recipe-jungle07-s0"
+    rows = [["a half (the default)", *held_out_parts(DEFAULT_RUN),
              cell(autonomy(NOW["jungle-unseen-driver"], "default")), held(NOW["domains"], "default", seeds=(0, 1, 2)),
              "", ""],
-            ["0.7", report_cell(new, "lake"), report_cell(new, "jungle"),
-             cell(autonomy("jungle-unseen-driver-jungle07", "jungle07")),
-             held("domains-jungle07", "jungle07", seeds=(0, 1, 2)),
-             *[reports_compared([(new, old)], t) for t in ("lake", "jungle")]]]
+            ["0.7", *held_out_parts(new), cell(autonomy("jungle-unseen-driver-jungle07", "jungle07")),
+             held("domains-jungle07", "jungle07", seeds=(0, 1, 2)), *against_default(new)]]
     return markdown(["the jungle's share of the draws (seed 0)", "lake held-out parts", "jungle held-out parts",
                      "nicholas-necyk (unseen)", "bidil-sim, seeds 0-2", "lake, against the default (per 100 s)",
                      "jungle, against the default"], rows)
@@ -988,21 +997,18 @@ def hairpin_tries() -> str:
     """docs/state.md: the default's recipe with one change each for the hairpins (seed 0, nicholas-necyk
     left out): the held-out parts paired by log against the default, the unseen jungle driver by
     the stage and by its DAgger twin."""
-    default, nick = "recipe-e12-colour-light-s0", NOW["jungle-unseen-driver"]
-    rows = [["the default", report_cell(default, "lake"), report_cell(default, "jungle"),
-             cell(autonomy(nick, "default")), cell(autonomy(nick, "frame_twin")),
-             held(NOW["domains"], "default", seeds=(0, 1, 2)), "", ""],
+    nick, seeds = NOW["jungle-unseen-driver"], (0, 1, 2)
+    rows = [["the default", *held_out_parts(DEFAULT_RUN), cell(autonomy(nick, "default")),
+             cell(autonomy(nick, "frame_twin")), held(NOW["domains"], "default", seeds=seeds), "", ""],
             ["DAgger: 1,500 frames a drive, 2 epochs (its stage stopped)", "-", "-", "-",
              cell(autonomy("jungle-unseen-driver-dagger-wide-twin", "dagger_wide_twin")), "-", "", ""]]
-    for name, label, report in (("dagger-heading25", "heading25", "and the views to +-25 degrees"),
-                                ("crop40", "crop40", "the crop from row 40"),
-                                ("frame24", "frame24", "the frame stage 24 epochs")):
+    for name, label, report, sim in (("dagger-heading25", "heading25", "and the views to +-25 degrees", False),
+                                     ("crop40", "crop40", "the crop from row 40", True),  # bidil-sim: this one only
+                                     ("frame24", "frame24", "the frame stage 24 epochs", False)):
         file = f"jungle-unseen-driver-{name}"
-        rows.append([report, report_cell(f"recipe-{name}-s0", "lake"), report_cell(f"recipe-{name}-s0", "jungle"),
-                     cell(autonomy(file, label)), cell(autonomy(file, f"{label}_twin")),
-                     held(f"domains-{name}", label, seeds=(0, 1, 2)) if (RESULTS / f"domains-{name}.json").exists()
-                     else "-",
-                     *[reports_compared([(f"recipe-{name}-s0", default)], t) for t in ("lake", "jungle")]])
+        rows.append([report, *held_out_parts(f"recipe-{name}-s0"), cell(autonomy(file, label)),
+                     cell(autonomy(file, f"{label}_twin")), held(f"domains-{name}", label, seeds=seeds) if sim else "-",
+                     *against_default(f"recipe-{name}-s0")])
     return markdown(["the default's recipe, seed 0", "lake held-out parts", "jungle held-out parts",
                      "nicholas-necyk: the stage", "its DAgger twin", "bidil-sim, seeds 0-2",
                      "lake, against the default (per 100 s)",
