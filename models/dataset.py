@@ -308,14 +308,14 @@ class WindowDataset(torch.utils.data.Dataset):
     the windows (drawn likewise) has every frame perturbed by it (models.perturb), the labels clean.
     brightness_shift: the augmented windows' brightness also shifted by up to +- this fraction of
     full scale (models.augment.draw; 0: scaled only); colour_gain: each channel's gain drawn from
-    U(1 - colour_gain, 1 + colour_gain) (0: none).
+    U(1 - colour_gain, 1 + colour_gain) (0: none); cast_shadow: the share of the shadows cast (0: none).
     """
 
     def __init__(self, segs: list[Segment], seq_len: int = 1, stride: int | None = None,
                  time_unit: str = "frame", nominal_dt: float = 0.1, augment_p: float = 0.0, seed: int = 0,
                  recovery: bool = False, recovery_mph: float = 0.0,
                  recovery_heading_deg: float = recovery.HEADING_DEG, noise: Perturbation | None = None,
-                 brightness_shift: float = 0.0, colour_gain: float = 0.0) -> None:
+                 brightness_shift: float = 0.0, colour_gain: float = 0.0, cast_shadow: float = 0.0) -> None:
         if recovery and seq_len != 1:
             raise ValueError("recovery views are for frame mode (one frame per sample)")
         if recovery and not all(is_udacity(seg.recording.spec) for seg in segs):
@@ -324,7 +324,7 @@ class WindowDataset(torch.utils.data.Dataset):
         self.return_mph, self.heading_deg = recovery_mph, recovery_heading_deg
         self.time_unit, self.nominal_dt = time_unit, nominal_dt
         self.augment_p, self.seed, self.epoch, self.noise = augment_p, seed, 0, noise
-        self.brightness_shift, self.colour_gain = brightness_shift, colour_gain
+        self.brightness_shift, self.colour_gain, self.cast_shadow = brightness_shift, colour_gain, cast_shadow
         self._paths: dict[int, object] = {}
         stride = stride or seq_len
         self.windows = [(k, s) for k, seg in enumerate(segs) for s in range(seg.lo, seg.hi - seq_len + 1, stride)]
@@ -350,7 +350,8 @@ class WindowDataset(torch.utils.data.Dataset):
         aug = augment.Augmentation()
         if self.augment_p > 0:
             rng = np.random.default_rng((self.seed, self.epoch, i))
-            aug = augment.draw(rng, self.augment_p, tuple(rec.cameras), self.brightness_shift, self.colour_gain)
+            aug = augment.draw(rng, self.augment_p, tuple(rec.cameras), self.brightness_shift, self.colour_gain,
+                               self.cast_shadow)
         if self.recovery and aug != augment.Augmentation():
             window, labels = self.recovery_sample(rec, start, rng)
             aug = dataclasses.replace(aug, camera="center", shift_x=0.0, shift_y=0.0)

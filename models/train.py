@@ -111,7 +111,7 @@ def train(cfg: TrainConfig) -> Path:
         raise ValueError("--bins is for a network trained from scratch: an --init keeps its own head")
     if cfg.freeze_trunk:
         return train_ncps(cfg)  # it checks the light itself: recordings.stages calls it directly
-    check_light(cfg.brightness_shift, cfg.colour_gain, cfg.augment_p)
+    check_light(cfg.brightness_shift, cfg.colour_gain, cfg.augment_p, cfg.cast_shadow)
     noise = parse_perturbation(cfg.camera_noise) if cfg.camera_noise else None  # a bad one fails before any loading
     out = Path(cfg.out)
     files = paths_for(out)
@@ -137,7 +137,8 @@ def train(cfg: TrainConfig) -> Path:
     time_unit = "second" if cfg.mode == "sequence" else "frame"
     dt0 = nominal_dt_s(recordings)
     ds_train = WindowDataset(train_segs, run_len, cfg.stride, time_unit, dt0, cfg.augment_p, cfg.seed, cfg.recovery,
-                             cfg.recovery_mph, cfg.recovery_heading_deg, noise, cfg.brightness_shift, cfg.colour_gain)
+                             cfg.recovery_mph, cfg.recovery_heading_deg, noise, cfg.brightness_shift, cfg.colour_gain,
+                             cfg.cast_shadow)
     ds_val = WindowDataset(val_segs, run_len, run_len, time_unit, dt0)
     if cfg.on_policy:  # in sequence mode, windows of the drives with their simulated dt
         drives = load_recordings(cfg.on_policy, ("center",), weights=cfg.log_weights, spec=udacity)
@@ -174,6 +175,7 @@ def train(cfg: TrainConfig) -> Path:
                             **({"camera_noise": cfg.camera_noise, "noise_p": NOISE_P} if noise else {}),
                             **({"brightness_shift": cfg.brightness_shift} if cfg.brightness_shift else {}),
                             **({"colour_gain": cfg.colour_gain} if cfg.colour_gain else {}),
+                            **({"cast_shadow": cfg.cast_shadow} if cfg.cast_shadow else {}),
                             **({"recovery_mph": cfg.recovery_mph} if cfg.recovery_mph else {}),
                             **({"recovery_heading_deg": cfg.recovery_heading_deg}
                                if cfg.recovery_heading_deg != HEADING_DEG else {}),
@@ -364,6 +366,11 @@ def main(argv=None) -> None:
                         "road's colour moves (default 0: none). With --freeze-trunk either one gives the NCPs, "
                         "in a share --augment-p of the runs, features of centre frames lit as the frame stage's "
                         "augmentation draws it (a shadow, the brightness scaled, shifted, the channels' gains)")
+    p.add_argument("--cast-shadow", type=float, default=0.0, metavar="P",
+                   help="a share P of the augmented frames' shadows cast as ragged blobs over 10 to 80%% of the "
+                        "frame, darkened to 0.25-0.6 and bluish, as the simulator's higher graphics qualities "
+                        "draw terrain and trees, instead of one side of a line (default 0: none). With "
+                        "--freeze-trunk, as --colour-gain")
     add_stage_options(p, "--freeze-trunk")
     p.add_argument("--distill", type=float, default=0.0, metavar="W",
                    help="--freeze-trunk: fit each frame's steering W of the way to what --teacher steers on it from "

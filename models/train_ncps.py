@@ -83,12 +83,12 @@ STAGE_SOURCE = "bidil-train --freeze-trunk"  # a stage's provenance source; its 
 
 @torch.no_grad()
 def feature_bank(net: DriveNet, rec: Recording, batch: int = 256, noise: Perturbation | None = None,
-                 seed: int = 0, light: tuple[float, float] | None = None) -> dict[tuple[str, bool], np.ndarray]:
+                 seed: int = 0, light: tuple[float, float, float] | None = None) -> dict[tuple[str, bool], np.ndarray]:
     """The frozen trunk's output (N, flat) float16 for every row, per (camera, mirrored), in eval
     mode (before the trunk's closing dropout and the dense features layer), so that training can
     drop out as stage one did (`features`). With `noise`, also the centre camera's frames
     perturbed by it (camera NOISY), the noise drawn from `seed`. With `light` (brightness_shift,
-    colour_gain), also the centre camera's frames lit by augment.draw_light, a draw every
+    colour_gain, cast_shadow), also the centre camera's frames lit by augment.draw_light, a draw every
     LIGHT_BLOCK rows (camera LIT), drawn from `seed`."""
     net.eval()
     out = {}
@@ -234,7 +234,7 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     if not cfg.init:
         raise ValueError("--freeze-trunk needs --init MODEL.pt (a frame-mode model)")
     check_stage_options(cfg.min_tau, cfg.max_frame_step, cfg.ncp_scale)
-    check_light(cfg.brightness_shift, cfg.colour_gain, cfg.augment_p)
+    check_light(cfg.brightness_shift, cfg.colour_gain, cfg.augment_p, cfg.cast_shadow)
     if not 0 <= cfg.distill <= 1 or bool(cfg.distill) != bool(cfg.teacher):
         raise ValueError("--distill W (from 0 to 1) and --teacher TWIN.pt go together")
     stateful = cfg.mode == "sequence"
@@ -243,7 +243,8 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
     if out.exists() and not cfg.force:
         raise FileExistsError(f"{out} exists; pass --force to replace it")
     noise = parse_perturbation(cfg.camera_noise) if cfg.camera_noise else None
-    light = (cfg.brightness_shift, cfg.colour_gain) if cfg.brightness_shift or cfg.colour_gain else None
+    light = ((cfg.brightness_shift, cfg.colour_gain, cfg.cast_shadow)
+             if cfg.brightness_shift or cfg.colour_gain or cfg.cast_shadow else None)
     torch.manual_seed(cfg.seed)
     cameras = ("center",) if cfg.recovery else ("center", "left", "right")
     udacity = udacity_spec(cfg.crop_top, cfg.init)  # the init's crop: the trunk reads what it was trained on
@@ -304,6 +305,7 @@ def train_ncps(cfg, feature_cache: dict | None = None) -> Path:
                             **({"camera_noise": cfg.camera_noise, "noise_p": NOISE_P} if noise else {}),
                             **({"brightness_shift": cfg.brightness_shift, "colour_gain": cfg.colour_gain,
                                 "light_p": cfg.augment_p, "light_block": LIGHT_BLOCK} if light else {}),
+                            **({"cast_shadow": cfg.cast_shadow} if cfg.cast_shadow else {}),
                             **({"min_tau_s": cfg.min_tau} if cfg.min_tau else {}),
                             **({"distill": cfg.distill, "teacher": str(cfg.teacher)} if teacher else {}),
                             **({} if cfg.keep_init else {"keep_init": False}),

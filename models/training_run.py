@@ -65,6 +65,7 @@ class TrainConfig:
     camera_noise: str = ""    # a share of the runs read frames perturbed so (models.perturb, e.g. gaussian:0.1)
     brightness_shift: float = 0.0  # augmented frames' brightness also shifted by up to +- this fraction of full scale
     colour_gain: float = 0.0  # augmented frames' R, G and B each scaled by U(1 - this, 1 + this)
+    cast_shadow: float = 0.0  # the share of augmented frames' shadows cast as blobs (models.augment.cast_mask)
     min_tau: float = 0.0      # --freeze-trunk: floor on every LTC neuron's leak time constant cm/gleak, seconds
                               # (the control, which counts frames, at the nominal frame period; 0: none)
     max_frame_step: int = 2   # --freeze-trunk: runs at a lower rate take every k-th frame, k from 2 to this

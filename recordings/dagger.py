@@ -185,7 +185,8 @@ def fine_tune(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: Pa
     record = read_record(init)
     prov = record["provenance"]
     recipe = {k: prov[k] for k in ("augment_p", "smooth_s", "lr", "batch", "recovery", "recovery_mph",
-                                   "recovery_heading_deg", "balance", "val_frac", "brightness_shift", "colour_gain")
+                                   "recovery_heading_deg", "balance", "val_frac", "brightness_shift", "colour_gain",
+                                   "cast_shadow")
               if k in prov}
     weights = inherited_weights(init, logs, on_policy, log_weights)
     cfg = TrainConfig(logs=[str(p) for p in logs], arch=record["arch"], out=str(out), init=str(init),

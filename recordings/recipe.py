@@ -65,9 +65,9 @@ SETTINGS = {  # every setting a recipe file holds, by table ("" the top level)
     "report": {"frames"},
 }
 # settings a file may leave out, and their values then
-OPTIONAL = {"frame": {"brightness_shift": 0.0, "colour_gain": 0.0, "recovery_heading_deg": HEADING_DEG,
-                      "crop_top": PAPER_TOP_ROW},
-            "stateful": {"brightness_shift": 0.0, "colour_gain": 0.0, "distill": 0.0}}
+OPTIONAL = {"frame": {"brightness_shift": 0.0, "colour_gain": 0.0, "cast_shadow": 0.0,
+                      "recovery_heading_deg": HEADING_DEG, "crop_top": PAPER_TOP_ROW},
+            "stateful": {"brightness_shift": 0.0, "colour_gain": 0.0, "cast_shadow": 0.0, "distill": 0.0}}
 MIN_MEDIAN_MPH = 0.5  # a recording whose car stands still has no path to drive or label
 
 
@@ -226,7 +226,7 @@ class RecipeRun:
         out = frame_stage(self.logs, self.work / "frame.pt", self.seed, s["epochs"], s["max_items"], arch=top["arch"],
                           lr=s["lr"], recovery_mph=s["recovery_mph"], recovery_heading_deg=s["recovery_heading_deg"],
                           crop_top=s["crop_top"], brightness_shift=s["brightness_shift"],
-                          colour_gain=s["colour_gain"],
+                          colour_gain=s["colour_gain"], cast_shadow=s["cast_shadow"],
                           smooth_s=top["smooth_s"],
                           val_frac=top["val_frac"], log_weights=self.weights(), progress=self.progress,
                           label="frame", extra={"source": "bidil-train --recipe frame"})
@@ -258,7 +258,7 @@ class RecipeRun:
                                    self.seed, s["rounds"], s["drive_frames"], s["epochs"], self.features,
                                    seq_len=s["seq_len"], carry=s["carry"], lr=s["lr"],
                                    brightness_shift=s["brightness_shift"], colour_gain=s["colour_gain"],
-                                   distill=s["distill"],
+                                   cast_shadow=s["cast_shadow"], distill=s["distill"],
                                    progress=self.progress)
         return ({"model": str(model), "drives": {str(d): str(src) for d, src in drives.items()}},
                 f"validation MSE {read_record(model)['metrics']['val_mse']:.4f}, the state kept through each segment")

@@ -20,13 +20,14 @@ def frame_stage(logs: list[Path], out: Path, seed: int, epochs: int, max_items: 
                 recovery_heading_deg: float | None = None, crop_top: int = PAPER_TOP_ROW,
                 smooth_s: float | None = None, val_frac: float = 0.2,
                 balance: float = 0.0, log_weights: dict[str, float] | None = None, brightness_shift: float = 0.0,
-                colour_gain: float = 0.0, bins: int = 0, progress: bool = False, label: str = "", extra: dict | None = None) -> Path:
+                colour_gain: float = 0.0, cast_shadow: float = 0.0, bins: int = 0, progress: bool = False, label: str = "",
+                extra: dict | None = None) -> Path:
     """The frame stage: `arch` trained in frame mode on `logs` (bidil-train) for `epochs` of
     `max_items` fresh frames at Adam's `lr`, --precision auto, the labels smoothed over `smooth_s`
     seconds (default recordings.expert.SMOOTH_S); with `recovery`, views synthesised off the path
     with labels back to it in 2 s at `recovery_mph` (0: each row's recorded speed), else the side
-    cameras and pixel shifts; `crop_top`, `brightness_shift`, `colour_gain`: bidil-train --crop-top,
-    --brightness-shift, --colour-gain; `bins`: bidil-train
+    cameras and pixel shifts; `crop_top`, `brightness_shift`, `colour_gain`, `cast_shadow`: bidil-train
+    --crop-top, --brightness-shift, --colour-gain, --cast-shadow; `bins`: bidil-train
     --bins (the mean read out). A run stopped part
     way goes on from its last finished epoch; a finished one is kept."""
     from models.recovery import HEADING_DEG
@@ -41,7 +42,7 @@ def frame_stage(logs: list[Path], out: Path, seed: int, epochs: int, max_items: 
                              lr=lr, precision="auto", smooth_s=SMOOTH_S if smooth_s is None else smooth_s,
                              val_frac=val_frac, seed=seed, recovery=recovery, **views, crop_top=crop_top, balance=balance,
                              log_weights=log_weights or {}, brightness_shift=brightness_shift,
-                             colour_gain=colour_gain, bins=bins,
+                             colour_gain=colour_gain, cast_shadow=cast_shadow, bins=bins,
                              progress=progress,
                              progress_label=label,
                              **restart_flags(out), extra=extra or {}))
@@ -77,14 +78,14 @@ def made_as(init: Path) -> tuple[str, float]:
 def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: Path, stateful: bool, seed: int,
                 epochs: int, features: dict, seq_len: int = SEQ_LEN, carry: int = CARRY, lr: float = 1e-3,
                 camera_noise: str = "", min_tau: float = 0.0, max_frame_step: int = 2, ncp_scale: float = 1.0,
-                brightness_shift: float = 0.0, colour_gain: float = 0.0, keep_init: bool = True,
+                brightness_shift: float = 0.0, colour_gain: float = 0.0, cast_shadow: float = 0.0, keep_init: bool = True,
                 distill: float = 0.0, teacher: Path | None = None, progress: bool = False) -> Path:
     """The NCPs of `init` (its architecture and label smoothing kept: made_as) retrained over its
     frozen trunk on `logs` (their centre camera) and the `on_policy` drives (folder -> the
     recording driven), with the state carried (`stateful`) or every frame from zero (the control),
     each recording and its drives weighed as `init` was trained (--log-weight). `features`: the
     trunk's outputs, kept between the trainings that start from one model file. `brightness_shift`,
-    `colour_gain`: a share of the runs reads features of frames lit as the frame stage's
+    `colour_gain`, `cast_shadow`: a share of the runs reads features of frames lit as the frame stage's
     augmentation (bidil-train --freeze-trunk --colour-gain). `distill`: that share of the loss fits
     what the frame model `teacher` steers (bidil-train --distill). keep_init: `init` stays where no
     epoch beats it on validation (False: the best epoch even so)."""
@@ -100,7 +101,8 @@ def train_stage(init: Path, logs: list[Path], on_policy: dict[Path, Path], out: 
                       seq_len=seq_len, carry=carry, epochs=epochs, batch=32, lr=lr, seed=seed, smooth_s=smooth_s,
                       init=str(init), freeze_trunk=True, recovery=True, on_policy=[str(p) for p in on_policy],
                       camera_noise=camera_noise, min_tau=min_tau, max_frame_step=max_frame_step, ncp_scale=ncp_scale,
-                      brightness_shift=brightness_shift, colour_gain=colour_gain, keep_init=keep_init,
+                      brightness_shift=brightness_shift, colour_gain=colour_gain, cast_shadow=cast_shadow,
+                      keep_init=keep_init,
                       distill=distill, teacher=str(teacher) if distill else "",
                       log_weights=inherited_weights(init, logs, on_policy),
                       progress=progress, progress_label=out.stem,

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from models.augment import Augmentation, draw
+from models.augment import Augmentation, cast_mask, draw, draw_light
 
 
 def frame():
@@ -77,6 +77,31 @@ def test_a_colour_gain_is_drawn_last_and_scales_each_channel_on_its_own():
     assert draw(np.random.default_rng(0), 0.0, cameras, colour_gain=0.3) == Augmentation()  # p still decides
 
 
+def test_a_cast_shadow_is_drawn_last_and_darkens_blobs_bluish():
+    cameras = ("center", "left", "right")
+    plain = [draw(np.random.default_rng(s), 1.0, cameras, colour_gain=0.3) for s in range(200)]
+    cast = [draw(np.random.default_rng(s), 1.0, cameras, colour_gain=0.3, cast_shadow=0.5) for s in range(200)]
+    assert all(p.cast_shadow is None for p in plain)
+    for p, c in zip(plain, cast):  # every other draw as it was; a cast shadow replaces the half plane
+        assert c == (p if c.cast_shadow is None else Augmentation(**{**vars(p), "shadow": None,
+                                                                      "cast_shadow": c.cast_shadow}))
+    drawn = [c.cast_shadow for c in cast if c.cast_shadow is not None]
+    assert 70 < len(drawn) < 130  # about half of the shadows
+    assert draw_light(np.random.default_rng(0), cast_shadow=0.0).cast_shadow is None
+    seed, coverage, r, g, b = drawn[0]
+    mask = cast_mask(160, 320, seed, coverage)
+    assert abs(mask.mean() - coverage) < 0.01 and (mask == cast_mask(160, 320, seed, coverage)).all()
+    assert 0 < mask[:, :160].mean() + mask[:, 160:].mean() and mask.mean() < 1  # a blob, not the frame
+    grey = np.full((160, 320, 3), 160, np.uint8)
+    out = Augmentation(cast_shadow=drawn[0]).apply(grey).astype(int)
+    assert (out[mask == 0] == 160).all()
+    shade = out[mask == 1]
+    assert (shade[:, 0] < 0.61 * 160).all() and (shade[:, 2] >= shade[:, 0]).all()  # dark, blue kept more
+    gains = np.array([d[2:] for d in drawn])
+    assert gains[:, 0].min() >= 0.25 and gains[:, 0].max() <= 0.6 and (gains[:, 2] >= gains[:, 0]).all()
+    assert (np.array([d[1] for d in drawn]) >= 0.1).all()
+
+
 def reference_apply(a: Augmentation, img: np.ndarray) -> np.ndarray:
     """The recipe written plainly, in float32, one frame at a time (the oracle for the fast path)."""
     import cv2
@@ -94,6 +119,9 @@ def reference_apply(a: Augmentation, img: np.ndarray) -> np.ndarray:
         ys, xs = np.mgrid[0:h, 0:w]
         left_of_line = (xs - x1 * w) * h - (x2 * w - x1 * w) * ys < 0
         img[left_of_line if side < 0.5 else ~left_of_line] *= dark
+    if a.cast_shadow is not None:
+        seed, coverage, *gains = a.cast_shadow
+        img[cast_mask(h, w, seed, coverage) == 1] *= np.float32(gains)
     img = img * np.float32(a.brightness) + np.float32(255 * a.brightness_shift)
     return np.clip(img, 0, 255).astype(np.uint8)
 
@@ -101,9 +129,11 @@ def reference_apply(a: Augmentation, img: np.ndarray) -> np.ndarray:
 def test_window_path_equals_the_plain_recipe_bit_for_bit():
     rng = np.random.default_rng(1)
     for i in range(40):
-        a = draw(rng, 1.0, ("center",), brightness_shift=0.3 if i % 2 else 0.0, colour_gain=0.3 if i % 3 else 0.0)
+        a = draw(rng, 1.0, ("center",), brightness_shift=0.3 if i % 2 else 0.0, colour_gain=0.3 if i % 3 else 0.0,
+                 cast_shadow=0.5 if i % 5 else 0.0)
         if i % 4 == 0:
-            a = Augmentation(flip=a.flip, brightness=a.brightness, channel_gains=a.channel_gains)  # no shadow, no shift
+            a = Augmentation(flip=a.flip, brightness=a.brightness, channel_gains=a.channel_gains,
+                             cast_shadow=a.cast_shadow)  # no half-plane shadow, no shift
         # channel-first storage seen through a transposed view, as comma.ai frames are
         window = rng.integers(0, 256, (3, 3, 160, 320), dtype=np.uint8).transpose(0, 2, 3, 1)
         expected = np.stack([reference_apply(a, f) for f in window])

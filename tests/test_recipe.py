@@ -36,6 +36,7 @@ recovery_heading_deg = 20
 crop_top = 40
 brightness_shift = 0.1
 colour_gain = 0.2
+cast_shadow = 0.5
 [dagger]
 rounds = 1
 frames = 20
@@ -50,6 +51,7 @@ carry = 2
 rounds = 1
 drive_frames = 20
 colour_gain = 0.2
+cast_shadow = 0.5
 distill = 0.5
 [end_to_end]
 epochs = 2
@@ -218,12 +220,13 @@ def test_the_recipe_stopped_mid_stage_and_between_stages_resumes_to_the_uninterr
     assert "| recordings/sample |" in r.stdout or f"| {SAMPLE} |" in r.stdout
     prov = read_record(whole)["provenance"]
     frame = read_record(whole.with_suffix(".work") / "frame.pt")["provenance"]
-    assert (frame["brightness_shift"], frame["recovery_heading_deg"], frame["crop_top"]) == (0.1, 20, 40)
+    assert (frame["brightness_shift"], frame["recovery_heading_deg"], frame["crop_top"], frame["cast_shadow"]) == (
+        0.1, 20, 40, 0.5)
     assert read_record(whole)["preprocess"]["rows"] == [40, -25]  # every stage after it crops as it did
     dagger = read_record(whole.with_suffix(".work") / "dagger" / "model.pt")["provenance"]
-    assert (dagger["colour_gain"], dagger["recovery_heading_deg"]) == (0.2, 20)  # its fine-tune's views as the stage's
+    assert (dagger["colour_gain"], dagger["recovery_heading_deg"], dagger["cast_shadow"]) == (0.2, 20, 0.5)  # as the stage's
     lit = read_record(whole.with_suffix(".work") / "stateful_r0.pt")["provenance"]  # the NCPs read the light too
-    assert (lit["colour_gain"], lit["brightness_shift"], lit["light_p"]) == (0.2, 0, 0.6)
+    assert (lit["colour_gain"], lit["brightness_shift"], lit["light_p"], lit["cast_shadow"]) == (0.2, 0, 0.6, 0.5)
     twin = str(whole.with_suffix(".work") / "dagger" / "model.pt")  # every round of the stage fits the twin's steering
     own = read_record(whole.with_suffix(".work") / "stateful_r1.pt")["provenance"]
     assert (lit["distill"], lit["teacher"], own["distill"], own["teacher"]) == (0.5, twin, 0.5, twin)
