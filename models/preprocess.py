@@ -6,6 +6,8 @@ way it was trained. Frames are RGB uint8 (H, W, 3); outputs are float32 (h, w, 3
 
 from __future__ import annotations
 
+import functools
+
 import cv2
 import numpy as np
 
@@ -19,20 +21,28 @@ SPECS = {s["name"]: s for s in (UDACITY_YUV, COMMA_RGB)}
 PAPER_TOP_ROW = UDACITY_YUV["rows"][0]  # the paper's crop starts at the horizon (row 59.5): the road up a hill is cut
 
 
-def udacity_yuv(top_row: int = PAPER_TOP_ROW) -> dict:
+CLAHE_CLIP, CLAHE_TILES = 3.0, (4, 2)  # cv2's contrast limit, and the tiles across x down of the 200x66 input
+
+
+def udacity_yuv(top_row: int = PAPER_TOP_ROW, clahe: bool = False) -> dict:
     """The Udacity pipeline with its crop from row `top_row` (of 160) instead of the paper's 60: a
     crop from above the horizon keeps the road where it climbs a hill (bidil-train --crop-top).
-    The same 200x66 input, so every architecture takes it; the paper's own spec at 60."""
-    if top_row == PAPER_TOP_ROW:
-        return UDACITY_YUV
-    if not 0 <= top_row < PAPER_TOP_ROW:
+    With `clahe`, the Y channel is also equalised tile by tile (contrast-limited adaptive histogram
+    equalisation, CLAHE_TILES of the input, limit CLAHE_CLIP), so that the road in a cast shadow
+    keeps its edges (bidil-train --clahe). The same 200x66 input, so every architecture takes it;
+    the paper's own spec at 60 without it."""
+    if not 0 <= top_row <= PAPER_TOP_ROW:
         raise ValueError(f"--crop-top must be a row in [0, {PAPER_TOP_ROW}] (the paper's crop starts at {PAPER_TOP_ROW})")
-    return {**UDACITY_YUV, "name": f"udacity_yuv_top{top_row}", "rows": [top_row, UDACITY_YUV["rows"][1]]}
+    if top_row == PAPER_TOP_ROW and not clahe:
+        return UDACITY_YUV
+    name = UDACITY_YUV["name"] + (f"_top{top_row}" if top_row != PAPER_TOP_ROW else "") + ("_clahe" if clahe else "")
+    return {**UDACITY_YUV, "name": name, "rows": [top_row, UDACITY_YUV["rows"][1]],
+            **({"equalize": "clahe"} if clahe else {})}
 
 
 def is_udacity(spec: dict) -> bool:
     """Whether `spec` preprocesses the Udacity simulator's camera frames (their geometry is known)."""
-    return spec["name"] == UDACITY_YUV["name"] or spec["name"].startswith(UDACITY_YUV["name"] + "_top")
+    return spec["name"] == UDACITY_YUV["name"] or spec["name"].startswith(UDACITY_YUV["name"] + "_")
 
 
 def _crop(a: np.ndarray, lo: int, hi: int, axis: int) -> np.ndarray:
@@ -54,7 +64,15 @@ def preprocess(frame_rgb: np.ndarray, spec: dict = UDACITY_YUV, dtype=np.float32
     a = cv2.resize(np.ascontiguousarray(a), (w, h), interpolation=cv2.INTER_LINEAR)
     if spec["color"] == "yuv":
         a = cv2.cvtColor(a, cv2.COLOR_RGB2YUV)
+    if spec.get("equalize") == "clahe":
+        a[..., 0] = _clahe().apply(np.ascontiguousarray(a[..., 0]))
     return a.astype(dtype, copy=False)
+
+
+@functools.lru_cache(maxsize=1)
+def _clahe():
+    """One cv2 CLAHE object (it is stateless between calls; making one costs more than using it)."""
+    return cv2.createCLAHE(clipLimit=CLAHE_CLIP, tileGridSize=CLAHE_TILES)
 
 
 def jpeg_size(data: bytes) -> tuple[int, int]:

@@ -125,7 +125,7 @@ def train(cfg: TrainConfig) -> Path:
     np.random.seed(cfg.seed)
 
     cameras = ("center", "left", "right") if cfg.augment_p > 0 else ("center",)
-    udacity = udacity_spec(cfg.crop_top, cfg.init)
+    udacity = udacity_spec(cfg.crop_top, cfg.init, cfg.clahe)
     recordings = load_recordings(cfg.logs, cameras, cfg.comma_scale_deg, cfg.log_weights, udacity)
     train_segs, _ = split([smoothed(r, cfg.smooth_s) for r in recordings], cfg.val_frac)
     _, val_segs = split(recordings, cfg.val_frac)  # validation stays on the raw labels
@@ -181,6 +181,7 @@ def train(cfg: TrainConfig) -> Path:
                                if cfg.recovery_heading_deg != HEADING_DEG else {}),
                             **({"crop_top": spec["rows"][0]} if spec == udacity and spec["rows"][0] != PAPER_TOP_ROW
                                else {}),
+                            **({"clahe": True} if spec == udacity and spec.get("equalize") == "clahe" else {}),
                             **({"log_weights": cfg.log_weights} if cfg.log_weights else {}),
                             **({"on_policy": [str(p) for p in cfg.on_policy]} if cfg.on_policy else {}),
                             **({"init": init_provenance(cfg.init)} if cfg.init else {}),
@@ -336,6 +337,9 @@ def main(argv=None) -> None:
                    help=f"Udacity frames: the crop starts at this row of 160 (default {PAPER_TOP_ROW}, the paper's, "
                         "at the horizon; e.g. 40 keeps the road where it climbs a hill); stored in the model file, "
                         "so the server and every --init from it crop the same")
+    p.add_argument("--clahe", action="store_true",
+                   help="Udacity frames: the input's Y channel also equalised tile by tile (CLAHE), so that the "
+                        "road in a cast shadow keeps its edges; stored in the model file, as --crop-top")
     p.add_argument("--bins", type=int, default=0, metavar="K",
                    help="predict a distribution over K steering bins on [-1, 1] (soft labels, cross-entropy) "
                         "instead of the mean (default 0: one output, mean squared error)")

@@ -51,6 +51,7 @@ class TrainConfig:
                                # (0: each row's recorded speed)
     recovery_heading_deg: float = HEADING_DEG  # --recovery: the synthesised views' heading errors, +- degrees
     crop_top: int = PAPER_TOP_ROW  # the Udacity frames' crop starts at this row of 160 (models.preprocess.udacity_yuv)
+    clahe: bool = False       # the Udacity frames' Y equalised tile by tile (models.preprocess.udacity_yuv)
     bins: int = 0             # > 1: the head predicts this many steering bins (models.nets), not the mean
     readout: str = "mean"     # --bins: "mean" or "mode", how the bins become steering
     balance: float = 0.0      # draw items with weight count(|label| bin)^-balance (0: uniform; 1: a flat histogram)
@@ -121,10 +122,11 @@ def restart_flags(out: Path) -> dict[str, bool]:
     return {"resume": resume, "force": out.exists() and not resume}
 
 
-def udacity_spec(crop_top: int = PAPER_TOP_ROW, init: str = "") -> dict:
-    """How a run preprocesses Udacity frames: with --crop-top's crop, or, from an --init, as the
-    init was fed (a model is always fed the way it was trained; a --crop-top that differs is refused)."""
-    spec = udacity_yuv(crop_top)
+def udacity_spec(crop_top: int = PAPER_TOP_ROW, init: str = "", clahe: bool = False) -> dict:
+    """How a run preprocesses Udacity frames: with --crop-top's crop (and --clahe's equalisation),
+    or, from an --init, as the init was fed (a model is always fed the way it was trained; a
+    --crop-top or --clahe that differs is refused)."""
+    spec = udacity_yuv(crop_top, clahe)
     if not init:
         return spec
     held = read_record(init)["preprocess"]
@@ -132,6 +134,8 @@ def udacity_spec(crop_top: int = PAPER_TOP_ROW, init: str = "") -> dict:
         return UDACITY_YUV  # a comma.ai model: its own recordings say how they are fed
     if crop_top != PAPER_TOP_ROW and held != spec:
         raise ValueError(f"--crop-top {crop_top}: --init {init} was trained on the crop from row {held['rows'][0]}")
+    if clahe and held != spec:
+        raise ValueError(f"--clahe: --init {init} was trained without it ({held['name']})")
     return held
 
 

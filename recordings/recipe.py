@@ -66,7 +66,7 @@ SETTINGS = {  # every setting a recipe file holds, by table ("" the top level)
 }
 # settings a file may leave out, and their values then
 OPTIONAL = {"frame": {"brightness_shift": 0.0, "colour_gain": 0.0, "cast_shadow": 0.0,
-                      "recovery_heading_deg": HEADING_DEG, "crop_top": PAPER_TOP_ROW},
+                      "recovery_heading_deg": HEADING_DEG, "crop_top": PAPER_TOP_ROW, "clahe": False},
             "stateful": {"brightness_shift": 0.0, "colour_gain": 0.0, "cast_shadow": 0.0, "distill": 0.0}}
 MIN_MEDIAN_MPH = 0.5  # a recording whose car stands still has no path to drive or label
 
@@ -225,7 +225,7 @@ class RecipeRun:
         s, top = self.recipe["frame"], self.recipe[""]
         out = frame_stage(self.logs, self.work / "frame.pt", self.seed, s["epochs"], s["max_items"], arch=top["arch"],
                           lr=s["lr"], recovery_mph=s["recovery_mph"], recovery_heading_deg=s["recovery_heading_deg"],
-                          crop_top=s["crop_top"], brightness_shift=s["brightness_shift"],
+                          crop_top=s["crop_top"], clahe=s["clahe"], brightness_shift=s["brightness_shift"],
                           colour_gain=s["colour_gain"], cast_shadow=s["cast_shadow"],
                           smooth_s=top["smooth_s"],
                           val_frac=top["val_frac"], log_weights=self.weights(), progress=self.progress,

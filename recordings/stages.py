@@ -17,7 +17,7 @@ E2E_EPOCHS, E2E_LR, E2E_BATCH = 2, 1e-4, 8  # the end-to-end fine-tune over a st
 
 def frame_stage(logs: list[Path], out: Path, seed: int, epochs: int, max_items: int, *, arch: str = "cnn_dncp_v2",
                 lr: float = 3e-4, recovery: bool = True, recovery_mph: float = 0.0,
-                recovery_heading_deg: float | None = None, crop_top: int = PAPER_TOP_ROW,
+                recovery_heading_deg: float | None = None, crop_top: int = PAPER_TOP_ROW, clahe: bool = False,
                 smooth_s: float | None = None, val_frac: float = 0.2,
                 balance: float = 0.0, log_weights: dict[str, float] | None = None, brightness_shift: float = 0.0,
                 colour_gain: float = 0.0, cast_shadow: float = 0.0, bins: int = 0, progress: bool = False, label: str = "",
@@ -26,8 +26,8 @@ def frame_stage(logs: list[Path], out: Path, seed: int, epochs: int, max_items: 
     `max_items` fresh frames at Adam's `lr`, --precision auto, the labels smoothed over `smooth_s`
     seconds (default recordings.expert.SMOOTH_S); with `recovery`, views synthesised off the path
     with labels back to it in 2 s at `recovery_mph` (0: each row's recorded speed), else the side
-    cameras and pixel shifts; `crop_top`, `brightness_shift`, `colour_gain`, `cast_shadow`: bidil-train
-    --crop-top, --brightness-shift, --colour-gain, --cast-shadow; `bins`: bidil-train
+    cameras and pixel shifts; `crop_top`, `clahe`, `brightness_shift`, `colour_gain`, `cast_shadow`:
+    bidil-train --crop-top, --clahe, --brightness-shift, --colour-gain, --cast-shadow; `bins`: bidil-train
     --bins (the mean read out). A run stopped part
     way goes on from its last finished epoch; a finished one is kept."""
     from models.recovery import HEADING_DEG
@@ -40,7 +40,8 @@ def frame_stage(logs: list[Path], out: Path, seed: int, epochs: int, max_items: 
     views = {"recovery_mph": recovery_mph, "recovery_heading_deg": recovery_heading_deg or HEADING_DEG} if recovery else {}
     return train(TrainConfig(logs=[str(p) for p in logs], arch=arch, out=str(out), epochs=epochs, max_items=max_items,
                              lr=lr, precision="auto", smooth_s=SMOOTH_S if smooth_s is None else smooth_s,
-                             val_frac=val_frac, seed=seed, recovery=recovery, **views, crop_top=crop_top, balance=balance,
+                             val_frac=val_frac, seed=seed, recovery=recovery, **views, crop_top=crop_top, clahe=clahe,
+                             balance=balance,
                              log_weights=log_weights or {}, brightness_shift=brightness_shift,
                              colour_gain=colour_gain, cast_shadow=cast_shadow, bins=bins,
                              progress=progress,

@@ -35,6 +35,22 @@ def test_a_crop_from_above_the_horizon_sees_the_rows_the_paper_crops_and_keeps_t
             udacity_yuv(bad)
 
 
+def test_clahe_stretches_the_road_in_a_shadow_and_leaves_the_colour():
+    rng = np.random.default_rng(0)
+    frame = np.clip(150 + rng.normal(0, 12, (160, 320, 1)), 0, 255).repeat(3, 2).astype(np.uint8)  # textured asphalt
+    frame[:, :160] = (frame[:, :160] * 0.3).astype(np.uint8)  # its left half in a shadow
+    spec = udacity_yuv(clahe=True)
+    assert spec["name"] == "udacity_yuv_clahe" and is_udacity(spec) and spec["rows"] == UDACITY_YUV["rows"]
+    assert udacity_yuv(40, clahe=True)["name"] == "udacity_yuv_top40_clahe"
+    plain, equalised = preprocess(frame, UDACITY_YUV), preprocess(frame, spec)
+    shade, lit = (slice(0, 90), slice(110, 200))  # input columns (x 160 of 320 -> 100)
+    texture = lambda x, cols: float(x[:, cols, 0].std())  # noqa: E731
+    assert texture(equalised, shade) > 2 * texture(plain, shade)  # the shadowed road's texture (its edges) stretched
+    assert equalised[:, shade, 0].mean() > plain[:, shade, 0].mean() + 10  # and lifted
+    np.testing.assert_array_equal(equalised[..., 1:], plain[..., 1:])  # U and V untouched
+    assert preprocess(frame, spec).dtype == np.float32 and preprocess(frame, spec, np.uint8).dtype == np.uint8
+
+
 def test_comma_spec():
     x = preprocess(np.full((160, 320, 3), 7, dtype=np.uint8), COMMA_RGB)
     assert x.shape == (80, 120, 3) and np.all(x == 7)
