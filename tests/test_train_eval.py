@@ -98,7 +98,7 @@ def test_eval_feeds_each_model_its_own_crop(tmp_path):
     assert np.abs(both["tall"] - both["paper"]).max() > 1e-4  # and not the paper's rows 60:-25
 
 
-def test_a_run_from_an_init_crops_as_the_init_did_and_refuses_another_crop_top(tmp_path):
+def test_a_run_from_an_init_crops_as_the_init_did_and_refuses_another_crop_top_or_clahe(tmp_path):
     from models.checkpoint import save_model
     from models.nets import DriveNet
     from models.preprocess import UDACITY_YUV, udacity_yuv
@@ -109,6 +109,10 @@ def test_a_run_from_an_init_crops_as_the_init_did_and_refuses_another_crop_top(t
     assert udacity_spec(init=tall) == udacity_spec(40, tall) == udacity_yuv(40)  # a DAgger round, a stage
     with pytest.raises(ValueError, match="crop-top 30"):
         udacity_spec(30, tall)
+    equalised = str(save_model(tmp_path / "clahe.pt", DriveNet("cnn").eval(), preprocess=udacity_yuv(clahe=True)))
+    assert udacity_spec(init=equalised) == udacity_spec(clahe=True, init=equalised) == udacity_yuv(clahe=True)
+    with pytest.raises(ValueError, match="clahe"):
+        udacity_spec(clahe=True, init=tall)  # an init trained without it
 
 
 @pytest.mark.slow
