@@ -19,13 +19,13 @@ def frame(shaded_rows: int = 0) -> np.ndarray:
     return f
 
 
-def write_log(root, frames: list[np.ndarray]):
+def write_log(root, frames: list[np.ndarray], steering: list[float] | None = None):
     (root / "IMG").mkdir(parents=True)
     lines = []
     for k, f in enumerate(frames):
         name = f"center_2020_10_17_20_36_{10 + k // 10:02d}_{100 * (k % 10):03d}.jpg"
         cv2.imwrite(str(root / "IMG" / name), cv2.cvtColor(f, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 95])
-        lines.append(f"{name},{name},{name},0,0.5,0,9\n")
+        lines.append(f"{name},{name},{name},{steering[k] if steering else 0},0.5,0,9\n")
     (root / "driving_log.csv").write_text("".join(lines))
     return root
 
@@ -67,6 +67,19 @@ def test_departures_are_split_by_a_shaded_frame_in_the_window_before(tmp_path):
     assert saved["reports"][0]["in_shadow"] == inside and "commit" in saved
     with pytest.raises(SystemExit):  # never overwritten
         shadows.main([str(log), "--json", str(out)])
+
+
+def test_a_models_sharp_steering_is_split_by_shadow(tmp_path):
+    from models.checkpoint import save_model
+    from models.nets import DriveNet
+
+    n = 60  # a sharp bend on frames 15 to 34, frames 20 to 24 of it in shadow
+    log = write_log(tmp_path / "log", [frame(40 if 20 <= k < 25 else 0) for k in range(n)],
+                    [0.8 if 15 <= k < 35 else 0.0 for k in range(n)])
+    model = save_model(tmp_path / "m.pt", DriveNet("cnn").eval())
+    got = shadows.sharp_steering(model, log)
+    assert got["in_shadow"]["sharp_rows"] == 5 and 10 <= got["out_of_shadow"]["sharp_rows"] <= 15
+    assert all(isinstance(got[side]["reproduced"], float) for side in ("in_shadow", "out_of_shadow"))
 
 
 def test_the_shared_lake_recordings_have_no_cast_shadows():
