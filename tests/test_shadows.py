@@ -53,7 +53,9 @@ def test_departures_are_split_by_a_shaded_frame_in_the_window_before(tmp_path):
         w.writerow(["frame", "image", "time_s", "human"])
         for k, name in enumerate(shade):
             w.writerow([k, name, round(0.1 * (k + 1), 1), k in human])
+    (report / "summary.json").write_text(json.dumps({"interventions": 2, "autonomy_pct": 66.7, "elapsed_s": 6.0}))
     split = shadows.split_report(report, shade)
+    assert (split["interventions"], split["autonomy_pct"], split["elapsed_s"]) == (2, 66.7, 6.0)  # the drive's own sums
     inside, outside = split["in_shadow"], split["out_of_shadow"]
     assert (inside["departures"], outside["departures"]) == (1, 1)
     # in shadow: frames 20 to 44 (2 s after the last shaded one), out of it the other 35; less the two the human drove in each

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import sys
 from pathlib import Path
 
@@ -66,6 +67,10 @@ def split_report(report: Path, shade: dict[str, float]) -> dict:
     starts = human & ~np.r_[False, human[:-1]]  # the first frame of each intervention
     dt = np.diff(times, prepend=0.0)
     out = {"report": str(report), "frames": len(rows)}
+    summary = Path(report) / "summary.json"
+    if summary.exists():  # the drive as bidil-replay summed it up
+        whole = json.loads(summary.read_text())
+        out |= {k: whole[k] for k in ("elapsed_s", "interventions", "autonomy_pct") if k in whole}
     for side, mask in (("in_shadow", recent), ("out_of_shadow", ~recent)):
         driven = float(dt[mask & ~human].sum())
         departures = int((starts & mask).sum())
