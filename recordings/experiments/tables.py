@@ -1015,10 +1015,50 @@ def hairpin_tries() -> str:
                      "jungle, against the default"], rows)
 
 
+SHADOW_TRIES = (  # (row, the run's name in its files; None: the default), seed 0, nicholas-necyk left out
+    ("the default", None),
+    ("a half of the shadows cast (cast_shadow 0.5)", "cast05"),
+    ("every shadow cast (cast_shadow 1.0)", "cast10"),
+    ("the input equalised (clahe)", "clahe"),
+)
+
+
+def shadow_tries() -> str:
+    """docs/light.md: the default's recipe with cast shadows or CLAHE (seed 0, nicholas-necyk left
+    out): the held-out parts paired by log against the default; on nicholas-necyk, the frame
+    stage, the DAgger twin and the stage, and the stage's departures in shadow and out of it
+    (shadows.json: bidil-replay's drives of each, split by recordings.experiments.shadows)."""
+    drives = {Path(r["report"]).name: r for r in results("shadows")["reports"]}
+    nick = NOW["jungle-unseen-driver"]
+
+    def drive(name: str) -> str:
+        return f"{drives[name]['autonomy_pct']:.1f}% ({drives[name]['interventions']})" if name in drives else "-"
+
+    def split(name: str) -> str:
+        r = drives.get(name)
+        return f"{r['in_shadow']['per_100s']:.1f} / {r['out_of_shadow']['per_100s']:.1f}" if r else "-"
+
+    rows = []
+    for label, run in SHADOW_TRIES:
+        name = run or "default"
+        if run is None:
+            figures = [*held_out_parts(DEFAULT_RUN), cell(autonomy(nick, "default")), cell(autonomy(nick, "frame_twin"))]
+        else:
+            file = f"jungle-unseen-driver-{run}"
+            figures = [*held_out_parts(f"recipe-{run}-s0"), cell(autonomy(file, run)), cell(autonomy(file, f"{run}_twin"))]
+        rows.append([label, *figures[:2], drive(f"{name}-frame"), figures[3], figures[2], split(f"{name}-stage"),
+                     *(against_default(f"recipe-{run}-s0") if run else ["", ""])])
+    return markdown(["the default's recipe, seed 0", "lake held-out parts", "jungle held-out parts",
+                     "nicholas-necyk: the frame stage", "its DAgger twin", "the stage",
+                     "the stage's departures per 100 s: in shadow / out", "lake, against the default (per 100 s)",
+                     "jungle, against the default"], rows)
+
+
 TABLES = {
     "readme-default": readme_default,
     "ship-light": ship_light,
     "hairpin-tries": hairpin_tries,
+    "shadow-tries": shadow_tries,
     "jungle-judged-again": jungle_judged_again,
     "domains-cells": domains_cells,
     "domains-perturbations": domains_perturbations,
