@@ -1015,21 +1015,32 @@ def hairpin_tries() -> str:
                      "jungle, against the default"], rows)
 
 
-SHADOW_TRIES = (  # (row, the run's name in its files; None: the default), seed 0, nicholas-necyk left out
-    ("the default", None),
-    ("a half of the shadows cast (cast_shadow 0.5)", "cast05"),
-    ("every shadow cast (cast_shadow 1.0)", "cast10"),
-    ("the input equalised (clahe)", "clahe"),
+SHADOW_TRIES = (  # (row, the run's name in its files; None: the default, training seed), nicholas-necyk left out
+    ("the default", None, 0),
+    ("a half of the shadows cast (cast_shadow 0.5)", "cast05", 0),
+    ("every shadow cast (cast_shadow 1.0)", "cast10", 0),
+    ("the input equalised (clahe)", "clahe", 0),
+    ("the default", None, 2),
+    ("the input equalised (clahe)", "clahe", 2),
 )
 
 
+def shadow_run(run: str | None, seed: int) -> tuple[str, str, str, str]:
+    """A SHADOW_TRIES run's closing report, its nicholas-necyk file, and the stage's and the twin's names there."""
+    if run is None:
+        return ((DEFAULT_RUN, NOW["jungle-unseen-driver"], "default", "frame_twin") if seed == 0 else
+                (f"recipe-e12-colour-light-s{seed}", f"jungle-unseen-driver-e12-colour-s{seed}",
+                 f"colour_light_s{seed}", f"colour_twin_s{seed}"))
+    return f"recipe-{run}-s{seed}", f"jungle-unseen-driver-{run}" + (f"-s{seed}" if seed else ""), run, f"{run}_twin"
+
+
 def shadow_tries() -> str:
-    """docs/light.md: the default's recipe with cast shadows or CLAHE (seed 0, nicholas-necyk left
-    out): the held-out parts paired by log against the default; on nicholas-necyk, the frame
-    stage, the DAgger twin and the stage, and the stage's departures in shadow and out of it
-    (shadows.json: bidil-replay's drives of each, split by recordings.experiments.shadows)."""
-    drives = {Path(r["report"]).name: r for r in results("shadows")["reports"]}
-    nick = NOW["jungle-unseen-driver"]
+    """docs/light.md: the default's recipe with cast shadows or CLAHE (nicholas-necyk left out):
+    the held-out parts paired by log against the default at the same training seed; on
+    nicholas-necyk, the frame stage, the DAgger twin and the stage, and the stage's departures in
+    shadow and out of it (shadows*.json, training seed 0: bidil-replay's drives, split by
+    recordings.experiments.shadows)."""
+    drives = {Path(r["report"]).name: r for f in ("shadows", "shadows-more") for r in results(f)["reports"]}
 
     def drive(name: str) -> str:
         return f"{drives[name]['autonomy_pct']:.1f}% ({drives[name]['interventions']})" if name in drives else "-"
@@ -1039,19 +1050,49 @@ def shadow_tries() -> str:
         return f"{r['in_shadow']['per_100s']:.1f} / {r['out_of_shadow']['per_100s']:.1f}" if r else "-"
 
     rows = []
-    for label, run in SHADOW_TRIES:
-        name = run or "default"
-        if run is None:
-            figures = [*held_out_parts(DEFAULT_RUN), cell(autonomy(nick, "default")), cell(autonomy(nick, "frame_twin"))]
-        else:
-            file = f"jungle-unseen-driver-{run}"
-            figures = [*held_out_parts(f"recipe-{run}-s0"), cell(autonomy(file, run)), cell(autonomy(file, f"{run}_twin"))]
-        rows.append([label, *figures[:2], drive(f"{name}-frame"), figures[3], figures[2], split(f"{name}-stage"),
-                     *(against_default(f"recipe-{run}-s0") if run else ["", ""])])
-    return markdown(["the default's recipe, seed 0", "lake held-out parts", "jungle held-out parts",
+    for label, run, seed in SHADOW_TRIES:
+        report, nick, stage, twin = shadow_run(run, seed)
+        name = (run or "default") if seed == 0 else ""
+        against = ([reports_compared([(report, shadow_run(None, seed)[0])], t) for t in ("lake", "jungle")]
+                   if run else ["", ""])
+        rows.append([label, seed, *held_out_parts(report), drive(f"{name}-frame"), cell(autonomy(nick, twin)),
+                     cell(autonomy(nick, stage)), split(f"{name}-stage"), *against])
+    return markdown(["the default's recipe", "training seed", "lake held-out parts", "jungle held-out parts",
                      "nicholas-necyk: the frame stage", "its DAgger twin", "the stage",
                      "the stage's departures per 100 s: in shadow / out", "lake, against the default (per 100 s)",
                      "jungle, against the default"], rows)
+
+
+def shadow_comparisons() -> str:
+    """docs/light.md: CLAHE and cast shadows against the default, paired over training seeds,
+    recordings and unseen jungle drivers (departures per 100 s, 95% interval; a bidil-sim cell
+    lost counts one departure over the seconds it drove)."""
+    from recordings.experiments.compare import paired_difference, runs_units
+
+    def unseen(pairs):
+        return paired_difference(runs_units([autonomy(*a) for a, _ in pairs]),
+                                 runs_units([autonomy(*b) for _, b in pairs])).brief()
+
+    default = {k: shadow_run(None, k) for k in (0, 2)}
+    clahe = {k: shadow_run("clahe", k) for k in (0, 2)}
+    rmunoz = results("domains-fold-rmunoz78-colour")["recorded"]["jungle-unseen-driver/clean"]["colour_light"]
+    all3 = (0, 1, 2)
+    rows = [
+        ("clahe against the default: the held-out parts", "2 training seeds x 12 recordings",
+         reports_compared([(clahe[k][0], default[k][0]) for k in (0, 2)], None)),
+        ("the same: the unseen jungle driver", "nicholas-necyk at training seeds 0 and 2",
+         unseen([(clahe[k][1:3], default[k][1:3]) for k in (0, 2)])),
+        ("the same: bidil-sim's 36 cells (seed 0)", "renderer seeds 0 to 2",
+         paired_difference([sim_unit("domains-clahe", "clahe", (k,)) for k in all3],
+                           [sim_unit(NOW["domains"], "default", (k,)) for k in all3]).brief()),
+        ("a half of the shadows cast against the default (seed 0): the held-out parts", "12 recordings",
+         reports_compared([("recipe-cast05-s0", DEFAULT_RUN)], None)),
+        ("the same: the unseen jungle drivers", "nicholas-necyk, the rmunoz78 fold",
+         paired_difference(runs_units([autonomy("jungle-unseen-driver-cast05", "cast05"),
+                                       autonomy("jungle-unseen-driver-rmunoz78-cast05", "cast05")]),
+                           runs_units([autonomy(*default[0][1:3]), rmunoz])).brief()),
+    ]
+    return markdown(["comparison", "units", "departures per 100 s, 95% interval"], [list(row) for row in rows])
 
 
 TABLES = {
@@ -1059,6 +1100,7 @@ TABLES = {
     "ship-light": ship_light,
     "hairpin-tries": hairpin_tries,
     "shadow-tries": shadow_tries,
+    "shadow-comparisons": shadow_comparisons,
     "jungle-judged-again": jungle_judged_again,
     "domains-cells": domains_cells,
     "domains-perturbations": domains_perturbations,
