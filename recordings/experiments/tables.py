@@ -1082,7 +1082,7 @@ def shadow_comparisons() -> str:
          reports_compared([(clahe[k][0], default[k][0]) for k in (0, 2)], None)),
         ("the same: the unseen jungle driver", "nicholas-necyk at training seeds 0 and 2",
          unseen([(clahe[k][1:3], default[k][1:3]) for k in (0, 2)])),
-        ("the same: bidil-sim's 36 cells (seed 0)", "renderer seeds 0 to 2",
+        ("the same: bidil-sim's 36 cells (training seed 0)", "renderer seeds 0 to 2",
          paired_difference([sim_unit("domains-clahe", "clahe", (k,)) for k in all3],
                            [sim_unit(NOW["domains"], "default", (k,)) for k in all3]).brief()),
         ("a half of the shadows cast against the default (seed 0): the held-out parts", "12 recordings",
