@@ -69,6 +69,9 @@ def test_departures_are_split_by_a_shaded_frame_in_the_window_before(tmp_path):
     assert saved["reports"][0]["in_shadow"] == inside and "commit" in saved
     with pytest.raises(SystemExit):  # never overwritten
         shadows.main([str(log), "--json", str(out)])
+    other = write_log(tmp_path / "other", [frame()] * 3)
+    with pytest.raises(SystemExit):  # a report of another recording
+        shadows.main([str(other), "--report", str(report)])
 
 
 def test_a_models_sharp_steering_is_split_by_shadow(tmp_path):

@@ -56,6 +56,8 @@ def split_report(report: Path, shade: dict[str, float]) -> dict:
     """A closed-loop report's departures and driven seconds, in shadow (a shaded frame recorded in
     the WINDOW_S before) and out of it, with each side's rate per 100 s."""
     rows = list(csv.DictReader(open(Path(report) / "report.csv")))
+    if any(r["image"] not in shade for r in rows):
+        raise ValueError(f"{report}: its frames are not the recording's (a report of the first LOG is needed)")
     times = np.array([float(r["time_s"]) for r in rows])
     shaded = np.array([shade[r["image"]] > SHADED for r in rows])
     recent = np.zeros(len(rows), bool)  # a shaded frame within WINDOW_S before, this one included
@@ -133,7 +135,10 @@ def main(argv: list[str] | None = None) -> int:
     shades = {log: recording_shade(log) for log in a.logs}
     recordings = [{"log": str(log), "frames": len(s), "shaded_pct": round(100 * np.mean([v > SHADED for v in s.values()]), 1)}
                   for log, s in shades.items()]
-    reports = [split_report(r, shades[a.logs[0]]) for r in a.report]
+    try:
+        reports = [split_report(r, shades[a.logs[0]]) for r in a.report]
+    except ValueError as e:
+        p.error(str(e))
     models = [sharp_steering(m, a.logs[0]) for m in a.model]
     print(markdown(["recording", "frames", "shaded frames"],
                    [[r["log"], r["frames"], f"{r['shaded_pct']}%"] for r in recordings]))
