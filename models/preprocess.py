@@ -21,23 +21,34 @@ SPECS = {s["name"]: s for s in (UDACITY_YUV, COMMA_RGB)}
 PAPER_TOP_ROW = UDACITY_YUV["rows"][0]  # the paper's crop starts at the horizon (row 59.5): the road up a hill is cut
 
 
-CLAHE_CLIP, CLAHE_TILES = 3.0, (4, 2)  # cv2's contrast limit, and the tiles across x down of the 200x66 input
+CLAHE_CLIP, CLAHE_TILES = 3.0, (4, 2)  # cv2's contrast limit (the default), and the tiles across x down of the 200x66 input
 
 
-def udacity_yuv(top_row: int = PAPER_TOP_ROW, clahe: bool = False) -> dict:
+def clahe_clip(clahe: bool | float) -> float:
+    """The CLAHE contrast limit that `clahe` asks for: True is CLAHE_CLIP, False or 0 none (0.0),
+    a number that limit (cv2's clipLimit: 1 leaves a tile's histogram nearly as it is)."""
+    clip = CLAHE_CLIP if clahe is True else float(clahe or 0)
+    if clip and not 1.0 <= clip <= 40.0:
+        raise ValueError(f"--clahe: the contrast limit must be in [1, 40] (default {CLAHE_CLIP:g}), got {clip:g}")
+    return clip
+
+
+def udacity_yuv(top_row: int = PAPER_TOP_ROW, clahe: bool | float = False) -> dict:
     """The Udacity pipeline with its crop from row `top_row` (of 160) instead of the paper's 60: a
     crop from above the horizon keeps the road where it climbs a hill (bidil-train --crop-top).
     With `clahe`, the Y channel is also equalised tile by tile (contrast-limited adaptive histogram
-    equalisation, CLAHE_TILES of the input, limit CLAHE_CLIP), so that the road in a cast shadow
+    equalisation, CLAHE_TILES of the input, limit `clahe_clip(clahe)`), so that the road in a cast shadow
     keeps its edges (bidil-train --clahe). The same 200x66 input, so every architecture takes it;
     the paper's own spec at 60 without it."""
     if not 0 <= top_row <= PAPER_TOP_ROW:
         raise ValueError(f"--crop-top must be a row in [0, {PAPER_TOP_ROW}] (the paper's crop starts at {PAPER_TOP_ROW})")
-    if top_row == PAPER_TOP_ROW and not clahe:
+    clip = clahe_clip(clahe)
+    if top_row == PAPER_TOP_ROW and not clip:
         return UDACITY_YUV
-    name = UDACITY_YUV["name"] + (f"_top{top_row}" if top_row != PAPER_TOP_ROW else "") + ("_clahe" if clahe else "")
-    return {**UDACITY_YUV, "name": name, "rows": [top_row, UDACITY_YUV["rows"][1]],
-            **({"equalize": "clahe"} if clahe else {})}
+    equalize = {} if not clip else {"equalize": "clahe"} if clip == CLAHE_CLIP else {"equalize": "clahe", "clahe_clip": clip}
+    name = (UDACITY_YUV["name"] + (f"_top{top_row}" if top_row != PAPER_TOP_ROW else "")
+            + (f"_clahe{'' if clip == CLAHE_CLIP else f'{clip:g}'}" if clip else ""))
+    return {**UDACITY_YUV, "name": name, "rows": [top_row, UDACITY_YUV["rows"][1]], **equalize}
 
 
 def is_udacity(spec: dict) -> bool:
@@ -65,14 +76,14 @@ def preprocess(frame_rgb: np.ndarray, spec: dict = UDACITY_YUV, dtype=np.float32
     if spec["color"] == "yuv":
         a = cv2.cvtColor(a, cv2.COLOR_RGB2YUV)
     if spec.get("equalize") == "clahe":
-        a[..., 0] = _clahe().apply(np.ascontiguousarray(a[..., 0]))
+        a[..., 0] = _clahe(spec.get("clahe_clip", CLAHE_CLIP)).apply(np.ascontiguousarray(a[..., 0]))
     return a.astype(dtype, copy=False)
 
 
-@functools.lru_cache(maxsize=1)
-def _clahe():
-    """One cv2 CLAHE object (it is stateless between calls; making one costs more than using it)."""
-    return cv2.createCLAHE(clipLimit=CLAHE_CLIP, tileGridSize=CLAHE_TILES)
+@functools.lru_cache(maxsize=4)
+def _clahe(clip: float):
+    """One cv2 CLAHE object per limit (it is stateless between calls; making one costs more than using it)."""
+    return cv2.createCLAHE(clipLimit=clip, tileGridSize=CLAHE_TILES)
 
 
 def jpeg_size(data: bytes) -> tuple[int, int]:

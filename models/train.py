@@ -30,7 +30,7 @@ from models.dataset import (DEFAULT_COMMA_SCALE_DEG, Joined, WindowDataset, bala
 from models.nets import ARCHITECTURES, READOUTS, DriveNet, check_head, fit_mse
 from models.perturb import NOISE_P, parse_perturbation
 from models.policy import resolve_device
-from models.preprocess import PAPER_TOP_ROW
+from models.preprocess import CLAHE_CLIP, PAPER_TOP_ROW
 from models.recovery import HEADING_DEG, check_ranges
 from models.stage_options import add_stage_options
 from models.train_ncps import train_ncps
@@ -181,7 +181,8 @@ def train(cfg: TrainConfig) -> Path:
                                if cfg.recovery_heading_deg != HEADING_DEG else {}),
                             **({"crop_top": spec["rows"][0]} if spec == udacity and spec["rows"][0] != PAPER_TOP_ROW
                                else {}),
-                            **({"clahe": True} if spec == udacity and spec.get("equalize") == "clahe" else {}),
+                            **({"clahe": spec.get("clahe_clip", CLAHE_CLIP)} if spec == udacity and spec.get("equalize") == "clahe"
+                               else {}),
                             **({"log_weights": cfg.log_weights} if cfg.log_weights else {}),
                             **({"on_policy": [str(p) for p in cfg.on_policy]} if cfg.on_policy else {}),
                             **({"init": init_provenance(cfg.init)} if cfg.init else {}),
@@ -337,9 +338,10 @@ def main(argv=None) -> None:
                    help=f"Udacity frames: the crop starts at this row of 160 (default {PAPER_TOP_ROW}, the paper's, "
                         "at the horizon; e.g. 40 keeps the road where it climbs a hill); stored in the model file, "
                         "so the server and every --init from it crop the same")
-    p.add_argument("--clahe", action="store_true",
-                   help="Udacity frames: the input's Y channel also equalised tile by tile (CLAHE), so that the "
-                        "road in a cast shadow keeps its edges; stored in the model file, as --crop-top")
+    p.add_argument("--clahe", type=float, nargs="?", const=CLAHE_CLIP, default=0.0, metavar="LIMIT",
+                   help="Udacity frames: the input's Y channel also equalised tile by tile (CLAHE, contrast limit "
+                        f"LIMIT, default {CLAHE_CLIP:g}), so that the road in a cast shadow keeps its edges; stored "
+                        "in the model file, as --crop-top")
     p.add_argument("--bins", type=int, default=0, metavar="K",
                    help="predict a distribution over K steering bins on [-1, 1] (soft labels, cross-entropy) "
                         "instead of the mean (default 0: one output, mean squared error)")

@@ -51,7 +51,7 @@ class TrainConfig:
                                # (0: each row's recorded speed)
     recovery_heading_deg: float = HEADING_DEG  # --recovery: the synthesised views' heading errors, +- degrees
     crop_top: int = PAPER_TOP_ROW  # the Udacity frames' crop starts at this row of 160 (models.preprocess.udacity_yuv)
-    clahe: bool = False       # the Udacity frames' Y equalised tile by tile (models.preprocess.udacity_yuv)
+    clahe: float = 0.0        # the Udacity frames' Y equalised tile by tile at this contrast limit (0: not; models.preprocess.udacity_yuv)
     bins: int = 0             # > 1: the head predicts this many steering bins (models.nets), not the mean
     readout: str = "mean"     # --bins: "mean" or "mode", how the bins become steering
     balance: float = 0.0      # draw items with weight count(|label| bin)^-balance (0: uniform; 1: a flat histogram)
@@ -122,7 +122,7 @@ def restart_flags(out: Path) -> dict[str, bool]:
     return {"resume": resume, "force": out.exists() and not resume}
 
 
-def udacity_spec(crop_top: int = PAPER_TOP_ROW, init: str = "", clahe: bool = False) -> dict:
+def udacity_spec(crop_top: int = PAPER_TOP_ROW, init: str = "", clahe: bool | float = False) -> dict:
     """How a run preprocesses Udacity frames: with --crop-top's crop (and --clahe's equalisation),
     or, from an --init, as the init was fed (a model is always fed the way it was trained; a
     --crop-top or --clahe that differs is refused)."""
@@ -135,7 +135,7 @@ def udacity_spec(crop_top: int = PAPER_TOP_ROW, init: str = "", clahe: bool = Fa
     if crop_top != PAPER_TOP_ROW and held != spec:
         raise ValueError(f"--crop-top {crop_top}: --init {init} was trained on the crop from row {held['rows'][0]}")
     if clahe and held != spec:
-        raise ValueError(f"--clahe: --init {init} was trained without it ({held['name']})")
+        raise ValueError(f"--clahe: --init {init} was trained without it or at another limit ({held['name']})")
     return held
 
 

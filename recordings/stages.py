@@ -17,7 +17,7 @@ E2E_EPOCHS, E2E_LR, E2E_BATCH = 2, 1e-4, 8  # the end-to-end fine-tune over a st
 
 def frame_stage(logs: list[Path], out: Path, seed: int, epochs: int, max_items: int, *, arch: str = "cnn_dncp_v2",
                 lr: float = 3e-4, recovery: bool = True, recovery_mph: float = 0.0,
-                recovery_heading_deg: float | None = None, crop_top: int = PAPER_TOP_ROW, clahe: bool = False,
+                recovery_heading_deg: float | None = None, crop_top: int = PAPER_TOP_ROW, clahe: bool | float = False,
                 smooth_s: float | None = None, val_frac: float = 0.2,
                 balance: float = 0.0, log_weights: dict[str, float] | None = None, brightness_shift: float = 0.0,
                 colour_gain: float = 0.0, cast_shadow: float = 0.0, bins: int = 0, progress: bool = False, label: str = "",

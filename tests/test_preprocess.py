@@ -48,6 +48,14 @@ def test_clahe_stretches_the_road_in_a_shadow_and_leaves_the_colour():
     assert texture(equalised, shade) > 2 * texture(plain, shade)  # the shadowed road's texture (its edges) stretched
     assert equalised[:, shade, 0].mean() > plain[:, shade, 0].mean() + 10  # and lifted
     np.testing.assert_array_equal(equalised[..., 1:], plain[..., 1:])  # U and V untouched
+    # a lower contrast limit: its own spec (the limit stored, so the server equalises alike), a gentler stretch
+    gentle = udacity_yuv(clahe=1.5)
+    assert gentle["name"] == "udacity_yuv_clahe1.5" and gentle["clahe_clip"] == 1.5 and udacity_yuv(clahe=3.0) == spec
+    softer = preprocess(frame, gentle)
+    assert texture(plain, shade) < texture(softer, shade) < texture(equalised, shade)
+    for bad in (0.5, 100):
+        with pytest.raises(ValueError, match="contrast limit"):
+            udacity_yuv(clahe=bad)
     assert preprocess(frame, spec).dtype == np.float32 and preprocess(frame, spec, np.uint8).dtype == np.uint8
 
 
