@@ -7,8 +7,9 @@ recovery augmentation). Its speed comes from the server's PI controller at the s
 recording's, in the recorded speed mode).
 
 Two settings of it:
-- **DAgger's labeller** smooths as the default recipe smooths its labels (``SMOOTH_S``, 1.5 s):
-  driven, it scores what a model that learned those labels would.
+- **DAgger's labeller** smooths as the model it labels for was trained (its provenance's
+  ``smooth_s``: 0.5 s in the default recipe since 2026-12-24; ``SMOOTH_S``, 1.5 s, where a model
+  does not say): driven, it scores what a model that learned those labels would.
 - **The world's ceiling** (``smooth_s=0``; bidil-replay --expert, ceiling.py) steers with the
   human's own steering: it follows the human's line, within a metre, at any speed. A world that
   charges it charges a car that drives where the human drove, so each of its interventions is
@@ -23,7 +24,7 @@ import numpy as np
 
 from recordings.logs.path import MPH
 
-SMOOTH_S = 1.5     # seconds: the human's steering, as the default recipe smooths its labels
+SMOOTH_S = 1.5     # seconds: the human's steering smoothed where a model's provenance holds no smooth_s (older models)
 
 
 def nearest_row(path, lo: int, hi: int, s: float) -> int:

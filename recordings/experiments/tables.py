@@ -1020,8 +1020,10 @@ SHADOW_TRIES = (  # (row, the run's name in its files; None: the default, traini
     ("a half of the shadows cast (cast_shadow 0.5)", "cast05", 0),
     ("every shadow cast (cast_shadow 1.0)", "cast10", 0),
     ("the input equalised (clahe)", "clahe", 0),
+    ("the input equalised gently (clahe = 2.0, its limit)", "clahe2", 0),
     ("the default", None, 2),
     ("the input equalised (clahe)", "clahe", 2),
+    ("the input equalised gently (clahe = 2.0)", "clahe2", 2),
 )
 
 
@@ -1040,7 +1042,7 @@ def shadow_tries() -> str:
     nicholas-necyk, the frame stage, the DAgger twin and the stage, and the stage's departures in
     shadow and out of it (shadows*.json, training seed 0: bidil-replay's drives, split by
     recordings.experiments.shadows)."""
-    drives = {Path(r["report"]).name: r for f in ("shadows", "shadows-more") for r in results(f)["reports"]}
+    drives = {Path(r["report"]).name: r for f in ("shadows", "shadows-more", "shadows-clahe2") for r in results(f)["reports"]}
 
     def drive(name: str) -> str:
         return f"{drives[name]['autonomy_pct']:.1f}% ({drives[name]['interventions']})" if name in drives else "-"
@@ -1074,17 +1076,23 @@ def shadow_comparisons() -> str:
                                  runs_units([autonomy(*b) for _, b in pairs])).brief()
 
     default = {k: shadow_run(None, k) for k in (0, 2)}
-    clahe = {k: shadow_run("clahe", k) for k in (0, 2)}
     rmunoz = results("domains-fold-rmunoz78-colour")["recorded"]["jungle-unseen-driver/clean"]["colour_light"]
     all3 = (0, 1, 2)
-    rows = [
-        ("clahe against the default: the held-out parts", "2 training seeds x 12 recordings",
-         reports_compared([(clahe[k][0], default[k][0]) for k in (0, 2)], None)),
-        ("the same: the unseen jungle driver", "nicholas-necyk at training seeds 0 and 2",
-         unseen([(clahe[k][1:3], default[k][1:3]) for k in (0, 2)])),
-        ("the same: bidil-sim's 36 cells (training seed 0)", "renderer seeds 0 to 2",
-         paired_difference([sim_unit("domains-clahe", "clahe", (k,)) for k in all3],
-                           [sim_unit(NOW["domains"], "default", (k,)) for k in all3]).brief()),
+    default_sim = {0: (NOW["domains"], "default"), 2: ("domains-e12-colour-light-s2", "colour_light_s2")}
+    rows = []
+    for run, label, sim_seeds in (("clahe", "clahe", (0,)), ("clahe2", "clahe = 2.0", (0, 2))):
+        tried = {k: shadow_run(run, k) for k in (0, 2)}
+        rows += [
+            (f"{label} against the default: the held-out parts", "2 training seeds x 12 recordings",
+             reports_compared([(tried[k][0], default[k][0]) for k in (0, 2)], None)),
+            ("the same: the unseen jungle driver", "nicholas-necyk at training seeds 0 and 2",
+             unseen([(tried[k][1:3], default[k][1:3]) for k in (0, 2)])),
+            (f"the same: bidil-sim's 36 cells (training seed {' and '.join(map(str, sim_seeds))})",
+             "renderer seeds 0 to 2" + (" at each" if len(sim_seeds) > 1 else ""),
+             paired_difference([sim_unit(f"domains-{run}" + (f"-s{t}" if t else ""), run, (k,))
+                                for t in sim_seeds for k in all3],
+                               [sim_unit(*default_sim[t], (k,)) for t in sim_seeds for k in all3]).brief())]
+    rows += [
         ("a half of the shadows cast against the default (seed 0): the held-out parts", "12 recordings",
          reports_compared([("recipe-cast05-s0", DEFAULT_RUN)], None)),
         ("the same: the unseen jungle drivers", "nicholas-necyk, the rmunoz78 fold",
