@@ -1076,7 +1076,9 @@ def shadow_comparisons() -> str:
                                  runs_units([autonomy(*b) for _, b in pairs])).brief()
 
     default = {k: shadow_run(None, k) for k in (0, 2)}
-    rmunoz = results("domains-fold-rmunoz78-colour")["recorded"]["jungle-unseen-driver/clean"]["colour_light"]
+    fold = {d: results(f"domains-fold-{d}-colour")["recorded"]["jungle-unseen-driver/clean"]["colour_light"]
+            for d in ("rmunoz78", "7558422012")}
+    rmunoz = fold["rmunoz78"]
     all3 = (0, 1, 2)
     default_sim = {0: (NOW["domains"], "default"), 2: ("domains-e12-colour-light-s2", "colour_light_s2")}
     rows = []
@@ -1087,11 +1089,17 @@ def shadow_comparisons() -> str:
              reports_compared([(tried[k][0], default[k][0]) for k in (0, 2)], None)),
             ("the same: the unseen jungle driver", "nicholas-necyk at training seeds 0 and 2",
              unseen([(tried[k][1:3], default[k][1:3]) for k in (0, 2)])),
-            (f"the same: bidil-sim's 36 cells (training seed {' and '.join(map(str, sim_seeds))})",
+            (f"the same: bidil-sim's 36 cells (training seed{'s' * (len(sim_seeds) > 1)} "
+             f"{' and '.join(map(str, sim_seeds))})",
              "renderer seeds 0 to 2" + (" at each" if len(sim_seeds) > 1 else ""),
              paired_difference([sim_unit(f"domains-{run}" + (f"-s{t}" if t else ""), run, (k,))
                                 for t in sim_seeds for k in all3],
                                [sim_unit(*default_sim[t], (k,)) for t in sim_seeds for k in all3]).brief())]
+    rows.append(("clahe = 2.0 against the default (seed 0): the unseen jungle drivers",
+                 "nicholas-necyk and the rmunoz78 and 7558422012 folds",
+                 paired_difference(runs_units([autonomy("jungle-unseen-driver-clahe2", "clahe2")]
+                                              + [autonomy(f"jungle-unseen-driver-{d}-clahe2", "clahe2") for d in fold]),
+                                   runs_units([autonomy(*default[0][1:3]), *fold.values()])).brief()))
     rows += [
         ("a half of the shadows cast against the default (seed 0): the held-out parts", "12 recordings",
          reports_compared([("recipe-cast05-s0", DEFAULT_RUN)], None)),
