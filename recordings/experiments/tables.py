@@ -1095,6 +1095,10 @@ def shadow_comparisons() -> str:
              paired_difference([sim_unit(f"domains-{run}" + (f"-s{t}" if t else ""), run, (k,))
                                 for t in sim_seeds for k in all3],
                                [sim_unit(*default_sim[t], (k,)) for t in sim_seeds for k in all3]).brief())]
+    rows.append(("clahe = 2.0 against the default (seed 0): the lake's held-out parts under camera perturbations",
+                 "the six perturbations",
+                 perturbations_compared((results("domains-lake-clahe2")["recorded"], "clahe2"),
+                                        (results("domains-lake-e12-colour-light")["recorded"], "colour_light_s0")).brief()))
     rows.append(("clahe = 2.0 against the default (seed 0): the unseen jungle drivers",
                  "nicholas-necyk and the rmunoz78 and 7558422012 folds",
                  paired_difference(runs_units([autonomy("jungle-unseen-driver-clahe2", "clahe2")]
