@@ -34,7 +34,7 @@ lr = 3e-4
 recovery_mph = 0
 recovery_heading_deg = 20
 crop_top = 40
-clahe = true
+clahe = 2.0
 brightness_shift = 0.1
 colour_gain = 0.2
 cast_shadow = 0.5
@@ -223,9 +223,10 @@ def test_the_recipe_stopped_mid_stage_and_between_stages_resumes_to_the_uninterr
     frame = read_record(whole.with_suffix(".work") / "frame.pt")["provenance"]
     assert (frame["brightness_shift"], frame["recovery_heading_deg"], frame["crop_top"], frame["cast_shadow"]) == (
         0.1, 20, 40, 0.5)
-    assert frame["clahe"] is True
-    # every stage after it crops and equalises as it did
-    assert read_record(whole)["preprocess"]["rows"] == [40, -25] and read_record(whole)["preprocess"]["equalize"] == "clahe"
+    assert frame["clahe"] == 2.0  # the contrast limit
+    # every stage after it crops and equalises as it did, at its limit
+    final = read_record(whole)["preprocess"]
+    assert final["rows"] == [40, -25] and final["equalize"] == "clahe" and final["clahe_clip"] == 2.0
     dagger = read_record(whole.with_suffix(".work") / "dagger" / "model.pt")["provenance"]
     assert (dagger["colour_gain"], dagger["recovery_heading_deg"], dagger["cast_shadow"]) == (0.2, 20, 0.5)  # as the stage's
     lit = read_record(whole.with_suffix(".work") / "stateful_r0.pt")["provenance"]  # the NCPs read the light too

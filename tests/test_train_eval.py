@@ -113,6 +113,8 @@ def test_a_run_from_an_init_crops_as_the_init_did_and_refuses_another_crop_top_o
     assert udacity_spec(init=equalised) == udacity_spec(clahe=True, init=equalised) == udacity_yuv(clahe=True)
     with pytest.raises(ValueError, match="clahe"):
         udacity_spec(clahe=True, init=tall)  # an init trained without it
+    with pytest.raises(ValueError, match="another limit"):
+        udacity_spec(clahe=2.0, init=equalised)  # an init equalised at the limit of 3
 
 
 @pytest.mark.slow
