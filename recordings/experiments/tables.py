@@ -1021,6 +1021,7 @@ SHADOW_TRIES = (  # (row, the run's name in its files; None: the default, traini
     ("every shadow cast (cast_shadow 1.0)", "cast10", 0),
     ("the input equalised (clahe)", "clahe", 0),
     ("the input equalised gently (clahe = 2.0, its limit)", "clahe2", 0),
+    ("the input equalised at a limit between (clahe = 2.5)", "clahe25", 0),
     ("the default", None, 2),
     ("the input equalised (clahe)", "clahe", 2),
     ("the input equalised gently (clahe = 2.0)", "clahe2", 2),
@@ -1095,6 +1096,9 @@ def shadow_comparisons() -> str:
              paired_difference([sim_unit(f"domains-{run}" + (f"-s{t}" if t else ""), run, (k,))
                                 for t in sim_seeds for k in all3],
                                [sim_unit(*default_sim[t], (k,)) for t in sim_seeds for k in all3]).brief())]
+    rows.append(("clahe = 2.5 against the default (seed 0): bidil-sim's 36 cells", "renderer seeds 0 to 2",
+                 paired_difference([sim_unit("domains-clahe25", "clahe25", (k,)) for k in all3],
+                                   [sim_unit(*default_sim[0], (k,)) for k in all3]).brief()))
     rows.append(("clahe = 2.0 against the default (seed 0): the lake's held-out parts under camera perturbations",
                  "the six perturbations",
                  perturbations_compared((results("domains-lake-clahe2")["recorded"], "clahe2"),
