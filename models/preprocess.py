@@ -33,6 +33,11 @@ def clahe_clip(clahe: bool | float) -> float:
     return clip
 
 
+def spec_clahe_clip(spec: dict) -> float:
+    """The CLAHE contrast limit a preprocessing spec equalises at (0.0: it does not)."""
+    return spec.get("clahe_clip", CLAHE_CLIP) if spec.get("equalize") == "clahe" else 0.0
+
+
 def udacity_yuv(top_row: int = PAPER_TOP_ROW, clahe: bool | float = False) -> dict:
     """The Udacity pipeline with its crop from row `top_row` (of 160) instead of the paper's 60: a
     crop from above the horizon keeps the road where it climbs a hill (bidil-train --crop-top).
@@ -75,8 +80,8 @@ def preprocess(frame_rgb: np.ndarray, spec: dict = UDACITY_YUV, dtype=np.float32
     a = cv2.resize(np.ascontiguousarray(a), (w, h), interpolation=cv2.INTER_LINEAR)
     if spec["color"] == "yuv":
         a = cv2.cvtColor(a, cv2.COLOR_RGB2YUV)
-    if spec.get("equalize") == "clahe":
-        a[..., 0] = _clahe(spec.get("clahe_clip", CLAHE_CLIP)).apply(np.ascontiguousarray(a[..., 0]))
+    if clip := spec_clahe_clip(spec):
+        a[..., 0] = _clahe(clip).apply(np.ascontiguousarray(a[..., 0]))
     return a.astype(dtype, copy=False)
 
 

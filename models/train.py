@@ -30,7 +30,7 @@ from models.dataset import (DEFAULT_COMMA_SCALE_DEG, Joined, WindowDataset, bala
 from models.nets import ARCHITECTURES, READOUTS, DriveNet, check_head, fit_mse
 from models.perturb import NOISE_P, parse_perturbation
 from models.policy import resolve_device
-from models.preprocess import CLAHE_CLIP, PAPER_TOP_ROW
+from models.preprocess import CLAHE_CLIP, PAPER_TOP_ROW, spec_clahe_clip
 from models.recovery import HEADING_DEG, check_ranges
 from models.stage_options import add_stage_options
 from models.train_ncps import train_ncps
@@ -181,8 +181,7 @@ def train(cfg: TrainConfig) -> Path:
                                if cfg.recovery_heading_deg != HEADING_DEG else {}),
                             **({"crop_top": spec["rows"][0]} if spec == udacity and spec["rows"][0] != PAPER_TOP_ROW
                                else {}),
-                            **({"clahe": spec.get("clahe_clip", CLAHE_CLIP)} if spec == udacity and spec.get("equalize") == "clahe"
-                               else {}),
+                            **({"clahe": spec_clahe_clip(spec)} if spec == udacity and spec_clahe_clip(spec) else {}),
                             **({"log_weights": cfg.log_weights} if cfg.log_weights else {}),
                             **({"on_policy": [str(p) for p in cfg.on_policy]} if cfg.on_policy else {}),
                             **({"init": init_provenance(cfg.init)} if cfg.init else {}),

@@ -1079,9 +1079,15 @@ def shadow_comparisons() -> str:
     default = {k: shadow_run(None, k) for k in (0, 2)}
     fold = {d: results(f"domains-fold-{d}-colour")["recorded"]["jungle-unseen-driver/clean"]["colour_light"]
             for d in ("rmunoz78", "7558422012")}
-    rmunoz = fold["rmunoz78"]
     all3 = (0, 1, 2)
     default_sim = {0: (NOW["domains"], "default"), 2: ("domains-e12-colour-light-s2", "colour_light_s2")}
+
+    def sim_against_default(run: str, sim_seeds: tuple[int, ...]) -> str:
+        """`run`'s bidil-sim cells at training seeds `sim_seeds` against the default's, by renderer seed."""
+        return paired_difference([sim_unit(f"domains-{run}" + (f"-s{t}" if t else ""), run, (k,))
+                                  for t in sim_seeds for k in all3],
+                                 [sim_unit(*default_sim[t], (k,)) for t in sim_seeds for k in all3]).brief()
+
     rows = []
     for run, label, sim_seeds in (("clahe", "clahe", (0,)), ("clahe2", "clahe = 2.0", (0, 2))):
         tried = {k: shadow_run(run, k) for k in (0, 2)}
@@ -1093,12 +1099,9 @@ def shadow_comparisons() -> str:
             (f"the same: bidil-sim's 36 cells (training seed{'s' * (len(sim_seeds) > 1)} "
              f"{' and '.join(map(str, sim_seeds))})",
              "renderer seeds 0 to 2" + (" at each" if len(sim_seeds) > 1 else ""),
-             paired_difference([sim_unit(f"domains-{run}" + (f"-s{t}" if t else ""), run, (k,))
-                                for t in sim_seeds for k in all3],
-                               [sim_unit(*default_sim[t], (k,)) for t in sim_seeds for k in all3]).brief())]
+             sim_against_default(run, sim_seeds))]
     rows.append(("clahe = 2.5 against the default (seed 0): bidil-sim's 36 cells", "renderer seeds 0 to 2",
-                 paired_difference([sim_unit("domains-clahe25", "clahe25", (k,)) for k in all3],
-                                   [sim_unit(*default_sim[0], (k,)) for k in all3]).brief()))
+                 sim_against_default("clahe25", (0,))))
     rows.append(("clahe = 2.0 against the default (seed 0): the lake's held-out parts under camera perturbations",
                  "the six perturbations",
                  perturbations_compared((results("domains-lake-clahe2")["recorded"], "clahe2"),
@@ -1114,7 +1117,7 @@ def shadow_comparisons() -> str:
         ("the same: the unseen jungle drivers", "nicholas-necyk, the rmunoz78 fold",
          paired_difference(runs_units([autonomy("jungle-unseen-driver-cast05", "cast05"),
                                        autonomy("jungle-unseen-driver-rmunoz78-cast05", "cast05")]),
-                           runs_units([autonomy(*default[0][1:3]), rmunoz])).brief()),
+                           runs_units([autonomy(*default[0][1:3]), fold["rmunoz78"]])).brief()),
     ]
     return markdown(["comparison", "units", "departures per 100 s, 95% interval"], [list(row) for row in rows])
 
